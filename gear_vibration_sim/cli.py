@@ -1,0 +1,151 @@
+"""Command line: ``gear-sim <command>``.
+
+Commands
+--------
+tvms
+    Time-varying mesh stiffness and load-sharing ratio of the pair, healthy or cracked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Callable, Sequence
+
+from .crack import RootCrack
+from .errors import GearSimError, ParameterError
+from .params import GearPair, load_gear_pair
+from .stiffness import MeshStiffness, MeshStiffnessModel
+
+
+def _add_config(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=Path, default=None, metavar="FILE",
+                        help="gear-pair YAML (default: the paper's Table 2, config/paper_table2.yaml)")
+
+
+def _pair_dict(pair: GearPair) -> dict:
+    """Gear-pair parameters as plain JSON-able data."""
+    import dataclasses
+    return dataclasses.asdict(pair)
+
+
+def _require_plot_backend() -> None:
+    try:
+        import matplotlib
+    except ImportError:
+        raise GearSimError("--plot needs matplotlib: pip install 'gear_vibration_sim[plot]'") from None
+    matplotlib.use("Agg")
+
+
+def _tvms_cases(args: argparse.Namespace) -> list[RootCrack]:
+    depths, angles = args.crack_depth_mm, args.crack_angle_deg
+    if len(depths) > 1 and len(angles) > 1:
+        raise ParameterError("--crack-depth-mm/--crack-angle-deg", f"{depths} / {angles}",
+                             "several values for one of the two only (the other is held fixed)")
+    return [RootCrack.from_mm_deg(d, a, args.cracked_tooth) for d in depths for a in angles]
+
+
+def _case_label(crack: RootCrack) -> str:
+    return "healthy" if crack.is_healthy else f"q = {crack.depth_mm:g} mm, {crack.angle_deg:g} deg"
+
+
+def _write_tvms_csv(path: Path, results: list[tuple[RootCrack, MeshStiffness]]) -> None:
+    if len(results) == 1:
+        results[0][1].to_csv(path)
+        return
+    import numpy as np
+    columns, header = [results[0][1].angle], ["pinion_angle_rad"]
+    for crack, result in results:
+        tag = f"q{crack.depth_mm:g}mm_a{crack.angle_deg:g}deg"
+        columns.append(result.stiffness)
+        header.append(f"tvms_N_per_m_{tag}")
+        for slot in range(result.lsr.shape[0]):
+            columns.append(result.lsr[slot])
+            header.append(f"lsr_pair{slot + 1}_{tag}")
+    np.savetxt(path, np.column_stack(columns), delimiter=",", header=",".join(header),
+               comments="", fmt="%.9g")
+
+
+def cmd_tvms(args: argparse.Namespace) -> int:
+    """``gear-sim tvms``: TVMS, LSR and summary figures."""
+    pair = load_gear_pair(args.config)
+    cases = _tvms_cases(args)
+    if args.plot:
+        _require_plot_backend()
+    healthy = MeshStiffnessModel(pair)
+    results = [(crack, healthy.with_crack(crack).revolution(args.points_per_mesh)) for crack in cases]
+    report = dict(results[0][1].summary())
+    report["parameters"] = {
+        "config": str(args.config) if args.config else "paper_table2.yaml",
+        "points_per_mesh": args.points_per_mesh, "cracked_tooth": args.cracked_tooth,
+        "crack_depth_mm": cases[0].depth_mm, "crack_angle_deg": cases[0].angle_deg,
+        "gear_pair": _pair_dict(pair)}
+    report["cases"] = [{"crack_depth_mm": c.depth_mm, "crack_angle_deg": c.angle_deg, **r.summary()}
+                       for c, r in results]
+    if args.csv:
+        _write_tvms_csv(args.csv, results)
+    if args.plot:
+        import matplotlib.pyplot as plt
+        fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+        tooth = cases[0].tooth
+        if not all(c.is_healthy for c in cases):
+            healthy.revolution(args.points_per_mesh).plot(axes, label="healthy", tooth=tooth)
+        for crack, result in results:
+            result.plot(axes, label=_case_label(crack), tooth=tooth)
+        axes[0].set_title(f"TVMS and LSR, pinion tooth {tooth} (contact ratio {healthy.contact_ratio:.3f})")
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=120)
+        plt.close(fig)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        for crack, result in results:
+            s = result.summary()
+            print(f"{_case_label(crack)}: mean {s['mean_stiffness_N_per_m']:.4g} N/m, "
+                  f"min {s['min_stiffness_N_per_m']:.4g}, max {s['max_stiffness_N_per_m']:.4g}, "
+                  f"single-pair mean {s['single_pair_mean_N_per_m']:.4g}, "
+                  f"double-pair mean {s['double_pair_mean_N_per_m']:.4g}, "
+                  f"cracked-interval reduction {100 * s['cracked_interval_mean_reduction']:.2f} %")
+        print(f"contact ratio {healthy.contact_ratio:.4f}, Hertz stiffness {healthy.hertz_stiffness:.4g} N/m")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``gear-sim`` argument parser."""
+    parser = argparse.ArgumentParser(prog="gear-sim", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    tvms = commands.add_parser("tvms", help="time-varying mesh stiffness and load-sharing ratio",
+                               description="TVMS by the potential-energy method (paper section 2).")
+    _add_config(tvms)
+    tvms.add_argument("--crack-depth-mm", type=float, nargs="+", default=[0.0], metavar="MM",
+                      help="crack depth q_c; several values overlay (default 0 = healthy)")
+    tvms.add_argument("--crack-angle-deg", type=float, nargs="+", default=[50.0], metavar="DEG",
+                      help="crack angle to the tooth centre line; several values overlay (default 50)")
+    tvms.add_argument("--cracked-tooth", type=int, default=0, metavar="I",
+                      help="index of the cracked pinion tooth (default 0)")
+    tvms.add_argument("--points-per-mesh", type=int, default=200, metavar="N",
+                      help="angle samples per mesh period (default 200)")
+    tvms.add_argument("--json", action="store_true", help="print one JSON object")
+    tvms.add_argument("--csv", type=Path, metavar="FILE", help="write angle, TVMS and LSR per pair")
+    tvms.add_argument("--plot", type=Path, metavar="FILE.png", help="draw TVMS and LSR")
+    tvms.set_defaults(handler=cmd_tvms)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``gear-sim``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler: Callable[[argparse.Namespace], int] = args.handler
+    try:
+        return handler(args)
+    except GearSimError as exc:
+        print(f"gear-sim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""Build script for pip and for colcon (ament_python).
+
+One distribution holds two ROS 2 packages, ``gear_vibration_sim`` (simulator) and ``gear_monitor``
+(crack monitor, recorder, player). Both are registered in the ament index, and their node
+executables are installed as ``<prefix>/lib/<package>/<name>``, where ``ros2 run`` looks for them.
+pip users get the same programs as console scripts (``gear-sim``, ``gear-monitor``).
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+ROS_PACKAGES = ("gear_vibration_sim", "gear_monitor")
+
+setup(
+    name="gear_vibration_sim",
+    version="0.1.0",
+    description="Spur-gear crack-vibration simulator and monitor for ROS 2 (after Ren et al. 2022)",
+    long_description=open("README.md", encoding="utf-8").read(),
+    long_description_content_type="text/markdown",
+    license="Apache-2.0",
+    python_requires=">=3.10",
+    packages=find_packages(include=["gear_vibration_sim", "gear_vibration_sim.*",
+                                    "gear_monitor", "gear_monitor.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages",
+         ["resource/gear_vibration_sim", "resource/gear_monitor"]),
+        ("share/gear_vibration_sim", ["package.xml"]),
+        ("share/gear_monitor", ["resource/gear_monitor.package.xml"]),
+        ("share/gear_vibration_sim/config", sorted(glob("config/*.yaml"))),
+    ] + [(f"lib/{package}", sorted(glob(f"ros2_executables/{package}/*")))
+         for package in ROS_PACKAGES if glob(f"ros2_executables/{package}/*")],
+    install_requires=[
+        "numpy>=1.24",
+        "scipy>=1.10",
+        "PyYAML>=6",
+        "mcap>=1.1",
+        "numba>=0.58",
+        "ros-jazzy-rclpy[fastrtps]",
+        "ros-jazzy-common-interfaces",
+    ],
+    extras_require={
+        "plot": ["matplotlib>=3.6"],
+        "test": ["pytest>=7", "rosbags>=0.9", "mcap-ros2-support>=0.5", "matplotlib>=3.6",
+                 "colcon-core", "colcon-ros"],
+    },
+    entry_points={
+        "console_scripts": [
+            "gear-sim = gear_vibration_sim.cli:main",
+            "gear-monitor = gear_monitor.cli:main",
+        ],
+    },
+    zip_safe=False,
+)
