@@ -386,11 +386,13 @@ class MeshStiffnessModel:
         phase = np.maximum(angle - newest * step, 0.0)
         tooth = np.full((self.slots, angle.size), -1, dtype=np.int64)
         position = np.full((self.slots, angle.size), np.nan)
+        # A pair is in contact for s in [start, end): right-continuous at entry and exit alike.
+        leave = self.contact_end - 1e-9 * rb1 * step
         for slot in range(self.slots):
             s = self.contact_start + rb1 * (phase + slot * step)
-            engaged = s <= self.contact_end * (1 + 1e-12)
+            engaged = s < leave
             tooth[slot, engaged] = np.mod(newest[engaged] - slot, z).astype(np.int64)
-            position[slot, engaged] = np.minimum(s[engaged], self.contact_end)
+            position[slot, engaged] = s[engaged]
         return tooth, position
 
     def revolution(self, points_per_mesh: int = 200) -> MeshStiffness:
