@@ -4,6 +4,8 @@ Commands
 --------
 tvms
     Time-varying mesh stiffness and load-sharing ratio of the pair, healthy or cracked.
+simulate
+    Offline run of the 6-DOF dynamics, faster than real time.
 """
 
 from __future__ import annotations
@@ -112,6 +114,77 @@ def cmd_tvms(args: argparse.Namespace) -> int:
     return 0
 
 
+class ProgressBar:
+    """A one-line progress bar on stderr (only drawn when stderr is a terminal, or forced)."""
+
+    def __init__(self, label: str, enabled: bool | None = None, width: int = 40):
+        self.label = label
+        self.width = width
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self._shown = -1
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        percent = int(100 * fraction)
+        if percent == self._shown:
+            return
+        self._shown = percent
+        filled = int(self.width * fraction)
+        sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {percent:3d} %")
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``gear-sim simulate``: offline run, summary, figure and MCAP file."""
+    from . import simulate
+    from .engine import StreamingEngine
+
+    pair = load_gear_pair(args.config)
+    crack = RootCrack.from_mm_deg(args.crack_depth_mm, args.crack_angle_deg, args.cracked_tooth)
+    if args.plot:
+        _require_plot_backend()
+    engine = StreamingEngine(pair, speed_rpm=args.speed_rpm, torque_Nm=args.torque_Nm, crack=crack,
+                             sample_rate_hz=args.sample_rate_hz, noise_std=args.noise_std, seed=args.seed)
+    on_block, close = None, None
+    if args.out:
+        from .offline import McapRunWriter
+        writer = McapRunWriter(args.out, engine, frame_id=args.frame_id, overwrite=args.overwrite)
+        on_block, close = writer.write_block, writer.close
+    long_run = args.duration_s * engine.internal_rate > 2e6
+    progress = ProgressBar("simulate", True if args.progress else (None if long_run else False))
+    try:
+        result = simulate.run(engine, args.duration_s, on_block=on_block, progress=progress)
+    finally:
+        if close is not None:
+            close()
+    report = result.summary()
+    report["parameters"] = {
+        "config": str(args.config) if args.config else "paper_table2.yaml",
+        "duration_s": args.duration_s, "crack_depth_mm": args.crack_depth_mm,
+        "crack_angle_deg": args.crack_angle_deg, "cracked_tooth": args.cracked_tooth,
+        "torque_Nm": args.torque_Nm, "speed_rpm": args.speed_rpm,
+        "sample_rate_hz": args.sample_rate_hz, "internal_rate_hz": engine.internal_rate,
+        "noise_std": args.noise_std, "seed": args.seed, "out": str(args.out) if args.out else None}
+    if args.plot:
+        import matplotlib.pyplot as plt
+        axes = result.plot()
+        axes[0].set_title(f"{_case_label(crack)}, {args.speed_rpm:g} rpm, {args.torque_Nm:g} N m")
+        fig = axes[0].figure
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=120)
+        plt.close(fig)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"{_case_label(crack)}: peak delta {report['max_mesh_displacement_m']:.4g} m, "
+              f"peak |y_p| {report['max_abs_pinion_y_m']:.4g} m, impact period {report['impact_period_s']:.4g} s, "
+              f"{report['steps']} steps in {report['wall_s']:.3g} s ({report['realtime_factor']:.1f}x real time)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``gear-sim`` argument parser."""
     parser = argparse.ArgumentParser(prog="gear-sim", description=__doc__.splitlines()[0])
@@ -132,6 +205,31 @@ def build_parser() -> argparse.ArgumentParser:
     tvms.add_argument("--csv", type=Path, metavar="FILE", help="write angle, TVMS and LSR per pair")
     tvms.add_argument("--plot", type=Path, metavar="FILE.png", help="draw TVMS and LSR")
     tvms.set_defaults(handler=cmd_tvms)
+
+    from .engine import DEFAULT_NOISE_STD, DEFAULT_SAMPLE_RATE_HZ, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
+    sim = commands.add_parser("simulate", help="offline run of the 6-DOF dynamics",
+                              description="Offline run of the 6-DOF model (paper section 4), faster than real time.")
+    _add_config(sim)
+    sim.add_argument("--duration-s", type=float, default=0.1, metavar="S", help="simulated time (default 0.1)")
+    sim.add_argument("--crack-depth-mm", type=float, default=0.0, metavar="MM", help="crack depth (default 0)")
+    sim.add_argument("--crack-angle-deg", type=float, default=50.0, metavar="DEG", help="crack angle (default 50)")
+    sim.add_argument("--cracked-tooth", type=int, default=0, metavar="I", help="cracked pinion tooth (default 0)")
+    sim.add_argument("--torque-Nm", type=float, default=DEFAULT_TORQUE_NM, metavar="NM",
+                     help=f"pinion torque (default {DEFAULT_TORQUE_NM:g})")
+    sim.add_argument("--speed-rpm", type=float, default=DEFAULT_SPEED_RPM, metavar="RPM",
+                     help=f"pinion speed (default {DEFAULT_SPEED_RPM:g})")
+    sim.add_argument("--sample-rate-hz", type=float, default=DEFAULT_SAMPLE_RATE_HZ, metavar="HZ",
+                     help=f"output sample rate (default {DEFAULT_SAMPLE_RATE_HZ:g})")
+    sim.add_argument("--noise-std", type=float, default=DEFAULT_NOISE_STD, metavar="F",
+                     help=f"measurement noise, fraction of the healthy RMS (default {DEFAULT_NOISE_STD:g}; 0 = off)")
+    sim.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    sim.add_argument("--out", type=Path, metavar="FILE.mcap", help="write the node's messages to MCAP")
+    sim.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    sim.add_argument("--frame-id", default="gearbox", help="gearbox name in the messages (default gearbox)")
+    sim.add_argument("--json", action="store_true", help="print one JSON object")
+    sim.add_argument("--plot", type=Path, metavar="FILE.png", help="draw delta and pinion acceleration")
+    sim.add_argument("--progress", action="store_true", help="draw the progress bar even when not a terminal")
+    sim.set_defaults(handler=cmd_simulate)
     return parser
 
 

@@ -236,6 +236,11 @@ class StreamingEngine:
         return self._emitted / self.sample_rate
 
     @property
+    def internal_steps(self) -> int:
+        """Internal integration steps taken so far (including the filter's look-ahead)."""
+        return self._steps
+
+    @property
     def samples_emitted(self) -> int:
         """Output samples returned so far."""
         return self._emitted
