@@ -1,0 +1,92 @@
+"""Benchmark: real-time factor of the streaming engine at the default settings, with its error.
+
+Prints simulated seconds per wall second (one core) of ``StreamingEngine.advance`` in 50 ms blocks
+(the node's block size), for the default average-acceleration integrator at 200 kHz and for the
+Fox-Goodwin option at 100 kHz, each with its peak error of delta against a 3.2 MHz reference; and,
+as the baseline measured in the same run, a straightforward Newmark loop in numpy (one 6x6 solve per
+step, no event splitting) at the same 200 kHz step.
+
+    python benchmarks/bench_dynamics.py
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from gear_vibration_sim import kernel, simulate
+from gear_vibration_sim.dynamics import DOF, GearDynamics, MeshTables
+from gear_vibration_sim.engine import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, StreamingEngine
+from gear_vibration_sim.params import load_gear_pair
+from gear_vibration_sim.stiffness import MeshStiffnessModel
+
+RUN_S = 2.0
+BLOCK = 1000
+
+
+def engine_rtf(pair, **options) -> float:
+    engine = StreamingEngine(pair, **options)
+    engine.advance(BLOCK)                                  # compiled code warm
+    best = math.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        for _ in range(int(RUN_S * engine.sample_rate / BLOCK)):
+            engine.advance(BLOCK)
+        best = min(best, time.perf_counter() - start)
+    return RUN_S / best
+
+
+def peak_error(pair, **options) -> float:
+    def peak(**kw):
+        result = simulate.run(StreamingEngine(pair, noise_std=0.0, **kw), 0.06)
+        return result.summary()["max_mesh_displacement_m"]
+    return peak(**options) / peak(internal_rate_hz=3.2e6) - 1.0
+
+
+def numpy_newmark_rtf(pair, rate=200e3, steps=4000) -> float:
+    """Textbook Newmark (average acceleration), K and C rebuilt and solved every step."""
+    dyn = GearDynamics(MeshStiffnessModel(pair))
+    tables = MeshTables.from_model(dyn.stiffness_model)
+    h, beta, gamma = 1.0 / rate, 0.25, 0.5
+    omega = DEFAULT_SPEED_RPM * math.pi / 30
+    mass = np.diag(dyn.mass)
+    load = np.zeros(DOF)
+    load[2], load[5] = DEFAULT_TORQUE_NM, -dyn.gear_torque(DEFAULT_TORQUE_NM)
+    d = dyn.static_deflection(tables, 0.0, DEFAULT_TORQUE_NM)
+    v, a = np.zeros(DOF), np.zeros(DOF)
+    start = time.perf_counter()
+    for n in range(steps):
+        k, u = dyn.mesh_state(tables, omega * (n + 1) * h)
+        stiffness = np.diag(dyn.support_stiffness) + k * np.outer(u, dyn.mesh_vector)
+        damping = np.diag(dyn.support_damping) + dyn.mesh_damping * np.outer(u, dyn.mesh_vector)
+        d_pred = d + h * v + (0.5 - beta) * h * h * a
+        v_pred = v + (1 - gamma) * h * a
+        a = np.linalg.solve(mass + gamma * h * damping + beta * h * h * stiffness,
+                            load - damping @ v_pred - stiffness @ d_pred)
+        a -= dyn.rigid_mode * (dyn.rigid_mode @ (dyn.mass * a)) / (dyn.rigid_mode @ (dyn.mass * dyn.rigid_mode))
+        d, v = d_pred + beta * h * h * a, v_pred + gamma * h * a
+    return steps * h / (time.perf_counter() - start)
+
+
+def main() -> None:
+    pair = load_gear_pair()
+    baseline = numpy_newmark_rtf(pair)
+    rows = [
+        ("baseline: numpy Newmark loop, 200 kHz, no event splitting", baseline, None),
+        ("engine, average acceleration, 200 kHz (default)", engine_rtf(pair),
+         peak_error(pair)),
+        ("engine, Fox-Goodwin beta = 1/12, 100 kHz", engine_rtf(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN),
+         peak_error(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN)),
+        ("engine, average acceleration, 200 kHz, noise off", engine_rtf(pair, noise_std=0.0), None),
+    ]
+    print(f"real-time factor (simulated s per wall s, one core), {RUN_S:g} s runs in {BLOCK}-sample blocks, best of 3")
+    print(f"{'configuration':<62}{'RTF':>9}{'vs baseline':>13}{'peak error':>12}")
+    for label, rtf, error in rows:
+        err = "" if error is None else f"{100 * error:+.2f} %"
+        print(f"{label:<62}{rtf:>8.1f}x{rtf / baseline:>12.0f}x{err:>12}")
+
+
+if __name__ == "__main__":
+    main()

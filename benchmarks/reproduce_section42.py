@@ -1,0 +1,48 @@
+"""Paper section 4.2: peak mesh deflection for crack depths and angles, beside the paper's values.
+
+2400 rpm, the default torque (calibrated so that the healthy peak is the paper's 1.25e-7 m),
+noise off, 0.1 s runs, peak after the 10 ms start-up transient.
+
+    python benchmarks/reproduce_section42.py
+"""
+
+from __future__ import annotations
+
+from gear_vibration_sim import simulate
+from gear_vibration_sim.crack import RootCrack
+from gear_vibration_sim.engine import StreamingEngine
+from gear_vibration_sim.params import load_gear_pair
+
+PAPER_DEPTH = {0.5: 1.28, 1.0: 1.32, 1.5: 1.36, 2.0: 1.45}     # x 1e-7 m, crack angle 50 deg
+PAPER_ANGLE = {20: 1.27, 30: 1.29, 40: 1.31, 50: 1.33}         # x 1e-7 m, crack depth 1.0 mm
+
+
+def peak(pair, crack) -> float:
+    result = simulate.run(StreamingEngine(pair, crack=crack, noise_std=0.0), 0.1)
+    return result.summary()["max_mesh_displacement_m"]
+
+
+def table(title, cases, paper, pair):
+    print(f"\n{title}")
+    print("| crack | peak delta, this model [1e-7 m] | paper [1e-7 m] |")
+    print("|---|---|---|")
+    peaks = []
+    for key, crack in cases:
+        value = peak(pair, crack) / 1e-7
+        peaks.append(value)
+        print(f"| {key[0]} | {value:.3f} | {paper[key[1]]:.2f} |")
+    first, last = list(paper.values())[0], list(paper.values())[-1]
+    print(f"| increase first -> last | {100 * (peaks[-1] / peaks[0] - 1):+.1f} % | {100 * (last / first - 1):+.1f} % |")
+
+
+def main() -> None:
+    pair = load_gear_pair()
+    print(f"healthy peak delta: {peak(pair, None) / 1e-7:.3f} e-7 m (paper: about 1.25e-7 m)")
+    table("Depth series, crack angle 50 deg",
+          [((f"{q:g} mm, 50 deg", q), RootCrack.from_mm_deg(q, 50)) for q in PAPER_DEPTH], PAPER_DEPTH, pair)
+    table("Angle series, crack depth 1.0 mm",
+          [((f"1.0 mm, {a} deg", a), RootCrack.from_mm_deg(1.0, a)) for a in PAPER_ANGLE], PAPER_ANGLE, pair)
+
+
+if __name__ == "__main__":
+    main()

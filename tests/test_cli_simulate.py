@@ -1,0 +1,48 @@
+"""``gear-sim simulate`` run as a user runs it, in a subprocess."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def gear_sim(*args, check=True):
+    result = subprocess.run([sys.executable, "-m", "gear_vibration_sim.cli", *args],
+                            capture_output=True, text=True, timeout=300)
+    if check and result.returncode != 0:
+        raise AssertionError(f"exit {result.returncode}: {result.stderr}")
+    return result
+
+
+def test_json_summary_healthy_and_cracked(tmp_path):
+    healthy = json.loads(gear_sim("simulate", "--duration-s", "0.15", "--json").stdout)
+    for key in ("max_mesh_displacement_m", "max_abs_pinion_y_m", "impact_period_s", "steps", "wall_s",
+                "realtime_factor"):
+        assert key in healthy
+    assert healthy["impact_period_s"] == 0.0
+    assert healthy["max_mesh_displacement_m"] == pytest.approx(1.25e-7, rel=0.05)
+    assert healthy["steps"] >= 0.15 * 200e3
+    png = tmp_path / "response.png"
+    cracked = json.loads(gear_sim("simulate", "--duration-s", "0.15", "--crack-depth-mm", "2",
+                                  "--speed-rpm", "1200", "--plot", str(png), "--json").stdout)
+    assert cracked["impact_period_s"] == pytest.approx(0.05, rel=0.01)
+    assert cracked["max_mesh_displacement_m"] > 1.2 * healthy["max_mesh_displacement_m"]
+    assert cracked["parameters"]["speed_rpm"] == 1200.0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--torque-Nm", "-1"], "torque_Nm = -1.0 is out of range"),
+    (["--speed-rpm", "0"], "speed_rpm = 0.0 is out of range"),
+    (["--sample-rate-hz", "1e6"], "sample_rate_hz = 1000000.0 is out of range"),
+    (["--duration-s", "nan"], "duration_s = nan"),
+    (["--crack-depth-mm", "2.5"], "crack_depth_mm = 2.5"),
+])
+def test_bad_input_is_a_clear_error(args, message):
+    result = gear_sim("simulate", "--duration-s", "0.01", *args, check=False)
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
