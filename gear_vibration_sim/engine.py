@@ -61,6 +61,8 @@ _NOISY = len(_FILTERED_ROWS)          # every filtered row (channels and velocit
 
 VELOCITY_NAMES = ("pinion_x_vel_m_s", "pinion_y_vel_m_s", "pinion_theta_vel_rad_s",
                   "gear_x_vel_m_s", "gear_y_vel_m_s", "gear_theta_vel_rad_s")
+#: The measured channels, which carry noise, in the order of ``StreamingEngine.noise_reference``.
+NOISY_CHANNELS = _FILTERED_CHANNELS + VELOCITY_NAMES
 
 
 def check_speed_rpm(value: float) -> float:
@@ -143,6 +145,9 @@ class StreamingEngine:
         Duration of the raised-cosine ramp applied to every torque change (0 = step).
     newmark_beta : float
         Newmark beta in [1/12, 1/4]; 1/4 is average acceleration.
+    noise_reference : ndarray or None
+        Per-channel RMS the noise is relative to (``noise_reference`` of another engine, to share
+        a noise floor); ``None`` measures healthy steady running at construction.
     """
 
     def __init__(self, pair: GearPair, *, speed_rpm: float = DEFAULT_SPEED_RPM,
@@ -150,7 +155,8 @@ class StreamingEngine:
                  sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ,
                  internal_rate_hz: float = DEFAULT_INTERNAL_RATE_HZ,
                  noise_std: float = DEFAULT_NOISE_STD, seed: int | None = None,
-                 torque_ramp_s: float = DEFAULT_TORQUE_RAMP_S, newmark_beta: float = kernel.AVERAGE_ACCELERATION):
+                 torque_ramp_s: float = DEFAULT_TORQUE_RAMP_S, newmark_beta: float = kernel.AVERAGE_ACCELERATION,
+                 noise_reference: np.ndarray | None = None):
         self._omega = check_speed_rpm(speed_rpm) * math.pi / 30.0
         torque = check_torque_nm(torque_Nm)
         self._noise_std = check_noise_std(noise_std)
@@ -179,9 +185,17 @@ class StreamingEngine:
         self._torque_from = self._torque_to = torque
         self._ramp_start = 0.0
         self._rng = np.random.default_rng(seed)
-        self._noise_scale = np.zeros(_NOISY)
         self._reset_state()
-        self._noise_scale = self._healthy_rms()
+        if noise_reference is None:
+            quiet = StreamingEngine(pair, speed_rpm=self.speed_rpm, torque_Nm=torque,
+                                    sample_rate_hz=self.sample_rate, internal_rate_hz=internal_rate_hz,
+                                    noise_std=0.0, newmark_beta=self.beta, noise_reference=np.zeros(_NOISY))
+            revolution = max(1, round(self.sample_rate * 2.0 * math.pi / self._omega))
+            quiet._advance_raw(revolution)                  # settle the start-up transient
+            noise_reference = quiet._advance_raw(2 * revolution)[:_NOISY].std(axis=1)
+        self.noise_reference = np.array(noise_reference, dtype=float)
+        if self.noise_reference.shape != (_NOISY,) or not np.all(np.isfinite(self.noise_reference)):
+            raise ParameterError("noise_reference", noise_reference, f"{_NOISY} finite RMS values")
         if crack is not None:
             self.set_crack(crack)
 
@@ -217,18 +231,6 @@ class StreamingEngine:
         if omega_max * self._h > 0.8 * limit:
             raise ParameterError("internal_rate_hz", self.internal_rate,
                                  f">= {omega_max / (0.8 * limit):.0f} Hz for newmark_beta = {self.beta:g}")
-
-    def _healthy_rms(self) -> np.ndarray:
-        """Per-channel RMS about the mean in healthy steady running (noise reference)."""
-        probe = StreamingEngine.__new__(StreamingEngine)
-        probe.__dict__.update({k: v for k, v in self.__dict__.items() if not k.startswith("_history")})
-        probe._noise_std = 0.0
-        probe._rng = None
-        probe._reset_state()
-        revolution = max(1, round(self.sample_rate * 2.0 * math.pi / self._omega))
-        probe._advance_raw(revolution)             # settle
-        raw = probe._advance_raw(2 * revolution)
-        return raw[:_NOISY].std(axis=1)
 
     @property
     def time(self) -> float:
@@ -351,7 +353,7 @@ class StreamingEngine:
         start = self._emitted
         raw = self._advance_raw(n)
         if self._noise_std > 0.0 and n > 0:
-            raw[:_NOISY] += self._noise_std * self._noise_scale[:, None] * self._rng.standard_normal((n, _NOISY)).T
+            raw[:_NOISY] += self._noise_std * self.noise_reference[:, None] * self._rng.standard_normal((n, _NOISY)).T
         columns = np.empty((n, len(CHANNEL_NAMES)))
         columns[:, CHANNEL_INDEX["sample_index"]] = np.arange(start, start + n)
         columns[:, CHANNEL_INDEX["time_s"]] = np.arange(start, start + n) / self.sample_rate
