@@ -1,0 +1,124 @@
+"""Alarm thresholds, persistence, hysteresis, severity and applicability (gear_monitor.alarms)."""
+
+import numpy as np
+import pytest
+
+from gear_vibration_sim.errors import ParameterError
+from gear_monitor.alarms import AlarmConfig, AlarmLevel, AlarmMonitor
+from gear_monitor.baseline import OperatingPoint
+from gear_monitor.indicators import INDICATOR_NAMES
+
+BASELINE_POINT = OperatingPoint(speed_rpm=2400.0, torque_Nm=50.0)
+CONFIG = AlarmConfig(k_warn=4.0, k_error=8.0, clear_ratio=0.75, raise_windows=3,
+                     clear_windows=5, severity_z_edges=(4.0, 8.0, 16.0, 32.0))
+
+
+def z_with(score, name="peak"):
+    """z-scores that are all 0.1 except ``name``."""
+    z = np.full(len(INDICATOR_NAMES), 0.1)
+    z[INDICATOR_NAMES.index(name)] = score
+    return z
+
+
+def run(monitor, scores, point=BASELINE_POINT):
+    return [monitor.update(float(i), z_with(s), point) for i, s in enumerate(scores)]
+
+
+def levels(decisions):
+    return [d.level for d in decisions]
+
+
+OK, WARN, ERROR = AlarmLevel.OK, AlarmLevel.WARN, AlarmLevel.ERROR
+
+
+def test_one_exceeding_window_does_not_raise_three_consecutive_do():
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    decisions = run(monitor, [5.0, 1.0, 5.0, 5.0, 1.0, 5.0, 5.0, 5.0])
+    assert levels(decisions) == [OK] * 7 + [WARN]
+    assert decisions[0].fired == ("peak",) and decisions[0].severity == 0
+    transitions = [d.transition for d in decisions if d.transition is not None]
+    assert len(transitions) == 1
+    assert (transitions[0].time_s, transitions[0].previous, transitions[0].level) == (7.0, OK, WARN)
+    assert transitions[0].fired == ("peak",)
+
+
+def test_warn_clears_only_after_five_windows_below_the_lower_threshold():
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    # Raised, then between the clear (3) and warn (4) thresholds, then below 3 with one relapse.
+    decisions = run(monitor, [5.0] * 3 + [3.5] * 10 + [2.0] * 4 + [3.2] + [2.0] * 5)
+    assert levels(decisions) == [OK] * 2 + [WARN] * 20 + [OK]
+
+
+def test_error_is_raised_directly_and_steps_down_through_warn():
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    decisions = run(monitor, [9.0] * 3 + [5.0] * 5 + [1.0] * 5)
+    assert levels(decisions) == [OK] * 2 + [ERROR] * 5 + [WARN] * 5 + [OK]
+    transitions = [(d.transition.previous, d.transition.level) for d in decisions if d.transition]
+    assert transitions == [(OK, ERROR), (ERROR, WARN), (WARN, OK)]
+
+
+def test_error_clears_straight_to_ok_when_far_below_both_thresholds():
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    assert levels(run(monitor, [9.0] * 3 + [1.0] * 5))[-2:] == [ERROR, OK]
+
+
+def test_warn_escalates_to_error_with_persistence():
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    assert levels(run(monitor, [5.0] * 3 + [9.0] * 2 + [5.0] + [9.0] * 3)) == \
+        [OK] * 2 + [WARN] * 6 + [ERROR]
+
+
+def test_severity_is_a_grade_from_the_score_and_zero_without_alarm():
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    decisions = run(monitor, [40.0, 40.0, 40.0, 20.0, 10.0, 5.0, 3.5])
+    assert [d.severity for d in decisions] == [0, 0, 4, 3, 2, 1, 1]
+    assert [CONFIG.severity(s) for s in (0.0, 3.9, 4.0, 7.9, 8.0, 16.0, 32.0, 1e9)] == \
+        [0, 0, 1, 1, 2, 3, 4, 4]
+
+
+def test_negative_z_scores_count_and_nan_is_no_evidence():
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    z = z_with(-6.0, "min_value")
+    z[INDICATOR_NAMES.index("kurtosis")] = np.nan
+    decision = monitor.update(0.0, z, BASELINE_POINT)
+    assert decision.score == 6.0 and decision.fired == ("min_value",)
+
+
+def test_only_the_configured_indicators_are_monitored():
+    monitor = AlarmMonitor(AlarmConfig(indicators=("fm4", "na4")), BASELINE_POINT)
+    assert all(d.level is OK and d.score < 1 for d in run(monitor, [50.0] * 5))
+
+
+def test_operating_point_outside_the_baseline_is_not_applicable_not_an_alarm():
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    run(monitor, [9.0] * 3)
+    assert monitor.level is ERROR
+    heavier = OperatingPoint(speed_rpm=2400.0, torque_Nm=60.0)  # +20 % > 10 % tolerance
+    decision = monitor.update(3.0, z_with(9.0), heavier)
+    assert decision.level is AlarmLevel.NOT_APPLICABLE and not decision.level.is_alarm
+    assert decision.severity == 0 and "torque" in decision.transition.reason
+    faster = OperatingPoint(speed_rpm=2600.0, torque_Nm=50.0)  # +8 % > 3 % tolerance
+    assert monitor.update(4.0, z_with(9.0), faster).level is AlarmLevel.NOT_APPLICABLE
+    back = run(monitor, [9.0] * 3, OperatingPoint(2470.0, 50.0))  # +2.9 %: applicable again
+    assert levels(back) == [OK, OK, ERROR]  # persistence counts again from zero
+    assert "back within" in back[0].transition.reason
+    assert monitor.update(9.0, z_with(0.0), BASELINE_POINT, measured_speed_rpm=2000.0).level \
+        is AlarmLevel.NOT_APPLICABLE
+
+
+def test_diagnostic_levels_match_ros_diagnostic_status():
+    assert [level.diagnostic_level for level in AlarmLevel] == [0, 1, 2, 3]
+
+
+@pytest.mark.parametrize("changes, name", [
+    (dict(k_error=3.0), "k_error"),
+    (dict(clear_ratio=1.0), "clear_ratio"),
+    (dict(raise_windows=0), "raise_windows"),
+    (dict(severity_z_edges=(4.0, 8.0, 8.0, 16.0)), "severity_z_edges"),
+    (dict(indicators=("peak", "spikiness")), "indicators"),
+    (dict(speed_tolerance_fraction=-0.1), "speed_tolerance_fraction"),
+])
+def test_invalid_alarm_parameters_name_the_parameter(changes, name):
+    with pytest.raises(ParameterError) as raised:
+        AlarmConfig(**changes)
+    assert raised.value.name == name
