@@ -8,7 +8,10 @@ Both directions count: the indicators of Ren et al. (2022, Fig. 13) do not all g
 Levels (:class:`AlarmLevel`):
 
 * ``WARN`` is raised after ``raise_windows`` (M) consecutive windows with score >= ``k_warn``,
-  ``ERROR`` after M consecutive windows with score >= ``k_error`` (from OK or WARN directly).
+  ``ERROR`` after M consecutive windows with score >= ``k_error`` (from OK or WARN directly),
+  or at once by a single window with score >= ``k_immediate``: evidence that strong is not
+  noise (healthy windows stay within a few spreads), and waiting M windows would only delay the
+  alarm for a large crack.
 * Hysteresis: ``ERROR`` steps down after ``clear_windows`` (N) consecutive windows with score
   < ``clear_ratio * k_error`` (to OK if, over the same windows, the score was also below
   ``clear_ratio * k_warn``), ``WARN`` clears after N consecutive windows with score
@@ -90,6 +93,10 @@ class AlarmConfig:
         one false WARN every 30 min (about one every 15 min with H = 5).
     k_error : float
         ERROR threshold (> ``k_warn``). Default 10, twice the WARN threshold.
+    k_immediate : float
+        Score at which one window raises ERROR without persistence (>= ``k_error``). Default 50:
+        healthy windows of the simulator stay below 2, with tails reaching 5 about once per
+        10 minutes of synthetic data.
     clear_ratio : float
         Clear thresholds as a fraction of the raise thresholds, in (0, 1). Default 0.75.
     raise_windows : int
@@ -112,6 +119,7 @@ class AlarmConfig:
 
     k_warn: float = 5.0
     k_error: float = 10.0
+    k_immediate: float = 50.0
     clear_ratio: float = 0.75
     raise_windows: int = 3
     clear_windows: int = 5
@@ -123,6 +131,7 @@ class AlarmConfig:
     def __post_init__(self) -> None:
         require_range("k_warn", self.k_warn, 0.0, 1e6, low_open=True)
         require_range("k_error", self.k_error, self.k_warn, 1e6, low_open=True)
+        require_range("k_immediate", self.k_immediate, self.k_error, math.inf)
         require_range("clear_ratio", self.clear_ratio, 0.0, 1.0, low_open=True, high_open=True)
         require_int("raise_windows", self.raise_windows, 1, 10000)
         require_int("clear_windows", self.clear_windows, 1, 10000)
@@ -276,7 +285,9 @@ class AlarmMonitor:
         raised = f"for {config.raise_windows} consecutive windows"
         cleared = f"for {config.clear_windows} consecutive windows"
         level, why = current, "operating point back within the baseline's"
-        if current is not AlarmLevel.ERROR and self._above_error >= config.raise_windows:
+        if current is not AlarmLevel.ERROR and score >= config.k_immediate:
+            level, why = AlarmLevel.ERROR, f"score {score:.3g} >= k_immediate = {config.k_immediate:g}"
+        elif current is not AlarmLevel.ERROR and self._above_error >= config.raise_windows:
             level, why = AlarmLevel.ERROR, f"score >= k_error = {config.k_error:g} {raised}"
         elif current is AlarmLevel.OK and self._above_warn >= config.raise_windows:
             level, why = AlarmLevel.WARN, f"score >= k_warn = {config.k_warn:g} {raised}"

@@ -57,6 +57,13 @@ def test_error_is_raised_directly_and_steps_down_through_warn():
     assert transitions == [(OK, ERROR), (ERROR, WARN), (WARN, OK)]
 
 
+def test_overwhelming_evidence_raises_error_at_once():
+    monitor = AlarmMonitor(AlarmConfig(k_warn=4.0, k_error=8.0, k_immediate=40.0), BASELINE_POINT)
+    decisions = run(monitor, [1.0, 39.0, 1.0, 41.0])
+    assert levels(decisions) == [OK, OK, OK, ERROR]
+    assert "k_immediate" in decisions[-1].transition.reason
+
+
 def test_error_clears_straight_to_ok_when_far_below_both_thresholds():
     monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
     assert levels(run(monitor, [9.0] * 3 + [1.0] * 5))[-2:] == [ERROR, OK]
@@ -112,6 +119,7 @@ def test_diagnostic_levels_match_ros_diagnostic_status():
 
 @pytest.mark.parametrize("changes, name", [
     (dict(k_error=3.0), "k_error"),
+    (dict(k_immediate=5.0), "k_immediate"),
     (dict(clear_ratio=1.0), "clear_ratio"),
     (dict(raise_windows=0), "raise_windows"),
     (dict(severity_z_edges=(4.0, 8.0, 8.0, 16.0)), "severity_z_edges"),
