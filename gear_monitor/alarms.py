@@ -87,10 +87,12 @@ class AlarmConfig:
     Parameters
     ----------
     k_warn : float
-        WARN threshold in baseline standard deviations (> 0). Default 5: with the detector's
-        defaults (K = 400, N = 20, H = 10, M = 3), 24 healthy synthetic runs of 10 min, each
-        with its own learned baseline, raised no false alarm at 5 (nor at 4.5), while 4 gave
-        one false WARN every 30 min (about one every 15 min with H = 5).
+        WARN threshold in baseline standard deviations (> 0). Default 5: on synthetic signals
+        (K = 400, N = 20, H = 10, M = 3), 24 healthy runs of 10 min, each with its own learned
+        baseline, raised no false alarm at 5 (nor at 4.5), while 4 gave one false WARN every
+        30 min (about one every 15 min with H = 5); on the simulator at the detector's defaults
+        (H = 5), no false alarm in 10 minutes at 1, 5 or 20 % noise
+        (``benchmarks/bench_detection.py``).
     k_error : float
         ERROR threshold (> ``k_warn``). Default 10, twice the WARN threshold.
     k_immediate : float
@@ -101,7 +103,7 @@ class AlarmConfig:
         Clear thresholds as a fraction of the raise thresholds, in (0, 1). Default 0.75.
     raise_windows : int
         Consecutive windows over a threshold needed to raise its level (M >= 1). Default 3:
-        with the detector's hop of 10 revolutions they span 40 revolutions, twice a window.
+        with the detector's hop of 5 revolutions they span 30 revolutions, 1.5 windows.
     clear_windows : int
         Consecutive windows under a clear threshold needed to lower the level (N >= 1).
         Default 5, longer than M so that a flickering indicator keeps the alarm raised.

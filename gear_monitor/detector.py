@@ -52,9 +52,12 @@ class DetectorConfig:
         Revolutions ``N`` per monitored window (>= 2). Default 20: 0.5 s at 2400 rpm; averaging
         divides the non-synchronous noise by ``sqrt(20) = 4.5``.
     hop_revolutions : int
-        Revolutions ``H`` between window ends (>= 1). Default 10: a result every 0.25 s at
-        2400 rpm; one outlying revolution then enters only two consecutive windows, fewer than
-        the three the alarm persistence needs (see :mod:`gear_monitor.alarms`).
+        Revolutions ``H`` between window ends (>= 1). Default 5: a result every 0.125 s at
+        2400 rpm. One outlying revolution enters ``N / H = 4`` consecutive windows, more than the
+        three the alarm persistence needs, so persistence alone does not protect against a single
+        wild revolution; measured on the simulator (``benchmarks/bench_detection.py``), healthy
+        runs at the default noise raised no false alarm in 10 minutes, and a 0.5 mm crack is
+        reported about twice as fast as with ``H = 10``.
     components : RegularComponents
         Regular meshing components removed for FM4 and NA4 (mesh order 25, shaft orders 1-2).
     spread_floor_fraction : float
@@ -72,7 +75,7 @@ class DetectorConfig:
     baseline_revolutions: int = 400
     settle_revolutions: int = 10
     window_revolutions: int = 20
-    hop_revolutions: int = 10
+    hop_revolutions: int = 5
     components: RegularComponents = field(default_factory=RegularComponents)
     spread_floor_fraction: float = 1e-6
     sample_rate_hz: float | None = None

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernel
 from .stiffness import MeshStiffnessModel
 
 DOF = 6
@@ -141,18 +142,16 @@ class GearDynamics:
         return pinion_torque * self.r_bg / self.r_bp
 
     def mesh_state(self, tables: MeshTables, angle: float) -> tuple[float, np.ndarray]:
-        """TVMS and force-distribution vector ``u`` at pinion angle ``angle`` (pure Python,
-        for checks; the integrator has its own compiled copy)."""
-        from .kernel import mesh_state
+        """TVMS and force-distribution vector ``u`` at pinion angle ``angle`` (for checks and the
+        start-up state; the same compiled lookup as the integrator)."""
         u = np.empty(DOF)
-        k = mesh_state(angle % (2 * math.pi), self.kernel_geometry(), tables.positions,
+        k = kernel.mesh_state(angle % (2 * math.pi), self.kernel_geometry(), tables.positions,
                        tables.healthy, tables.cracked, tables.cracked_tooth, u)
         return k, u
 
     def kernel_geometry(self) -> np.ndarray:
         """Packed constants of the compiled kernel (see ``kernel.GEOMETRY_FIELDS``)."""
-        from .kernel import pack_geometry
-        return pack_geometry(self)
+        return kernel.pack_geometry(self)
 
     def static_deflection(self, tables: MeshTables, angle: float, pinion_torque: float) -> np.ndarray:
         """Static equilibrium ``q`` at a pinion angle (the start-up state).
