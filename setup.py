@@ -7,8 +7,12 @@ pip users get the same programs as console scripts (``gear-sim``, ``gear-monitor
 """
 
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
+
+# Resolved: colcon --symlink-install runs a symlink to this file from its build directory.
+README = Path(__file__).resolve().with_name("README.md")
 
 ROS_PACKAGES = ("gear_vibration_sim", "gear_monitor")
 
@@ -16,7 +20,7 @@ setup(
     name="gear_vibration_sim",
     version="0.1.0",
     description="Spur-gear crack-vibration simulator and monitor for ROS 2 (after Ren et al. 2022)",
-    long_description=open("README.md", encoding="utf-8").read(),
+    long_description=README.read_text(encoding="utf-8"),
     long_description_content_type="text/markdown",
     license="Apache-2.0",
     python_requires=">=3.10",

@@ -9,6 +9,12 @@ replay
 info
     Topics, types, message counts and time span of a recording (``--recover`` for a file whose
     recorder was killed).
+monitor, analyze, baseline, fig13
+    The crack monitor node, its offline analysis of a recording, a baseline file from a healthy
+    recording, and the paper's Fig. 13 (:mod:`gear_monitor.monitor_cli`).
+demo
+    Simulator, monitor and recorder together, with a crack-growth scenario
+    (:mod:`gear_monitor.launcher`).
 
 A command is one :class:`Command` entry of :data:`COMMANDS`: a function adding its options to
 its subparser and one running it with the parsed options and the full command line (for
@@ -27,7 +33,7 @@ from rclpy.utilities import remove_ros_args
 from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.mcap_io import BagReader, BagTruncatedError
 
-from . import player, recorder
+from . import launcher, monitor_cli, player, recorder
 
 PROG = "gear-monitor"
 
@@ -86,7 +92,10 @@ COMMANDS: dict[str, Command] = {
                       player.add_arguments, player.run),
     "info": Command("topics, counts and time span of a recording",
                     _add_info_arguments, _run_info),
+    "demo": Command("simulator, monitor and recorder together, with a crack-growth scenario",
+                    launcher.add_arguments, lambda options, argv: launcher.run(options)),
 }
+COMMANDS.update({name: Command(*spec) for name, spec in monitor_cli.SUBCOMMANDS.items()})
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -114,7 +114,10 @@ class SimulationBlock:
 
 
 def anti_alias_taps(internal_rate: float, sample_rate: float) -> np.ndarray:
-    """Symmetric low-pass FIR of the decimation (see the module docstring)."""
+    """Symmetric low-pass FIR of the decimation (see the module docstring); a single unit tap
+    when the output rate is the internal rate (nothing to decimate)."""
+    if internal_rate <= sample_rate:
+        return np.ones(1)
     width = (STOP_EDGE - PASS_EDGE) * sample_rate / (0.5 * internal_rate)
     taps, beta = signal.kaiserord(STOP_ATTENUATION_DB, width)
     taps |= 1                                   # odd length: integer delay
@@ -167,6 +170,7 @@ class StreamingEngine:
         self.beta = require_range("newmark_beta", newmark_beta, kernel.FOX_GOODWIN, kernel.AVERAGE_ACCELERATION)
         if seed is not None:
             require_int("seed", seed, 0)
+        self.seed = seed
         self.decimation = math.ceil(internal_rate_hz / self.sample_rate - 1e-9)
         self.internal_rate = self.decimation * self.sample_rate
         self._h = 1.0 / self.internal_rate
@@ -215,6 +219,7 @@ class StreamingEngine:
         k, _ = d.mesh_state(self._tables, 0.0)
         row[19] = k * row[18]
         row[20] = k
+        self._refresh_acceleration()         # the rigid-free remainder of the static state: ~0
         # Internal samples -lead .. 0 at the initial state: the run starts from rest at equilibrium.
         self._history = np.repeat(row[:, None], self._lead + 1, axis=1)
         self._history_start = -self._lead    # internal index of history[:, 0]

@@ -1,0 +1,200 @@
+"""Speed of the crack monitor: offline analysis of a recording, and the live node's CPU share.
+
+Offline. A healthy recording of ``--minutes`` minutes at the defaults (20 kHz, 50 ms blocks,
+dashboards and tach included, as the node publishes them) is written once with
+``gear_vibration_sim.offline.write_mcap`` into ``--workdir`` and reused. Timed on it, best of
+``--repeats``, scaled to one hour:
+
+* ``analyze``: :func:`gear_monitor.analysis.analyze_recording` with the node's defaults (learning
+  its baseline from the start), what ``gear-monitor analyze FILE.mcap`` runs;
+* baselines measured in the same run: reading the blocks with the plain reader
+  (``BagReader.messages``, rclpy deserialization, ``msg_to_block``: the raw decode time without
+  the monitor's indexed reader), and the indexed reader with its decoder alone (the floor of
+  ``analyze`` without the detector).
+
+Live. A ``sim`` process and a ``monitor`` process (defaults, so the default stream) run for
+``--node-seconds`` after a warm-up long enough for the monitor to learn its baseline; their CPU
+time (``/proc/<pid>/stat``) over that interval is given as a share of one core, with, in the same
+run, a bare subscriber that only receives and deserializes the blocks (what any rclpy subscriber
+to the stream pays). ``ROS_DOMAIN_ID`` is taken from the environment (default 44), discovery is
+limited to this machine.
+
+    python benchmarks/bench_monitor.py                  # 2 minutes recorded, 20 s live
+    python benchmarks/bench_monitor.py --minutes 5 --node-seconds 60
+    python benchmarks/bench_monitor.py --skip-live      # offline part only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from gear_monitor.analysis import analyze_recording, decode_block, recorded_messages
+from gear_vibration_sim.block_msg import msg_to_block
+from gear_vibration_sim.engine import StreamingEngine
+from gear_vibration_sim.mcap_io import BagReader
+from gear_vibration_sim.offline import write_mcap
+from gear_vibration_sim.params import load_gear_pair
+
+BLOCKS = "/vibration/block"
+RATE = 20_000
+#: Warm-up of the live part: start-up, the first status (1 s), 10 settling and 400 baseline
+#: revolutions at 2400 rpm (10.25 s), with margin.
+WARM_UP_S = 15.0
+_CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+BARE_SUBSCRIBER = r"""
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import PointCloud2
+rclpy.init()
+node = rclpy.create_node("bench_bare_subscriber")
+node.create_subscription(PointCloud2, "vibration/block", lambda msg: None, QoSProfile(depth=100))
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+finally:
+    rclpy.try_shutdown()
+"""
+
+
+def recording(workdir: Path, minutes: float) -> Path:
+    """The benchmark recording, written on the first call."""
+    path = workdir / f"healthy_{minutes:g}min.mcap"
+    if not path.exists():
+        started = time.perf_counter()
+        partial = path.with_suffix(".partial")
+        write_mcap(StreamingEngine(load_gear_pair(), seed=1), round(minutes * 60 * RATE), partial,
+                   overwrite=True)
+        partial.rename(path)
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.0f} MB) in "
+              f"{time.perf_counter() - started:.1f} s", file=sys.stderr)
+    return path
+
+
+def best_of(repeats: int, run) -> tuple[float, float]:
+    """Least wall and CPU time (s) of ``repeats`` calls of ``run``."""
+    walls, cpus = [], []
+    for _ in range(repeats):
+        wall, cpu = time.perf_counter(), time.process_time()
+        run()
+        walls.append(time.perf_counter() - wall)
+        cpus.append(time.process_time() - cpu)
+    return min(walls), min(cpus)
+
+
+def plain_decode(path: Path) -> None:
+    with BagReader(path) as reader:
+        for message in reader.messages([BLOCKS]):
+            msg_to_block(message.message)
+
+
+def indexed_decode(path: Path) -> None:
+    for _, payload in recorded_messages(path, [BLOCKS]):
+        decode_block(payload)
+
+
+def offline(path: Path, minutes: float, repeats: int) -> dict:
+    per_hour = 60.0 / minutes
+    windows = []
+
+    def analyze() -> None:
+        windows.append(len(analyze_recording(path).windows))
+
+    results = {}
+    for name, run in (("analyze", analyze),
+                      ("plain reader + rclpy decode", lambda: plain_decode(path)),
+                      ("indexed reader + decode", lambda: indexed_decode(path))):
+        wall, cpu = best_of(repeats, run)
+        results[name] = {"wall_s_per_hour": wall * per_hour, "cpu_s_per_hour": cpu * per_hour}
+    results["analyze"]["windows"] = windows[-1]
+    return results
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
+
+
+def live(seconds: float) -> dict:
+    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", "44"),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    namespace = ["--ros-args", "-r", "__ns:=/bench_monitor"]
+    log = tempfile.TemporaryFile()
+    processes = {
+        "sim": subprocess.Popen([sys.executable, "-m", "gear_vibration_sim.sim_node", *namespace,
+                                 "-p", "seed:=1"], env=env, stderr=subprocess.DEVNULL),
+        "monitor": subprocess.Popen([sys.executable, "-m", "gear_monitor.monitor_node",
+                                     *namespace], env=env, stderr=log),
+        "bare subscriber": subprocess.Popen([sys.executable, "-c", BARE_SUBSCRIBER, *namespace],
+                                            env=env, stderr=subprocess.DEVNULL),
+    }
+    try:
+        time.sleep(WARM_UP_S)
+        start = {name: cpu_seconds(p.pid) for name, p in processes.items()}
+        wall = time.monotonic()
+        time.sleep(seconds)
+        elapsed = time.monotonic() - wall
+        used = {name: cpu_seconds(p.pid) - start[name] for name, p in processes.items()}
+    finally:
+        for process in processes.values():
+            process.send_signal(signal.SIGINT)
+        for process in processes.values():
+            process.wait(20)
+    log.seek(0)
+    monitor_log = log.read().decode(errors="replace")
+    return {"seconds": elapsed,
+            "cpu_percent_of_one_core": {name: 100.0 * cpu / elapsed for name, cpu in used.items()},
+            "baseline_learned": "baseline learned" in monitor_log,
+            "stream_events": monitor_log.count("windows start again"),
+            "exit_codes": {name: p.returncode for name, p in processes.items()}}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=2.0, help="recording length (default 2)")
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs, best kept (default 3)")
+    parser.add_argument("--node-seconds", type=float, default=20.0,
+                        help="live measurement interval after the warm-up (default 20)")
+    parser.add_argument("--workdir", type=Path,
+                        default=Path(tempfile.gettempdir()) / "gear_monitor_bench",
+                        help="where the recording is kept between runs")
+    parser.add_argument("--skip-live", action="store_true", help="offline part only")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args()
+    args.workdir.mkdir(parents=True, exist_ok=True)
+    report = {"minutes": args.minutes,
+              "offline": offline(recording(args.workdir, args.minutes), args.minutes,
+                                 args.repeats)}
+    if not args.skip_live:
+        report["live"] = live(args.node_seconds)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"offline, {args.minutes:g} min of 20 kHz recording (best of {args.repeats}), "
+          f"scaled to one hour:")
+    for name, result in report["offline"].items():
+        print(f"  {name:<28} {result['wall_s_per_hour']:6.1f} s wall  "
+              f"{result['cpu_s_per_hour']:6.1f} s CPU")
+    if "live" in report:
+        result = report["live"]
+        print(f"live, default stream (20 kHz, 50 ms blocks), {result['seconds']:.0f} s after "
+              f"{WARM_UP_S:g} s warm-up (baseline learned: {result['baseline_learned']}, "
+              f"stream events: {result['stream_events']}), CPU share of one core:")
+        for name, percent in result["cpu_percent_of_one_core"].items():
+            print(f"  {name:<28} {percent:6.1f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

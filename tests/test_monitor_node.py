@@ -1,0 +1,416 @@
+"""The ``monitor`` node as a real process on a real ``sim`` process, and its stream logic.
+
+Both scenarios monitor against a baseline file learned here, by :mod:`gear_monitor.analysis`,
+from an offline healthy run (seed 1) written by :func:`gear_vibration_sim.offline.write_mcap`;
+the live simulator runs other seeds, so the baseline never saw the noise it judges. Window 10 and
+hop 5 revolutions (0.25 s and 0.125 s at 2400 rpm) keep the runs short.
+
+* ``TestCrack``: the simulator runs healthy, then with a 1.5 mm crack from t = 6 s (its crack
+  schedule), then stops. The design says: healthy windows stay OK; the first window mostly made
+  of cracked revolutions scores far above ``k_immediate`` (50; about 1000 for this crack), so
+  the level goes straight from OK to ERROR; when the blocks stop, ``/diagnostics`` turns STALE.
+* ``TestRestart``: a healthy simulator is stopped and started again; the monitor logs the
+  restart and raises no alarm.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+from gear_monitor.alarms import AlarmLevel, AlarmTransition
+from gear_monitor.analysis import decode_block, learn_baseline
+from gear_monitor.baseline import OperatingPoint
+from gear_monitor.detector import DetectorConfig
+from gear_monitor.monitor_node import StreamMonitor, reported_operating_point, status_name
+from gear_monitor.synchronous import StreamEvent, StreamEventKind
+from gear_vibration_sim.block_msg import msg_to_block
+from gear_vibration_sim.crack import RootCrack
+from gear_vibration_sim.engine import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, StreamingEngine
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.offline import write_mcap
+from gear_vibration_sim.topics import MessageBuilder, diagnostics_message, operating_point
+
+from ros_harness import ParameterClient, RosProcess, TopicRecorder
+
+SIM = "gear_vibration_sim.sim_node"
+MONITOR = "gear_monitor.monitor_node"
+CONFIG = DetectorConfig(window_revolutions=10, hop_revolutions=5)
+REVOLUTION_S = 60.0 / DEFAULT_SPEED_RPM
+HOP_S = CONFIG.hop_revolutions * REVOLUTION_S
+CRACK_ONSET_S = 6.0
+STALE_TIMEOUT_S = 1.0
+ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
+
+# A late dashboard: subscribes transient-local to the alarm topic and prints the first message.
+LATE_SUBSCRIBER = r"""
+import json, sys, time
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+rclpy.init()
+node = rclpy.create_node("late_dashboard")
+received = []
+qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+node.create_subscription(DiagnosticArray, sys.argv[1], received.append, qos)
+start = time.monotonic()
+while not received and time.monotonic() - start < 20.0:
+    rclpy.spin_once(node, timeout_sec=0.05)
+waited = time.monotonic() - start
+rclpy.spin_once(node, timeout_sec=0.5)   # anything else in the history would arrive now
+status = received[0].status[0] if received else None
+print(json.dumps({"count": len(received), "after_s": waited,
+                  "level": status.level[0] if status else None,
+                  "values": {kv.key: kv.value for kv in status.values} if status else {}}),
+      flush=True)
+rclpy.shutdown()
+"""
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def values_of(status: DiagnosticStatus) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def monitor_statuses(received, gearbox: str) -> list[tuple[int, DiagnosticStatus]]:
+    """(receive ns, status) of the monitor's statuses on /diagnostics."""
+    return [(m.receive_ns, status) for m in received for status in m.msg.status
+            if status.name == status_name(gearbox)]
+
+
+def run_start_ns(blocks) -> int:
+    """Stamp of sample 0 of the simulator run, from any block (stamp = start + k / 20 kHz)."""
+    block = msg_to_block(blocks[0].msg)
+    return block.stamp_ns - int(block.column("sample_index")[0]) * 50_000
+
+
+def start_monitor(namespace: str, baseline_file, *extra: str) -> RosProcess:
+    return RosProcess.python_module(MONITOR, [
+        "--ros-args", "-r", f"__ns:={namespace}", "-p", f"baseline_file:={baseline_file}",
+        "-p", f"window_revolutions:={CONFIG.window_revolutions}",
+        "-p", f"hop_revolutions:={CONFIG.hop_revolutions}",
+        "-p", f"stale_timeout_s:={STALE_TIMEOUT_S}", *extra])
+
+
+def start_sim(namespace: str, seed: int, *extra: str) -> RosProcess:
+    return RosProcess.python_module(SIM, ["--ros-args", "-r", f"__ns:={namespace}",
+                                          "-p", f"seed:={seed}", *extra])
+
+
+@pytest.fixture(scope="module")
+def baseline_file(tmp_path_factory):
+    """A baseline learned from an offline healthy recording (seed 1, default noise)."""
+    directory = tmp_path_factory.mktemp("monitor")
+    recording = directory / "healthy.mcap"
+    seconds = (CONFIG.settle_revolutions + CONFIG.baseline_revolutions + 2) * REVOLUTION_S
+    write_mcap(StreamingEngine(_pair(), seed=1), round(seconds * 20_000), recording)
+    path = directory / "baseline.npz"
+    learn_baseline(recording, CONFIG).save(path)
+    return path
+
+
+def _pair():
+    from gear_vibration_sim.params import load_gear_pair
+    return load_gear_pair()
+
+
+# --- crack scenario -----------------------------------------------------------------------------
+
+@pytest.mark.ros
+class TestCrack:
+    NAMESPACE = "/gb_crack"
+    GEARBOX = "gb_crack"
+    ALARM = f"{NAMESPACE}/monitor/alarm"
+    INDICATORS = f"{NAMESPACE}/monitor/indicators"
+    BLOCKS = f"{NAMESPACE}/vibration/block"
+
+    @pytest.fixture(scope="class")
+    @classmethod
+    def run(cls, baseline_file):
+        """Run the scenario; the monitor is left running for the tests that talk to it."""
+        recorder = TopicRecorder({"/diagnostics": ARRAY, cls.ALARM: ARRAY,
+                                  cls.INDICATORS: ARRAY,
+                                  cls.BLOCKS: "sensor_msgs/msg/PointCloud2"})
+        monitor = start_monitor(cls.NAMESPACE, baseline_file)
+        sim = start_sim(cls.NAMESPACE, 2, "-p", f"crack_schedule_times_s:=[{CRACK_ONSET_S}]",
+                        "-p", "crack_schedule_depths_mm:=[1.5]")
+        try:
+            recorder.wait_until(cls.ALARM, lambda r: any(
+                values_of(m.msg.status[0])["state"] == "error" for m in r), timeout_s=40.0)
+            time.sleep(0.5)
+            sim_exit = sim.stop(signal.SIGINT)
+            stopped_ns = time.time_ns()
+            recorder.wait_until("/diagnostics", lambda r: any(
+                status.level == DiagnosticStatus.STALE and receive > stopped_ns
+                for receive, status in monitor_statuses(r, cls.GEARBOX)), timeout_s=10.0)
+            yield dict(recorder=recorder, monitor=monitor, stopped_ns=stopped_ns,
+                       sim_exit=sim_exit, onset_ns=run_start_ns(recorder.messages(cls.BLOCKS))
+                       + round(CRACK_ONSET_S * 1e9))
+        finally:
+            sim.close()
+            monitor.close()
+            recorder.close()
+
+    def test_healthy_windows_stay_ok_for_seconds_before_the_crack(self, run):
+        healthy = [m.msg for m in run["recorder"].messages(self.INDICATORS)
+                   if stamp_ns(m.msg) < run["onset_ns"]]
+        span_s = (stamp_ns(healthy[-1]) - stamp_ns(healthy[0])) / 1e9
+        assert span_s >= 3.0 and len(healthy) >= span_s / HOP_S - 1
+        assert all(msg.status[0].level == DiagnosticStatus.OK for msg in healthy)
+        scores = [float(values_of(msg.status[0])["score"]) for msg in healthy]
+        assert max(scores) < CONFIG.alarm.k_error       # healthy tails reach k_warn only rarely
+
+    def test_crack_raises_error_at_once_within_two_hops_of_the_onset(self, run):
+        alarms = [(m.receive_ns, m.msg) for m in run["recorder"].messages(self.ALARM)]
+        states = [values_of(msg.status[0])["state"] for _, msg in alarms]
+        # OK straight to ERROR: the crack's score exceeds k_immediate (no WARN on the way).
+        assert states[-1] == "error" and "warn" not in states
+        received_ns, alarm = next((r, msg) for r, msg in alarms
+                                  if values_of(msg.status[0])["state"] == "error")
+        status = alarm.status[0]
+        values = values_of(status)
+        transition_ns = stamp_ns(alarm)
+        assert status.level == DiagnosticStatus.ERROR and status.hardware_id == self.GEARBOX
+        assert values["previous_state"] == "ok" and int(values["severity"]) >= 2
+        assert values["fired"] and float(values["transition_time_s"]) == pytest.approx(
+            transition_ns / 1e9, abs=1e-6)
+        delay_s = (transition_ns - run["onset_ns"]) / 1e9
+        assert 0.0 < delay_s <= 2 * HOP_S + REVOLUTION_S
+        # Published on the block that completed the window: well within one hop of its end.
+        assert (received_ns - transition_ns) / 1e9 < HOP_S + 0.1
+        windows = run["recorder"].messages(self.INDICATORS)
+        error_window = next(m.msg for m in windows if stamp_ns(m.msg) == transition_ns)
+        assert float(values_of(error_window.status[0])["score"]) >= CONFIG.alarm.k_immediate
+
+    def test_diagnostics_carry_every_indicator_and_its_z_score(self, run):
+        statuses = [s for _, s in monitor_statuses(run["recorder"].messages("/diagnostics"),
+                                                   self.GEARBOX) if "rms_z" in values_of(s)]
+        values = values_of(statuses[-1])
+        for key in ("max_value", "min_value", "peak", "rms", "variance", "kurtosis",
+                    "crest_factor", "fm4", "na4", "na4_z", "score", "severity", "fired",
+                    "learning_progress"):
+            assert key in values
+        assert float(values["learning_progress"]) == 1.0     # baseline from the file
+        assert statuses[-1].level == DiagnosticStatus.ERROR
+        assert statuses[-1].hardware_id == self.GEARBOX
+
+    def test_diagnostics_turn_stale_when_the_simulator_stops(self, run):
+        assert run["sim_exit"] == 0
+        statuses = monitor_statuses(run["recorder"].messages("/diagnostics"), self.GEARBOX)
+        stale = next((receive, s) for receive, s in statuses
+                     if s.level == DiagnosticStatus.STALE and receive > run["stopped_ns"])
+        assert (stale[0] - run["stopped_ns"]) / 1e9 <= STALE_TIMEOUT_S + 1.0
+        assert values_of(stale[1])["state"] == "stale" and "no blocks" in stale[1].message
+
+    def test_late_subscriber_gets_the_current_alarm_state_at_once(self, run):
+        with RosProcess([sys.executable, "-c", LATE_SUBSCRIBER, self.ALARM]) as dashboard:
+            dashboard.process.wait(30)
+            report = json.loads(dashboard.stdout)
+        assert report["count"] == 1 and report["after_s"] < 5.0
+        assert report["values"]["state"] == "error"
+        assert report["level"] == DiagnosticStatus.ERROR[0]
+
+    def test_bad_parameters_are_rejected_with_a_reason_and_the_node_runs_on(self, run):
+        cases = [({"k_error": 2.0}, ["k_error", "2"]),                   # below k_warn = 5
+                 ({"k_immediate": 5.0}, ["k_immediate"]),                # below k_error = 10
+                 ({"indicators": ["rms", "kurtosis2"]}, ["indicators", "kurtosis2"]),
+                 ({"speed_rpm": -10.0}, ["speed_rpm"]),                  # outside its range
+                 ({"stale_timeout_s": 0.0}, ["stale_timeout_s"]),
+                 ({"window_revolutions": 20}, ["window_revolutions", "read-only"])]
+        with ParameterClient(f"{self.NAMESPACE}/monitor") as client:
+            for change, words in cases:
+                result = client.set(change)[0]
+                assert not result.successful, change
+                assert all(word in result.reason for word in words), result.reason
+            assert client.set({"stale_timeout_s": 1.5})[0].successful
+            assert client.get(["stale_timeout_s", "k_warn", "k_error"]) == {
+                "stale_timeout_s": 1.5, "k_warn": 5.0, "k_error": 10.0}
+        seen = len(run["recorder"].messages("/diagnostics"))
+        run["recorder"].wait_for("/diagnostics", seen + 1, timeout_s=5.0)
+        assert run["monitor"].running()
+
+
+# --- restart scenario ---------------------------------------------------------------------------
+
+@pytest.mark.ros
+def test_simulator_restart_resets_the_windows_without_an_alarm(baseline_file):
+    namespace, gearbox = "/gb_restart", "gb_restart"
+    indicators = f"{namespace}/monitor/indicators"
+    with TopicRecorder({indicators: ARRAY, f"{namespace}/monitor/alarm": ARRAY}) as recorder, \
+            start_monitor(namespace, baseline_file) as monitor:
+        with start_sim(namespace, 3):
+            recorder.wait_for(indicators, 12, timeout_s=30.0)
+        first_run = len(recorder.messages(indicators))
+        with start_sim(namespace, 4):
+            recorder.wait_for(indicators, first_run + 12, timeout_s=30.0)
+        windows = recorder.messages(indicators)
+        alarms = recorder.messages(f"{namespace}/monitor/alarm")
+        assert monitor.stop(signal.SIGTERM) == 0
+        log = monitor.stderr
+    assert "stream restart" in log and "[INFO]" in log.split("stream restart")[0].splitlines()[-1]
+    assert "Traceback" not in log
+    assert all(m.msg.status[0].level == DiagnosticStatus.OK for m in windows)
+    assert all(values_of(m.msg.status[0])["state"] == "ok" for m in alarms)
+    # The second run's windows start after its settling revolutions, in its own time.
+    stamps = np.array([stamp_ns(m.msg) for m in windows])
+    assert np.all(np.diff(stamps[first_run:]) > 0) and stamps[first_run] > stamps[first_run - 1]
+    assert all(m.msg.status[0].hardware_id == gearbox for m in windows)
+
+
+@pytest.mark.ros
+def test_sigint_and_sigterm_end_the_node_cleanly_and_bad_start_values_exit_with_a_message(
+        tmp_path):
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(b"not a baseline")
+    with RosProcess.python_module(MONITOR, ["--ros-args", "-r", "__ns:=/gb_int"]) as by_int, \
+            RosProcess.python_module(MONITOR, ["--ros-args", "-r", "__ns:=/gb_term"]) as by_term, \
+            RosProcess.python_module(MONITOR, ["--ros-args", "-p",
+                                               f"baseline_file:={corrupt}"]) as bad_file, \
+            RosProcess.python_module(MONITOR, ["--ros-args", "-p", "k_warn:=5"]) as integer:
+        for node in (by_int, by_term):
+            node.wait_for_output("monitoring", timeout_s=30.0)
+        assert by_int.stop(signal.SIGINT) == 0
+        assert by_term.stop(signal.SIGTERM) == 0
+        for bad, words in ((bad_file, ["corrupt.npz", "not a readable"]),
+                           (integer, ["k_warn", "DOUBLE"])):
+            bad.process.wait(30)
+            assert bad.process.returncode == 2
+            assert all(word in bad.stderr for word in words), bad.stderr
+        for node in (by_int, by_term, bad_file, integer):
+            assert "Traceback" not in node.stderr
+
+
+# --- stream logic, no ROS graph -----------------------------------------------------------------
+
+def _status(engine: StreamingEngine, gearbox: str, stamp_ns: int = 0) -> DiagnosticArray:
+    return diagnostics_message(stamp_ns, gearbox, DiagnosticStatus.OK, "offline",
+                               operating_point(engine))
+
+
+def _blocks(engine: StreamingEngine, seconds: float, gearbox: str, start_ns: int = 0):
+    builder = MessageBuilder.for_engine(engine, gearbox, 1000.0, start_ns)
+    for _ in range(round(seconds * 20)):
+        block = engine.advance(1000)
+        yield block, decode_block(builder.build(block)[0][1])
+
+
+def test_blocks_before_the_first_status_are_held_and_then_judged(baseline_file):
+    from gear_monitor.baseline import Baseline
+    engine = StreamingEngine(_pair(), seed=5)
+    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb")
+    updates = [monitor.on_block(block) for _, block in _blocks(engine, 1.0, "gb")]
+    assert monitor.operating_point is None and monitor.blocks_held == 20
+    assert not any(update.results for update in updates)
+    other = monitor.on_status(_status(engine, "another_gearbox"))
+    assert not other.results and monitor.blocks_held == 20
+    released = monitor.on_status(_status(engine, "gb"))
+    assert monitor.blocks_held == 0
+    assert monitor.operating_point == OperatingPoint(DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM)
+    # 40 revolutions in 1 s: 10 settle, then windows of 10 ending every 5 revolutions.
+    assert len(released.results) in (4, 5)
+    assert all(r.level is AlarmLevel.OK for r in released.results)
+
+
+def test_gap_restart_and_looped_time_reset_the_windows_without_an_alarm(baseline_file):
+    """Blocks lost, the simulator restarted (sample 0 again, a new status needed) and a replay
+    looping back to its start: each is one stream event, and healthy data raises no alarm."""
+    from gear_monitor.baseline import Baseline
+    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb")
+    engine = StreamingEngine(_pair(), seed=6)
+    monitor.on_status(_status(engine, "gb"))
+    results, events = [], []
+    blocks = list(_blocks(engine, 3.0, "gb"))
+    for i, (_, block) in enumerate(blocks):
+        if 20 <= i < 25:
+            continue                                    # a gap of five blocks
+        update = monitor.on_block(block)
+        results += update.results
+        events += update.events
+    restarted = StreamingEngine(_pair(), seed=7)
+    for i, (_, block) in enumerate(_blocks(restarted, 2.0, "gb")):
+        if i == 2:
+            assert monitor.operating_point is None      # held until the new run's status
+            update = monitor.on_status(_status(restarted, "gb"))
+            results += update.results
+            events += update.events
+        update = monitor.on_block(block)
+        results += update.results
+        events += update.events
+    for _, block in blocks[:20]:                        # the first run replayed (looped)
+        update = monitor.on_block(block)
+        results += update.results
+        events += update.events
+    kinds = [e.kind for e in events if isinstance(e, StreamEvent)]
+    assert kinds == [StreamEventKind.GAP, StreamEventKind.RESTART, StreamEventKind.RESTART]
+    assert not [e for e in events if isinstance(e, AlarmTransition)]
+    assert len(results) >= 24 and all(r.level is AlarmLevel.OK for r in results)
+
+
+def test_the_simulators_status_gives_the_operating_point_and_bad_values_are_reported():
+    engine = StreamingEngine(_pair(), seed=1, speed_rpm=3000.0, torque_Nm=0.5)
+    assert reported_operating_point(_status(engine, "gb"), "gb") == OperatingPoint(3000.0, 0.5)
+    assert reported_operating_point(_status(engine, "gb"), "other") is None
+    status = _status(engine, "gb")
+    for kv in status.status[0].values:
+        if kv.key == "torque_Nm":
+            kv.value = "lots"
+    with pytest.raises(ParameterError, match="torque"):
+        reported_operating_point(status, "gb")
+
+
+def test_a_crack_raises_error_offline_in_the_same_stream_logic(baseline_file):
+    from gear_monitor.baseline import Baseline
+    engine = StreamingEngine(_pair(), seed=8)
+    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb")
+    monitor.on_status(_status(engine, "gb"))
+    transitions = []
+    for i in range(60):
+        if i == 40:
+            engine.set_crack(RootCrack.from_mm_deg(1.5, 50.0))
+        block = list(_blocks(engine, 0.05, "gb"))[0][1]
+        transitions += [e for e in monitor.on_block(block).events
+                        if isinstance(e, AlarmTransition)]
+    assert [(t.previous, t.level) for t in transitions] == [(AlarmLevel.OK, AlarmLevel.ERROR)]
+    assert 2.0 < transitions[0].time_s <= 2.0 + 2 * HOP_S + REVOLUTION_S
+
+
+@pytest.mark.parametrize("batch_samples", [0, 40_000])
+def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_file,
+                                                                      batch_samples):
+    """The restarted simulator runs at a torque outside the baseline's: its windows must be
+    judged under its own status (not applicable), never under the old run's (as the node feeds
+    blocks one by one, and as analyze feeds them in batches)."""
+    from gear_monitor.baseline import Baseline
+    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb",
+                            batch_samples=batch_samples)
+    first = StreamingEngine(_pair(), seed=9)
+    monitor.on_status(_status(first, "gb"))
+    before = []
+    for _, block in _blocks(first, 2.0, "gb"):
+        before += monitor.on_block(block).results
+    second = StreamingEngine(_pair(), seed=10, torque_Nm=0.9)
+    after, events = [], []
+    for i, (_, block) in enumerate(_blocks(second, 2.0, "gb", start_ns=3_000_000_000)):
+        if i == 20:                                   # its first status, 1 s into the run
+            update = monitor.on_status(_status(second, "gb", 4_000_000_000))
+            after += update.results
+            events += update.events
+        update = monitor.on_block(block)
+        after += update.results
+        events += update.events
+    after += monitor.finish().results
+    assert before and all(r.level is AlarmLevel.OK for r in before)
+    assert [e.kind for e in events if isinstance(e, StreamEvent)] == [StreamEventKind.RESTART]
+    restart_s = 3.0
+    assert after and all(r.level is AlarmLevel.NOT_APPLICABLE for r in after
+                         if r.end_time_s > restart_s)

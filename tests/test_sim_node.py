@@ -1,0 +1,408 @@
+"""The ``sim`` node as a real process: rate, contiguity, stamps, values, namespacing, parameters,
+simulated time and shutdown. The messages are received by a recorder in another process.
+
+One node runs the main scenario (module fixture ``run``), and the tests check what it recorded:
+it starts in ``/gearbox1`` with seed 7 and a crack schedule (1.0 mm at t = 2.0125 s, mid-block),
+publishes for about 3 s, is sent invalid and read-only parameter values, then a valid crack of
+2 mm (as an integer, as ``ros2 param set`` sends it), publishes 1.5 s more and is stopped with
+SIGINT.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import PointField
+
+from gear_vibration_sim.block_msg import msg_to_block
+from gear_vibration_sim.channels import CHANNEL_NAMES
+from gear_vibration_sim.crack import RootCrack
+from gear_vibration_sim.engine import StreamingEngine
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.params import load_gear_pair
+from gear_vibration_sim.sim_node import (blocks_due, concatenate_blocks, crack_schedule,
+                                         default_gearbox_name)
+from gear_vibration_sim.topics import MessageBuilder, topic_layout
+
+from ros_harness import ParameterClient, RosProcess, TopicRecorder
+
+NAMESPACE = "/gearbox1"
+SEED = 7
+RATE = 20_000.0
+BLOCK = 1000
+SCHEDULE_SAMPLE = 40_250                  # 2.0125 s
+NODE_MODULE = "gear_vibration_sim.sim_node"
+TOPICS = {
+    f"{NAMESPACE}/vibration/block": "sensor_msgs/msg/PointCloud2",
+    f"{NAMESPACE}/dashboard/pinion_accel": "geometry_msgs/msg/AccelStamped",
+    f"{NAMESPACE}/dashboard/gear_accel": "geometry_msgs/msg/AccelStamped",
+    f"{NAMESPACE}/dashboard/pinion_displacement": "geometry_msgs/msg/Vector3Stamped",
+    f"{NAMESPACE}/dashboard/gear_displacement": "geometry_msgs/msg/Vector3Stamped",
+    f"{NAMESPACE}/dashboard/mesh": "geometry_msgs/msg/Vector3Stamped",
+    f"{NAMESPACE}/tach": "sensor_msgs/msg/TimeReference",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+BLOCKS = f"{NAMESPACE}/vibration/block"
+
+
+def _last_index(received) -> int:
+    return int(msg_to_block(received[-1].msg).column("sample_index")[-1]) if received else -1
+
+
+def _first_index(block) -> int:
+    """Sample index of a decoded block's first sample."""
+    return int(block.column("sample_index")[0])
+
+
+def _stamp_ns(topic: str, msg) -> int:
+    """Tach pulses by their instant (several share a publish stamp), the rest by header stamp."""
+    stamp = msg.time_ref if topic.endswith("tach") else msg.header.stamp
+    return stamp.sec * 10**9 + stamp.nanosec
+
+
+@pytest.fixture(scope="module")
+def run():
+    """Run the main scenario; returns what was recorded and answered."""
+    recorder = TopicRecorder(TOPICS)
+    best_effort = TopicRecorder({BLOCKS: TOPICS[BLOCKS]}, qos="sensor_data")
+    node = RosProcess.python_module(NODE_MODULE, [
+        "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", f"seed:={SEED}",
+        "-p", "crack_schedule_times_s:=[2.0125]", "-p", "crack_schedule_depths_mm:=[1.0]",
+        # 5 s of blocks: the recorder may fall behind on a busy machine (others run tests too).
+        "-p", f"qos_overrides.{BLOCKS}.publisher.depth:=100"])
+    try:
+        recorder.wait_until(BLOCKS, lambda r: _last_index(r) >= 3 * RATE and len(r) >= 40, timeout_s=30.0)
+        with ParameterClient(f"{NAMESPACE}/sim") as client:
+            topic_names = client.topic_names()
+            publisher_qos = {topic: client.publisher_qos(topic) for topic in TOPICS}
+            block_depth = client.get([f"qos_overrides.{BLOCKS}.publisher.depth"])[
+                f"qos_overrides.{BLOCKS}.publisher.depth"]
+            after_schedule = client.get(["crack_depth_mm", "crack_angle_deg"])
+            rejected = {
+                "speed_rpm=-5": client.set({"speed_rpm": -5.0})[0],
+                "speed_rpm=0": client.set({"speed_rpm": 0.0})[0],
+                "crack_depth_mm=9": client.set({"crack_depth_mm": 9.0})[0],
+                "sample_rate_hz": client.set({"sample_rate_hz": 10_000.0})[0],
+                "schedule lengths": client.set({"crack_schedule_times_s": [5.0, 6.0]})[0],
+            }
+            rejected_at_index = _last_index(recorder.messages(BLOCKS))
+            accepted = client.set({"crack_depth_mm": 2})[0]
+            changed_at_index = _last_index(recorder.messages(BLOCKS))
+            after_change = client.get(["crack_depth_mm", "speed_rpm"])
+        recorder.wait_until(BLOCKS, lambda r: _last_index(r) >= changed_at_index + 1.5 * RATE,
+                            timeout_s=20.0)
+        best_effort_blocks = best_effort.messages(BLOCKS)
+    finally:
+        exit_code = node.stop(signal.SIGINT)
+        stderr = node.stderr
+        node.close()
+        messages = {topic: recorder.messages(topic) for topic in TOPICS}
+        recorder.close()
+        best_effort.close()
+    blocks = [(m.receive_ns, msg_to_block(m.msg), m.msg) for m in messages[BLOCKS]]
+    return dict(messages=messages, blocks=blocks, publisher_qos=publisher_qos, block_depth=block_depth,
+                topic_names=topic_names, after_schedule=after_schedule, rejected=rejected,
+                rejected_at_index=rejected_at_index, accepted=accepted,
+                changed_at_index=changed_at_index, after_change=after_change,
+                best_effort_blocks=best_effort_blocks, exit_code=exit_code, stderr=stderr)
+
+
+@pytest.fixture(scope="module")
+def reference(run, paper_pair):
+    """The same run simulated here: its blocks (with the runtime crack change where the node made
+    it), the index of the first block that change affected, and the messages a builder makes of
+    the blocks before it."""
+    received = run["blocks"]
+    n_samples = int(received[-1][1].column("sample_index")[-1]) + 1
+    schedule = [(SCHEDULE_SAMPLE, RootCrack.from_mm_deg(1.0, 50.0))]
+    unchanged, engine = _simulate(paper_pair, n_samples, schedule)
+    by_start = {b.start_index: b for b in unchanged}
+    changed = next((_first_index(block) for _, block, _ in received
+                    if not np.array_equal(block.samples, by_start[_first_index(block)].columns)), None)
+    assert changed is not None, "the runtime crack change never showed in the blocks"
+    blocks, _ = _simulate(paper_pair, n_samples, schedule + [(changed, RootCrack.from_mm_deg(2.0, 50.0))])
+    first = received[0][1]
+    start_ns = first.stamp_ns - _first_index(first) * 50_000
+    builder = MessageBuilder.for_engine(engine, NAMESPACE.strip("/"), 1000.0, start_ns)
+    types = {spec.name: spec.msg_type for spec in topic_layout(RATE, BLOCK, 1000.0)}
+    built = [(topic, deserialize_message(data, types[topic]), stamp)
+             for block in unchanged if block.start_index < changed
+             for topic, data, stamp in builder.build(block)]
+    return dict(blocks={b.start_index: b for b in blocks}, changed=changed, built=built)
+
+
+def _simulate(pair, n_samples, crack_changes):
+    """Blocks of 1000 samples with seed SEED, the crack changed just before the given sample
+    indices; and the engine. Built as the node and ``gear-sim simulate`` build theirs, with the
+    healthy crack given (the engine's initial acceleration then differs by 1e-16 relative from an
+    engine built with ``crack=None``)."""
+    engine = StreamingEngine(pair, seed=SEED, crack=RootCrack.from_mm_deg(0.0, 50.0))
+    blocks, changes = [], list(crack_changes)
+    while engine.samples_emitted < n_samples:
+        end = engine.samples_emitted + BLOCK
+        parts = []
+        while changes and changes[0][0] < end:
+            index, crack = changes.pop(0)
+            parts.append(engine.advance(index - engine.samples_emitted))
+            engine.set_crack(crack)
+        parts.append(engine.advance(end - engine.samples_emitted))
+        blocks.append(concatenate_blocks(parts))
+    return blocks, engine
+
+
+# --- stream ------------------------------------------------------------------------------------
+
+@pytest.mark.ros
+def test_blocks_arrive_at_the_block_rate_and_sample_rate(run):
+    receive_s = np.array([receive_ns for receive_ns, _, _ in run["blocks"]]) / 1e9
+    first_sample = np.array([_first_index(block) for _, block, _ in run["blocks"]])
+    half = len(receive_s) // 2
+    assert receive_s[2 * half - 1] - receive_s[0] > 3.0
+    # Median over pairs of blocks half a run apart: a moment of lateness (start-up, a busy
+    # machine) at either end does not bias it.
+    seconds_per_sample = np.median((receive_s[half:2 * half] - receive_s[:half])
+                                   / (first_sample[half:2 * half] - first_sample[:half]))
+    assert 1.0 / seconds_per_sample == pytest.approx(RATE, rel=0.05)
+    assert 1.0 / (seconds_per_sample * BLOCK) == pytest.approx(20.0, rel=0.05)
+
+
+@pytest.mark.ros
+def test_sample_index_is_contiguous_without_gaps_or_repeats(run):
+    indices = np.concatenate([block.column("sample_index") for _, block, _ in run["blocks"]])
+    np.testing.assert_array_equal(np.diff(indices), 1.0)
+    assert all(block.n_samples == BLOCK for _, block, _ in run["blocks"])
+    assert len(indices) >= 2.5 * RATE            # whatever the recorder missed at the start
+
+
+@pytest.mark.ros
+def test_first_sample_stamps_are_spaced_by_the_block_duration_and_never_ahead_of_the_clock(run):
+    blocks = run["blocks"]
+    first_index, first_stamp = _first_index(blocks[0][1]), blocks[0][1].stamp_ns
+    for receive_ns, block, _ in blocks:
+        assert block.stamp_ns == first_stamp + (_first_index(block) - first_index) * 50_000
+        # A block is published once its last sample is due, not before.
+        assert receive_ns >= block.stamp_ns + 50_000_000 - 1_000_000
+        np.testing.assert_allclose(block.column("time_s"), block.column("sample_index") / RATE, rtol=1e-15)
+    delays_ms = [(r - b.stamp_ns - 50_000_000) / 1e6 for r, b, _ in blocks[10:]]
+    assert np.median(delays_ms) < 25.0
+
+
+@pytest.mark.ros
+def test_block_messages_name_every_channel_with_its_unit(run):
+    _, block, msg = run["blocks"][0]
+    assert block.channel_names == CHANNEL_NAMES
+    assert {(f.datatype, f.count) for f in msg.fields} == {(PointField.FLOAT64, 1)}
+    assert {"mesh_deflection_m", "mesh_force_N", "mesh_stiffness_N_m", "pinion_y_acc_m_s2",
+            "gear_theta_acc_rad_s2", "time_s"} <= set(block.channel_names)
+    assert msg.header.frame_id == "gearbox1"
+
+
+@pytest.mark.ros
+def test_block_values_equal_the_engine_run_here_with_the_same_seed(run, reference):
+    for _, block, _ in run["blocks"]:
+        expected = reference["blocks"][_first_index(block)]
+        np.testing.assert_array_equal(block.samples, expected.columns)
+
+
+@pytest.mark.ros
+def test_dashboard_and_tach_equal_the_message_builders(run, reference):
+    expected = {(f"{NAMESPACE}/{topic}", _stamp_ns(topic, msg)): msg
+                for topic, msg, _ in reference["built"] if topic != "vibration/block"}
+    compared = 0
+    for topic, received in run["messages"].items():
+        for message in received:
+            key = (topic, _stamp_ns(topic, message.msg)) if topic not in (BLOCKS, "/diagnostics") else None
+            if key in expected:
+                assert message.msg == expected[key], topic
+                compared += 1
+    assert compared >= 5 * 1500                     # 1.5 s or more of each dashboard stream
+    assert any(topic.endswith("tach") for topic, _ in expected)
+
+
+# --- parameters --------------------------------------------------------------------------------
+
+@pytest.mark.ros
+def test_schedule_changes_the_crack_at_its_sample_and_the_parameters_show_it(run, reference):
+    # Values equal to a run that changed the crack at sample 40 250 (mid-block) prove the timing.
+    assert reference["changed"] > SCHEDULE_SAMPLE
+    assert run["after_schedule"]["crack_depth_mm"] == pytest.approx(1.0)
+    assert run["after_schedule"]["crack_angle_deg"] == pytest.approx(50.0)
+
+
+@pytest.mark.ros
+def test_runtime_crack_change_takes_effect_at_the_next_block_and_raises_delta_peaks(run, reference):
+    assert run["accepted"].successful, run["accepted"].reason
+    assert run["after_change"] == {"crack_depth_mm": 2.0, "speed_rpm": 2400.0}
+    changed = reference["changed"]
+    # The request was answered between the blocks received before and after; allow for delivery.
+    assert run["changed_at_index"] - 5 * BLOCK < changed <= run["changed_at_index"] + 5 * BLOCK
+    peaks = {_first_index(b): b.column("mesh_deflection_m").max() for _, b, _ in run["blocks"]}
+    before = [p for start, p in peaks.items() if SCHEDULE_SAMPLE + 2 * BLOCK <= start < changed]
+    after = [p for start, p in peaks.items() if start >= changed + 2 * BLOCK]
+    assert np.mean(after) > 1.15 * np.mean(before)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("case, words", [
+    ("speed_rpm=-5", ["speed_rpm", "-5", "20000"]),
+    ("speed_rpm=0", ["speed_rpm", "0", "(0, 20000] rpm"]),
+    ("crack_depth_mm=9", ["crack_depth_mm", "9", "2.382", "50 deg"]),
+    ("sample_rate_hz", ["read-only", "sample_rate_hz"]),
+    ("schedule lengths", ["crack_schedule_depths_mm", "2 value(s)"]),
+])
+def test_invalid_values_are_rejected_with_a_reason_naming_parameter_value_and_range(run, case, words):
+    result = run["rejected"][case]
+    assert not result.successful
+    for word in words:
+        assert word in result.reason, result.reason
+
+
+@pytest.mark.ros
+def test_node_keeps_publishing_after_rejections(run):
+    assert _last_index([m for m in run["messages"][BLOCKS]]) > run["rejected_at_index"] + RATE
+    assert run["after_change"]["speed_rpm"] == 2400.0     # the rejected speeds changed nothing
+
+
+# --- graph, QoS, diagnostics, exit -------------------------------------------------------------
+
+@pytest.mark.ros
+def test_topics_are_namespaced_and_diagnostics_absolute(run):
+    names = run["topic_names"]
+    assert set(TOPICS) <= names
+    assert "/vibration/block" not in names and "/gearbox1/diagnostics" not in names
+
+
+@pytest.mark.ros
+def test_publishers_offer_reliable_volatile_qos_and_take_overrides(run):
+    offered = {topic: profiles for topic, profiles in run["publisher_qos"].items()}
+    for topic, profiles in offered.items():
+        profile, = profiles
+        assert profile.reliability == ReliabilityPolicy.RELIABLE, topic
+        assert profile.durability == DurabilityPolicy.VOLATILE, topic
+    # Discovery does not carry the history depth; the override parameter shows the one in use.
+    assert run["block_depth"] == 100
+
+
+@pytest.mark.ros
+def test_best_effort_subscriber_receives_the_reliable_stream(run):
+    received = [_first_index(msg_to_block(m.msg)) for m in run["best_effort_blocks"]]
+    assert len(received) >= 40
+    assert np.all(np.diff(received) > 0)
+
+
+@pytest.mark.ros
+def test_diagnostics_report_the_operating_point_at_one_hertz(run):
+    arrays = run["messages"]["/diagnostics"]
+    assert len(arrays) >= 3
+    stamps = [a.msg.header.stamp.sec + a.msg.header.stamp.nanosec * 1e-9 for a in arrays]
+    # 1 Hz on average (one report may come late while the node is busy, e.g. starting up).
+    assert (stamps[-1] - stamps[0]) / (len(stamps) - 1) == pytest.approx(1.0, rel=0.05)
+    status = arrays[-1].msg.status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.hardware_id == "gearbox1" and status.name == "gear_vibration_sim: gearbox1"
+    assert {"lag_s", "overruns", "blocks_published", "samples_published", "sample_rate_hz", "speed_rpm",
+            "torque_Nm", "crack_depth_mm", "crack_angle_deg", "cracked_tooth", "noise_std",
+            "cpu_percent"} <= set(values)
+    assert values["crack_depth_mm"] == "2" and values["cracked_tooth"] == "0"
+    assert int(values["samples_published"]) == BLOCK * int(values["blocks_published"])
+    if status.level != DiagnosticStatus.OK:         # a loaded machine may make the node late
+        assert status.level == DiagnosticStatus.WARN
+        assert "behind" in status.message or "overrun" in status.message
+    else:
+        assert float(values["lag_s"]) <= 0.05
+
+
+@pytest.mark.ros
+def test_sigint_ends_the_node_cleanly(run):
+    assert run["exit_code"] == 0
+    assert "Traceback" not in run["stderr"]
+
+
+@pytest.mark.ros
+def test_sigterm_ends_the_node_cleanly_and_bad_start_values_exit_with_a_message():
+    with RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", "__ns:=/term"]) as node, \
+            RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", "__ns:=/bad1",
+                                                   "-p", "crack_depth_mm:=9.0"]) as bad_depth, \
+            RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", "__ns:=/bad2",
+                                                   "-p", "speed_rpm:=3000"]) as integer_speed:
+        node.wait_for_output("seed", timeout_s=30.0)
+        time.sleep(1.0)
+        assert node.stop(signal.SIGTERM) == 0
+        assert "Traceback" not in node.stderr
+        for bad, words in ((bad_depth, ["crack_depth_mm", "9"]), (integer_speed, ["speed_rpm", "DOUBLE"])):
+            bad.process.wait(30)
+            assert bad.process.returncode == 2
+            assert "Traceback" not in bad.stderr
+            assert all(word in bad.stderr for word in words), bad.stderr
+
+
+@pytest.mark.ros
+def test_simulated_time_drives_the_stream():
+    """With use_sim_time the stream follows /clock (here at twice real time) from its first tick."""
+    topic = "/simtime/vibration/block"
+    clock_start_ns = 1_000 * 10**9
+    with TopicRecorder({topic: TOPICS[BLOCKS]}) as recorder, \
+            RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", "__ns:=/simtime",
+                                                   "-p", "use_sim_time:=true"]) as node, \
+            ParameterClient("/simtime/sim") as clock:
+        now_ns = clock_start_ns
+        wall_start = time.monotonic()
+        while time.monotonic() - wall_start < 3.0:
+            now_ns += 20_000_000                     # 20 ms of simulated time per 10 ms
+            clock.publish_clock(now_ns)
+            time.sleep(0.01)
+        time.sleep(1.0)
+        received = recorder.messages(topic)
+        assert node.running()
+    start_ns = _run_start_ns(received)
+    published_s = (_last_index(received) + 1) / RATE
+    # Every block the last clock reading made due, and no more: within one block.
+    assert 0.0 <= (now_ns - start_ns) / 1e9 - published_s < 0.05, (start_ns, now_ns, published_s)
+    assert clock_start_ns <= start_ns < now_ns - 2 * 10**9
+
+
+def _run_start_ns(received) -> int:
+    """Stamp of sample 0, from the first block received."""
+    first = msg_to_block(received[0].msg)
+    return first.stamp_ns - _first_index(first) * 50_000
+
+
+# --- pure functions ----------------------------------------------------------------------------
+
+def test_blocks_due_counts_whole_blocks_from_the_clock():
+    from fractions import Fraction
+    rate = Fraction(20_000)
+    assert blocks_due(-5, rate, BLOCK) == 0
+    assert blocks_due(49_999_999, rate, BLOCK) == 0
+    assert blocks_due(50_000_000, rate, BLOCK) == 1
+    assert blocks_due(3600 * 10**9, rate, BLOCK) == 72_000       # exact after an hour
+    assert blocks_due(10**9, Fraction(44_100), 2205) == 20
+
+
+def test_crack_schedule_validation_names_the_entry():
+    profile = StreamingEngine(load_gear_pair(), noise_std=0.0).mesh_stiffness_model.pinion_profile
+    changes = crack_schedule([0.1, 0.5], [0.5, 1.0], [], default_angle_deg=50.0, tooth=3,
+                             sample_rate_hz=RATE, profile=profile)
+    assert [(c.sample_index, c.crack.depth_mm, c.crack.tooth) for c in changes] == [
+        (2000, 0.5, 3), (10000, 1.0, 3)]
+    with pytest.raises(ParameterError, match=r"crack_schedule_depths_mm\[1\] = 3\.0"):
+        crack_schedule([0.1, 0.5], [0.5, 3.0], [], default_angle_deg=50.0, tooth=0,
+                       sample_rate_hz=RATE, profile=profile)
+    with pytest.raises(ParameterError, match="non-decreasing"):
+        crack_schedule([0.5, 0.1], [0.5, 1.0], [], default_angle_deg=50.0, tooth=0,
+                       sample_rate_hz=RATE, profile=profile)
+    with pytest.raises(ParameterError, match="crack_schedule_angles_deg"):
+        crack_schedule([0.1], [0.5], [50.0, 60.0], default_angle_deg=50.0, tooth=0,
+                       sample_rate_hz=RATE, profile=profile)
+
+
+def test_gearbox_name_defaults_to_the_namespace():
+    assert default_gearbox_name("/") == "gearbox"
+    assert default_gearbox_name("/gearbox1") == "gearbox1"
+    assert default_gearbox_name("/plant/gb2") == "plant/gb2"

@@ -1,0 +1,326 @@
+"""Topic layout, the messages built from sample blocks, and offline MCAP runs (no ROS processes)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import AccelStamped, Vector3Stamped
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import PointCloud2, TimeReference
+
+from gear_vibration_sim.block_msg import msg_to_block
+from gear_vibration_sim.channels import CHANNEL_INDEX, CHANNEL_NAMES
+from gear_vibration_sim.crack import RootCrack
+from gear_vibration_sim.engine import SimulationBlock, StreamingEngine
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.mcap_io import BagExistsError, BagReader, qos_profiles_from_yaml
+from gear_vibration_sim.offline import McapRunWriter, write_mcap
+from gear_vibration_sim.topics import (
+    BLOCK_TOPIC, DIAGNOSTICS_TOPIC, GEAR_ACCEL_TOPIC, GEAR_DISPLACEMENT_TOPIC, MESH_TOPIC,
+    PINION_ACCEL_TOPIC, PINION_DISPLACEMENT_TOPIC, TACH_TOPIC, MessageBuilder, StampedVectorsCdr,
+    dashboard_decimation, topic_layout)
+
+RATE = 20_000.0
+START_NS = 1_700_000_000_123_456_789
+DASHBOARD_TOPICS = (PINION_ACCEL_TOPIC, GEAR_ACCEL_TOPIC, PINION_DISPLACEMENT_TOPIC,
+                    GEAR_DISPLACEMENT_TOPIC, MESH_TOPIC)
+R_BP, R_BG = 0.0235, 0.0282
+
+
+def _builder(rate: float = RATE, dashboard_rate: float = 1000.0, start_ns: int = START_NS) -> MessageBuilder:
+    return MessageBuilder("gb7", dashboard_rate, start_ns, sample_rate_hz=rate,
+                          pinion_base_radius_m=R_BP, gear_base_radius_m=R_BG)
+
+
+def _synthetic_block(start: int, columns: np.ndarray, rate: float = RATE) -> SimulationBlock:
+    return SimulationBlock(start, rate, columns, np.zeros((len(columns), 6)))
+
+
+_TYPES = {spec.name: spec.msg_type for spec in topic_layout(RATE, 1000, 1000.0)}
+
+
+def _by_topic(messages, topic):
+    """The decoded messages of ``topic`` with their stamps, from a builder's output."""
+    return [(deserialize_message(data, _TYPES[name]), stamp) for name, data, stamp in messages
+            if name == topic]
+
+
+@pytest.fixture(scope="module")
+def engine_blocks(paper_pair):
+    """0.2 s of a cracked engine at 20 kHz, in 50 ms blocks."""
+    engine = StreamingEngine(paper_pair, seed=11, crack=RootCrack.from_mm_deg(1.0, 50.0))
+    return [engine.advance(1000) for _ in range(4)]
+
+
+def test_topics_are_relative_except_diagnostics_and_qos_is_reliable_with_one_second_of_history():
+    layout = {spec.name: spec for spec in topic_layout(RATE, 1000, 1000.0)}
+    assert {name: spec.msg_type for name, spec in layout.items()} == {
+        "vibration/block": PointCloud2, "dashboard/pinion_accel": AccelStamped,
+        "dashboard/gear_accel": AccelStamped, "dashboard/pinion_displacement": Vector3Stamped,
+        "dashboard/gear_displacement": Vector3Stamped, "dashboard/mesh": Vector3Stamped,
+        "tach": TimeReference, "/diagnostics": DiagnosticArray}
+    for spec in layout.values():
+        assert spec.qos.reliability == ReliabilityPolicy.RELIABLE
+        assert spec.qos.history == HistoryPolicy.KEEP_LAST
+        assert spec.qos.durability == DurabilityPolicy.VOLATILE
+    assert layout[BLOCK_TOPIC].qos.depth == 20              # 1 s of 50 ms blocks
+    assert layout[MESH_TOPIC].qos.depth == 1000             # 1 s at 1 kHz
+    assert layout[TACH_TOPIC].qos.depth == 334              # 1 s at 20 000 rpm
+
+
+def test_block_message_holds_the_block_stamped_at_its_first_sample(engine_blocks):
+    builder = _builder()
+    for block in engine_blocks:
+        (msg, stamp), = _by_topic(builder.build(block), BLOCK_TOPIC)
+        decoded = msg_to_block(msg)
+        assert decoded.channel_names == CHANNEL_NAMES
+        np.testing.assert_array_equal(decoded.samples, block.columns)
+        assert stamp == decoded.stamp_ns == START_NS + block.start_index * 50_000
+        assert decoded.frame_id == "gb7"
+
+
+def test_stamps_are_exact_over_long_runs():
+    # 1e10 samples at 44.1 kHz: k * 1e9 / rate in floats would be off by microseconds.
+    builder = _builder(rate=44_100.0, dashboard_rate=44_100.0 / 49, start_ns=0)
+    k = 10**10
+    assert builder.sample_stamp_ns(k) == (k * 10**9 * 2 + 44_100) // (2 * 44_100)
+
+
+def test_dashboard_is_the_mean_of_each_group_stamped_at_its_centre():
+    rng = np.random.default_rng(3)
+    columns = rng.standard_normal((100, len(CHANNEL_NAMES)))
+    columns[:, CHANNEL_INDEX["pinion_angle_rad"]] = np.linspace(0.1, 0.2, 100)
+    builder = _builder()
+    messages = builder.build(_synthetic_block(40, columns))
+    groups = columns.reshape(5, 20, -1).mean(axis=1)
+    col = CHANNEL_INDEX
+
+    pinion_accel = _by_topic(messages, PINION_ACCEL_TOPIC)
+    assert len(pinion_accel) == 5
+    for g, (msg, stamp) in enumerate(pinion_accel):
+        assert stamp == START_NS + (40 + 20 * g) * 50_000 + 475_000     # centre: 9.5 samples in
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10**9)
+        assert msg.header.frame_id == "gb7"
+        assert msg.accel.linear.x == pytest.approx(groups[g, col["pinion_x_acc_m_s2"]], abs=1e-15)
+        assert msg.accel.linear.y == pytest.approx(groups[g, col["pinion_y_acc_m_s2"]], abs=1e-15)
+        assert msg.accel.angular.z == pytest.approx(groups[g, col["pinion_theta_acc_rad_s2"]], abs=1e-15)
+        assert (msg.accel.linear.z, msg.accel.angular.x, msg.accel.angular.y) == (0.0, 0.0, 0.0)
+    (gear_displacement, _) = _by_topic(messages, GEAR_DISPLACEMENT_TOPIC)[2]
+    assert gear_displacement.vector.x == pytest.approx(groups[2, col["gear_x_m"]], abs=1e-15)
+    assert gear_displacement.vector.z == pytest.approx(R_BG * groups[2, col["gear_theta_rad"]], abs=1e-15)
+    (pinion_displacement, _) = _by_topic(messages, PINION_DISPLACEMENT_TOPIC)[0]
+    assert pinion_displacement.vector.z == pytest.approx(R_BP * groups[0, col["pinion_theta_rad"]], abs=1e-15)
+    (mesh, _) = _by_topic(messages, MESH_TOPIC)[4]
+    assert (mesh.vector.x, mesh.vector.y, mesh.vector.z) == pytest.approx(
+        (groups[4, col["mesh_deflection_m"]], groups[4, col["mesh_force_N"]],
+         groups[4, col["mesh_stiffness_N_m"]]), abs=1e-12)
+
+
+def test_dashboard_and_tach_do_not_depend_on_how_the_run_is_cut_into_blocks(engine_blocks):
+    whole = np.concatenate([b.columns for b in engine_blocks])
+    in_one = _builder().build(_synthetic_block(0, whole))
+    cut_builder, in_pieces, start = _builder(), [], 0
+    for size in (7, 993, 1, 1, 1998, 13, 987):      # groups straddle blocks, wraps fall anywhere
+        in_pieces += cut_builder.build(_synthetic_block(start, whole[start:start + size]))
+        start += size
+    for topic in DASHBOARD_TOPICS:
+        one, pieces = _by_topic(in_one, topic), _by_topic(in_pieces, topic)
+        assert len(one) == len(pieces) == 200
+        assert [stamp for _, stamp in one] == [stamp for _, stamp in pieces]
+        assert [msg for msg, _ in one] == [msg for msg, _ in pieces]
+    one = [msg.time_ref for msg, _ in _by_topic(in_one, TACH_TOPIC)]
+    pieces = [msg.time_ref for msg, _ in _by_topic(in_pieces, TACH_TOPIC)]
+    assert one == pieces and len(one) == 8           # 40 rev/s for 0.2 s
+
+
+def _angle_block(start: int, angles: list[float]) -> SimulationBlock:
+    columns = np.zeros((len(angles), len(CHANNEL_NAMES)))
+    columns[:, CHANNEL_INDEX["pinion_angle_rad"]] = angles
+    return _synthetic_block(start, columns)
+
+
+def test_a_wrap_exactly_at_a_block_boundary_gives_exactly_one_pulse():
+    builder = _builder()
+    step = 0.5
+    first = [(1.0 + step * i) for i in range(10)]                 # ends at 5.5 rad
+    assert _by_topic(builder.build(_angle_block(0, first)), TACH_TOPIC) == []
+    second = [0.0, 0.5, 1.0]                                        # sample 10 is exactly at 0
+    (msg, stamp), = _by_topic(builder.build(_angle_block(10, second)), TACH_TOPIC)
+    assert (msg.time_ref.sec, msg.time_ref.nanosec) == divmod(START_NS + 10 * 50_000, 10**9)
+    assert stamp == START_NS + 13 * 50_000                          # published with its block
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10**9)
+    assert (msg.source, msg.header.frame_id) == ("pinion", "gb7")
+    assert _by_topic(builder.build(_angle_block(13, [1.5, 2.0])), TACH_TOPIC) == []
+
+
+def test_pulse_instant_is_interpolated_between_the_samples_around_the_wrap():
+    omega, phase = 2 * math.pi * 37.3, 0.3          # rad/s, rad at sample 0
+    k = np.arange(2000)
+    angles = np.mod(phase + omega * k / RATE, 2 * math.pi)
+    builder = _builder(start_ns=0)
+    pulses = []
+    for start in range(0, 2000, 500):
+        pulses += [msg.time_ref for msg, _ in _by_topic(
+            builder.build(_angle_block(start, angles[start:start + 500].tolist())), TACH_TOPIC)]
+    expected_s = (2 * math.pi * np.arange(1, 4) - phase) / omega
+    assert len(pulses) == 3                          # the run does not start at 0 here
+    got_s = np.array([t.sec + t.nanosec * 1e-9 for t in pulses])
+    np.testing.assert_allclose(got_s, expected_s, atol=2e-9)
+
+
+def test_engine_run_gives_one_pulse_per_revolution_starting_at_zero(engine_blocks):
+    builder = _builder(start_ns=0)
+    pulses = [msg for block in engine_blocks for msg, _ in _by_topic(builder.build(block), TACH_TOPIC)]
+    times_ns = np.array([p.time_ref.sec * 10**9 + p.time_ref.nanosec for p in pulses])
+    assert times_ns[0] == 0
+    np.testing.assert_allclose(np.diff(times_ns), 25_000_000, atol=2)   # 2400 rpm
+    for pulse in pulses:                             # a pulse is published after it happened
+        assert pulse.header.stamp.sec * 10**9 + pulse.header.stamp.nanosec > (
+            pulse.time_ref.sec * 10**9 + pulse.time_ref.nanosec)
+
+
+@pytest.mark.parametrize("frame_id", ["gearbox", "gb", "plant/gearbox_12", "", "Zahnrad-ü"])
+def test_dashboard_serialization_equals_rclpys(frame_id):
+    stamps = [1_700_000_000_123_456_789, 7]
+    values = np.array([[1.5, -2.0, 3e-9, 4.0, 5.0, -6.0], [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]])
+    for msg_type, n_values in ((AccelStamped, 6), (Vector3Stamped, 3)):
+        encoded = StampedVectorsCdr(frame_id, n_values).encode(stamps, values[:, :n_values])
+        for data, stamp, row in zip(encoded, stamps, values):
+            expected = msg_type()
+            expected.header.frame_id = frame_id
+            expected.header.stamp.sec, expected.header.stamp.nanosec = divmod(stamp, 10**9)
+            if msg_type is AccelStamped:
+                (expected.accel.linear.x, expected.accel.linear.y, expected.accel.linear.z,
+                 expected.accel.angular.x, expected.accel.angular.y, expected.accel.angular.z) = row
+            else:
+                expected.vector.x, expected.vector.y, expected.vector.z = row[:3]
+            assert deserialize_message(data, msg_type) == expected
+            assert len(data) == len(serialize_message(expected))   # same layout, same padding
+
+
+@pytest.mark.parametrize("dashboard_rate, message", [
+    (3000.0, "whole n"), (0.0, "at most sample_rate_hz"), (40_000.0, "at most sample_rate_hz"),
+    (float("nan"), "at most sample_rate_hz")])
+def test_dashboard_rate_must_divide_the_sample_rate(dashboard_rate, message):
+    with pytest.raises(ParameterError, match=message) as error:
+        dashboard_decimation(RATE, dashboard_rate)
+    assert error.value.name == "dashboard_rate_hz"
+    assert dashboard_decimation(RATE, 2000.0) == 10
+
+
+def test_blocks_must_be_contiguous_and_of_the_builders_rate(engine_blocks):
+    builder = _builder()
+    builder.build(engine_blocks[0])
+    with pytest.raises(ValueError, match="expected 1000"):
+        builder.build(engine_blocks[2])
+    with pytest.raises(ValueError, match="sample rate"):
+        builder.build(_synthetic_block(1000, engine_blocks[1].columns, rate=10_000.0))
+
+
+# --- offline recordings ------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def recording(paper_pair, tmp_path_factory):
+    """2.5 s of a run written by write_mcap, an identical engine's blocks and a builder for them,
+    and the progress reported."""
+    path = tmp_path_factory.mktemp("offline") / "run.mcap"
+    fractions = []
+    write_mcap(StreamingEngine(paper_pair, seed=5), 50_000, path, frame_id="gb3",
+               namespace="/gearbox3", start_stamp_ns=START_NS, progress=fractions.append)
+    twin = StreamingEngine(paper_pair, seed=5)
+    builder = MessageBuilder.for_engine(twin, "gb3", 1000.0, START_NS)
+    return path, [twin.advance(1000) for _ in range(50)], builder, fractions
+
+
+def test_offline_file_has_the_node_topics_types_and_qos(recording):
+    path, _, _, fractions = recording
+    with BagReader(path) as bag:
+        topics = bag.topics
+    assert {name: info.type_name for name, info in topics.items()} == {
+        "/gearbox3/vibration/block": "sensor_msgs/msg/PointCloud2",
+        "/gearbox3/dashboard/pinion_accel": "geometry_msgs/msg/AccelStamped",
+        "/gearbox3/dashboard/gear_accel": "geometry_msgs/msg/AccelStamped",
+        "/gearbox3/dashboard/pinion_displacement": "geometry_msgs/msg/Vector3Stamped",
+        "/gearbox3/dashboard/gear_displacement": "geometry_msgs/msg/Vector3Stamped",
+        "/gearbox3/dashboard/mesh": "geometry_msgs/msg/Vector3Stamped",
+        "/gearbox3/tach": "sensor_msgs/msg/TimeReference",
+        "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+    counts = {name: info.message_count for name, info in topics.items()}
+    assert counts["/gearbox3/vibration/block"] == 50
+    assert counts["/gearbox3/dashboard/mesh"] == 2500
+    assert counts["/gearbox3/tach"] == 100           # revolutions starting in [0, 2.5 s)
+    assert counts["/diagnostics"] == 2               # at 1 s and 2 s
+    block_qos, = qos_profiles_from_yaml(topics["/gearbox3/vibration/block"].offered_qos_profiles)
+    assert (block_qos.reliability, block_qos.depth) == (ReliabilityPolicy.RELIABLE, 20)
+    assert fractions[-1] == 1.0 and len(fractions) == 50
+
+
+def test_offline_messages_are_logged_at_their_stamps_and_equal_the_builders(recording):
+    path, twin_blocks, builder, _ = recording
+    expected: dict[str, list] = {}
+    for block in twin_blocks:
+        for topic, data, stamp in builder.build(block):
+            decoded = deserialize_message(data, _TYPES[topic])
+            expected.setdefault(f"/gearbox3/{topic}", []).append((decoded, stamp))
+    with BagReader(path) as bag:
+        recorded: dict[str, list] = {}
+        for record in bag.messages():
+            recorded.setdefault(record.topic, []).append(record)
+    for topic, messages in expected.items():
+        assert [r.log_time_ns for r in recorded[topic]] == [stamp for _, stamp in messages], topic
+        if topic.endswith(BLOCK_TOPIC):
+            for r, (msg, _) in zip(recorded[topic], messages):
+                np.testing.assert_array_equal(msg_to_block(r.message).samples, msg_to_block(msg).samples)
+        else:
+            assert [r.message for r in recorded[topic]] == [msg for msg, _ in messages], topic
+
+
+def test_offline_diagnostics_carry_the_operating_point(recording):
+    path, _, _, _ = recording
+    with BagReader(path) as bag:
+        statuses = [(r.log_time_ns, r.message.status[0]) for r in bag.messages([DIAGNOSTICS_TOPIC])]
+    assert [t for t, _ in statuses] == [START_NS + 10**9, START_NS + 2 * 10**9]
+    _, status = statuses[1]
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == DiagnosticStatus.OK and status.hardware_id == "gb3"
+    assert values["samples_published"] == "40000" and values["speed_rpm"] == "2400"
+    assert values["crack_depth_mm"] == "0" and values["cracked_tooth"] == "-1"
+    assert "lag_s" not in values                    # a live-only figure
+
+
+def test_offline_file_is_readable_by_rosbags(recording):
+    path, twin_blocks, _, _ = recording
+    with AnyReader([path]) as reader:
+        connections = [c for c in reader.connections if c.topic == "/gearbox3/vibration/block"]
+        _, _, raw = next(reader.messages(connections=connections))
+        msg = reader.deserialize(raw, connections[0].msgtype)
+    np.testing.assert_array_equal(msg_to_block(msg).samples, twin_blocks[0].columns)
+
+
+def test_writer_refuses_an_existing_file_unless_told(paper_pair, tmp_path):
+    path = tmp_path / "run.mcap"
+    engine = StreamingEngine(paper_pair, seed=1)
+    write_mcap(engine, 100, path)
+    with pytest.raises(BagExistsError):
+        write_mcap(engine, 100, path)
+    write_mcap(engine, 100, path, overwrite=True, block_samples=30)
+    with BagReader(path) as bag:
+        blocks = [msg_to_block(r.message) for r in bag.messages(["/vibration/block"])]
+    # The refused call did not advance the engine: the new file holds samples 100..199.
+    assert [b.n_samples for b in blocks] == [30, 30, 30, 10]
+    assert blocks[0].column("sample_index")[0] == 100
+
+
+def test_run_writer_writes_block_by_block(paper_pair, tmp_path):
+    engine = StreamingEngine(paper_pair, seed=2)
+    with McapRunWriter(tmp_path / "run.mcap", engine, frame_id="gb", dashboard_rate_hz=500.0) as writer:
+        for _ in range(3):
+            writer.write_block(engine.advance(400))
+    with BagReader(tmp_path / "run.mcap") as bag:
+        assert bag.topics["/dashboard/mesh"].message_count == 30       # 1200 samples / 40
+        assert bag.topics["/vibration/block"].message_count == 3
