@@ -24,12 +24,9 @@ from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -38,8 +35,8 @@ from std_msgs.msg import Header
 
 from gear_vibration_sim.block_msg import BlockFormatError, SampleBlock, msg_to_block
 from gear_vibration_sim.channels import CHANNEL_NAMES
-from gear_vibration_sim.errors import GearSimError, ParameterError
-from gear_vibration_sim.sim_node import default_gearbox_name, publishing_until_shutdown
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.sim_node import default_gearbox_name, publishing_until_shutdown, spin_node
 from gear_vibration_sim.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, diagnostic_name, time_msg
 
 from .alarms import AlarmConfig, AlarmLevel, AlarmTransition
@@ -711,22 +708,7 @@ def run(args: Sequence[str] | None = None, overrides: Iterable[Parameter] = ()) 
     overrides : iterable of Parameter
         Parameter overrides (they win over ``--ros-args -p`` and parameter files).
     """
-    try:
-        rclpy.init(args=None if args is None else list(args))
-        try:
-            node = MonitorNode(parameter_overrides=list(overrides))
-        except (GearSimError, ParameterException) as error:
-            print(f"{NODE_NAME}: error: {error}", file=sys.stderr)
-            return 2
-        try:
-            rclpy.spin(node)
-        finally:
-            node.destroy_node()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(lambda: MonitorNode(parameter_overrides=list(overrides)), NODE_NAME, args)
 
 
 def main(args: list[str] | None = None) -> int:

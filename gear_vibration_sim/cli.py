@@ -41,6 +41,13 @@ def _require_plot_backend() -> None:
     matplotlib.use("Agg")
 
 
+def _save_figure(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def _tvms_cases(args: argparse.Namespace) -> list[RootCrack]:
     depths, angles = args.crack_depth_mm, args.crack_angle_deg
     if len(depths) > 1 and len(angles) > 1:
@@ -97,9 +104,7 @@ def cmd_tvms(args: argparse.Namespace) -> int:
         for crack, result in results:
             result.plot(axes, label=_case_label(crack), tooth=tooth)
         axes[0].set_title(f"TVMS and LSR, pinion tooth {tooth} (contact ratio {healthy.contact_ratio:.3f})")
-        fig.tight_layout()
-        fig.savefig(args.plot, dpi=120)
-        plt.close(fig)
+        _save_figure(fig, args.plot)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -169,13 +174,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "sample_rate_hz": args.sample_rate_hz, "internal_rate_hz": engine.internal_rate,
         "noise_std": args.noise_std, "seed": args.seed, "out": str(args.out) if args.out else None}
     if args.plot:
-        import matplotlib.pyplot as plt
         axes = result.plot()
         axes[0].set_title(f"{_case_label(crack)}, {args.speed_rpm:g} rpm, {args.torque_Nm:g} N m")
-        fig = axes[0].figure
-        fig.tight_layout()
-        fig.savefig(args.plot, dpi=120)
-        plt.close(fig)
+        _save_figure(axes[0].figure, args.plot)
     if args.json:
         print(json.dumps(report, indent=2))
     else:

@@ -30,7 +30,7 @@ import sys
 import time
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 import rclpy
@@ -478,14 +478,18 @@ class SimNode(Node):
                 diagnostics_message(now_ns, self.gearbox_name, level, message, values))
 
 
-def main(args: list[str] | None = None) -> int:
-    """Run the node until Ctrl-C or SIGTERM; returns the exit status (0, or 2 on a bad setting)."""
+def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
+    """Create a node and spin it until Ctrl-C or SIGTERM, the way every node of the project runs.
+
+    Returns 0, or 2 with one line on stderr when the node refuses its start-up parameters
+    (``GearSimError`` or rclpy's ``ParameterException``).
+    """
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=None if args is None else list(args))
         try:
-            node = SimNode()
+            node = make_node()
         except (GearSimError, ParameterException) as error:
-            print(f"{NODE_NAME}: error: {error}", file=sys.stderr)
+            print(f"{name}: error: {error}", file=sys.stderr)
             return 2
         try:
             rclpy.spin(node)
@@ -496,6 +500,11 @@ def main(args: list[str] | None = None) -> int:
     finally:
         rclpy.try_shutdown()
     return 0
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until Ctrl-C or SIGTERM; returns the exit status (0, or 2 on a bad setting)."""
+    return spin_node(SimNode, NODE_NAME, args)
 
 
 if __name__ == "__main__":

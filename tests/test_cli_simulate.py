@@ -46,3 +46,17 @@ def test_bad_input_is_a_clear_error(args, message):
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_out_writes_the_live_nodes_messages(tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    out = tmp_path / "run.mcap"
+    gear_sim("simulate", "--duration-s", "0.5", "--crack-depth-mm", "1", "--out", str(out))
+    with AnyReader([out]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts["/vibration/block"] == 10          # 0.5 s in 50 ms blocks
+        assert counts["/tach"] == 20                      # one pulse per revolution, 2400 rpm
+        assert "/dashboard/mesh" in counts and "/diagnostics" in counts
+    existing = gear_sim("simulate", "--duration-s", "0.1", "--out", str(out), check=False)
+    assert existing.returncode == 2 and "Traceback" not in existing.stderr
