@@ -257,7 +257,11 @@ def test_simulator_restart_resets_the_windows_without_an_alarm(baseline_file):
         alarms = recorder.messages(f"{namespace}/monitor/alarm")
         assert monitor.stop(signal.SIGTERM) == 0
         log = monitor.stderr
-    assert "stream restart" in log and "[INFO]" in log.split("stream restart")[0].splitlines()[-1]
+    # A restart reads as "stream restart" when the monitor sees the new run's first blocks, and as a
+    # gap when DDS discovery of the new process took longer than those blocks (seen on a loaded
+    # machine); either way it is logged at info and the windows start again.
+    event_line = next(line for line in log.splitlines() if "windows start again" in line)
+    assert "[INFO]" in event_line and ("stream restart" in event_line or "gap" in event_line)
     assert "Traceback" not in log
     assert all(m.msg.status[0].level == DiagnosticStatus.OK for m in windows)
     assert all(values_of(m.msg.status[0])["state"] == "ok" for m in alarms)
