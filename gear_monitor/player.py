@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import heapq
-import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -41,6 +40,8 @@ from rosgraph_msgs.msg import Clock
 from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.mcap_io import (BagError, BagMessage, BagReader, BagTruncatedError,
                                         message_class, qos_profiles_from_yaml)
+
+from .shutdown import stop_on_signals
 
 CLOCK_TOPIC = "/clock"
 #: ``--clock`` given without a rate.
@@ -418,10 +419,12 @@ def run(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
     ros_args : sequence of str
         Command line handed to ``rclpy.init`` (``--ros-args ...``).
     """
-    stop = []
+    with stop_on_signals() as stop:
+        return _play(options, ros_args, stop)
+
+
+def _play(options: argparse.Namespace, ros_args: Sequence[str], stop: list[bool]) -> int:
     rclpy.init(args=list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
-    previous = {sig: signal.signal(sig, lambda *_: stop.append(True))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         node = PlayerNode(parameter_overrides=_overrides(options))
@@ -438,8 +441,6 @@ def run(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import signal
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +48,8 @@ from rclpy.utilities import remove_ros_args
 from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.mcap_io import (DEFAULT_CHUNK_SIZE, BagExistsError, BagWriter,
                                         MessageTypeError, message_class)
+
+from .shutdown import stop_on_signals
 
 #: Topic recorded besides the namespace's topics when no list is given (aggregated diagnostics).
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -339,12 +340,13 @@ def run(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
     ros_args : sequence of str
         Command line handed to ``rclpy.init`` (``--ros-args ...``).
     """
-    stop = []
-    # rclpy's own handlers would raise KeyboardInterrupt anywhere, possibly inside a write;
-    # a flag looked at between executor waits lets the file be finished cleanly instead.
+    with stop_on_signals() as stop:
+        return _record(options, ros_args, stop)
+
+
+def _record(options: argparse.Namespace, ros_args: Sequence[str], stop: list[bool]) -> int:
+    # The flag is looked at between executor waits, so the file is never cut in a write.
     rclpy.init(args=list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
-    previous = {sig: signal.signal(sig, lambda *_: stop.append(True))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         node = RecorderNode(parameter_overrides=_overrides(options))
@@ -364,8 +366,6 @@ def run(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
             node.close()  # also after an unexpected exception: the file stays readable
             node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def main(args: Sequence[str] | None = None) -> int:
