@@ -4,10 +4,11 @@ rate, with measurement noise, and changes of crack, speed, torque and noise betw
 Internal step and anti-aliasing: the model is integrated at ``D * sample_rate_hz`` with
 ``D = ceil(internal_rate_hz / sample_rate_hz)`` (200 kHz or more by default, which keeps the peak
 error of delta below 0.5 %, see ``docs/dynamics.md``). The measured channels are low-pass
-filtered by a linear-phase FIR (Kaiser window, pass band to 0.4 x the output rate, 60 dB from
-0.6 x, so [0, 0.4 fs] is free of aliases above -40 dB, below the default noise) and taken every D-th internal sample. The filter's
-delay is compensated by integrating ``(taps - 1) / 2`` internal steps ahead, so sample ``k`` is the
-filtered response *at* ``k / sample_rate_hz``. ``mesh_stiffness_N_m``, time, angle and index are
+filtered by a linear-phase FIR (Kaiser window, pass band to 0.4 x the output rate, 40 dB of
+attenuation from 0.6 x, so aliases in [0, 0.4 fs] stay 40 dB down, below the default noise) and
+taken every D-th internal sample. The filter's delay is compensated by integrating
+``(taps - 1) / 2`` internal steps ahead, so sample ``k`` is the filtered response *at*
+``k / sample_rate_hz``. ``mesh_stiffness_N_m``, time, angle and index are
 exact point samples (they are model state, not measurements).
 
 Noise: Gaussian, independent per channel and sample, with standard deviation ``noise_std`` times
