@@ -55,11 +55,15 @@ def main() -> None:
     executor.add_node(node)
     start = time.monotonic()
     next_report = 60.0
+    reported_end = False
     print("elapsed_s  samples_received  expected  difference  gaps_or_repeats", flush=True)
     try:
         while time.monotonic() - start < args.duration_s:
             executor.spin_once(timeout_sec=0.1)
-            if state["start_ns"] is not None and time.monotonic() - start >= min(next_report, args.duration_s - 0.2):
+            now = time.monotonic() - start
+            due = now >= next_report or (now >= args.duration_s - 0.2 and not reported_end)
+            if state["start_ns"] is not None and due:
+                reported_end = now >= args.duration_s - 0.2
                 elapsed = (node.get_clock().now().nanoseconds - state["start_ns"]) / 1e9
                 expected = elapsed * RATE_HZ
                 print(f"{elapsed:9.1f}  {state['received']:16d}  {expected:8.0f}  "

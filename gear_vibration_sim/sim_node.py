@@ -39,6 +39,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.context import Context
 from rclpy.exceptions import ParameterException
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -493,6 +494,11 @@ def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | No
             return 2
         try:
             rclpy.spin(node)
+        except RCLError:
+            # SIGINT shuts the context down from the signal handler; if that lands while the
+            # executor builds its wait set, rclpy raises this instead of ExternalShutdownException.
+            if rclpy.ok():
+                raise
         finally:
             node.destroy_node()
     except (KeyboardInterrupt, ExternalShutdownException):
