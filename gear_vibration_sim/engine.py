@@ -300,16 +300,13 @@ class StreamingEngine:
         self._noise_std = check_noise_std(noise_std)
 
     def _torque_at(self, t: float) -> float:
-        ramp = self.torque_ramp_s
-        if ramp <= 0.0 or t >= self._ramp_start + ramp:
-            return self._torque_to
-        x = max(0.0, (t - self._ramp_start) / ramp)
-        return self._torque_from + (self._torque_to - self._torque_from) * 0.5 * (1.0 - math.cos(math.pi * x))
+        return kernel.torque_at(t, self._torque_from, self._torque_to, self._ramp_start, self.torque_ramp_s)
 
     def _refresh_acceleration(self) -> None:
         d, t = self.dynamics, self._tables
         kernel.initial_acceleration(
-            self._d, self._v, self._a, kernel.clock_angle(self._clock, self._geometry), self._torque_at(self._steps * self._h), self._gear_ratio,
+            self._d, self._v, self._a, kernel.clock_angle(self._clock, self._geometry),
+            self._torque_at(self._steps * self._h), self._gear_ratio,
             d.mass, d.support_stiffness, d.support_damping, d.mesh_vector, d.mesh_damping, d.rigid_mode,
             self._geometry, t.positions, t.healthy, t.cracked, t.cracked_tooth)
 

@@ -126,7 +126,9 @@ def _remove_rigid(x, rigid, rigid_weight):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _torque(t, torque_from, torque_to, ramp_start, ramp_duration):
+def torque_at(t, torque_from, torque_to, ramp_start, ramp_duration):
+    """Pinion torque at time ``t`` of a raised-cosine ramp from ``torque_from`` to ``torque_to``
+    starting at ``ramp_start`` (a step when ``ramp_duration`` is 0)."""
     if ramp_duration <= 0.0 or t >= ramp_start + ramp_duration:
         return torque_to
     if t <= ramp_start:
@@ -257,7 +259,7 @@ def _integrate(d, v, a, clock, first_step, n_steps, h, beta, omega, torque_from,
                     inv_diag[i] = inv_diag_h[i] if hs == h else 1.0 / (
                         mass[i] + GAMMA * hs * c_s[i] + beta * hs * hs * k_s[i])
             if not torque_steady:
-                torque = _torque(t0 + n * h + (h - remaining) + hs, torque_from, torque_to, ramp_start,
+                torque = torque_at(t0 + n * h + (h - remaining) + hs, torque_from, torque_to, ramp_start,
                                  ramp_duration)
             beta_h2 = beta * hs * hs
             gamma_h = GAMMA * hs

@@ -348,14 +348,17 @@ class MeshStiffnessModel:
                 - self.gear_profile.half_angle_base)
         return pinion, gear
 
+    def _pinion_tooth(self, cracked: bool) -> ToothCompliance:
+        """The cracked pinion tooth when asked for and there is a crack, else a healthy one."""
+        return self.pinion_cracked if cracked and self.pinion_cracked is not None else self.pinion_healthy
+
     def pair_compliance_components(self, position: np.ndarray, cracked: bool = False) -> dict[str, np.ndarray]:
         """Compliance of every mechanism of one tooth pair (m/N), eq. (23) term by term.
 
         Keys ``pinion_bending`` ... ``gear_fillet`` and ``hertz``.
         """
         alpha_p, alpha_g = self.alpha1(position)
-        pinion = (self.pinion_cracked if cracked and self.pinion_cracked is not None
-                  else self.pinion_healthy)
+        pinion = self._pinion_tooth(cracked)
         parts = {f"pinion_{k}": v for k, v in pinion.components(alpha_p).items()}
         parts.update({f"gear_{k}": v for k, v in self.gear_healthy.components(alpha_g).items()})
         parts["hertz"] = np.full(np.shape(position), 1.0 / self.hertz_stiffness)
@@ -364,8 +367,7 @@ class MeshStiffnessModel:
     def pair_stiffness(self, position: np.ndarray, cracked: bool = False) -> np.ndarray:
         """Stiffness of one tooth pair in contact at ``position`` (eq. 23), N/m."""
         alpha_p, alpha_g = self.alpha1(position)
-        pinion = (self.pinion_cracked if cracked and self.pinion_cracked is not None
-                  else self.pinion_healthy)
+        pinion = self._pinion_tooth(cracked)
         compliance = (1.0 / self.hertz_stiffness + pinion.compliance(alpha_p)
                       + self.gear_healthy.compliance(alpha_g))
         return 1.0 / compliance
