@@ -32,6 +32,8 @@ from typing import Sequence
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.params import require_int, require_range
 
+from .shutdown import stop_on_signals
+
 #: Depths (mm) of the growing crack of scenarios 1 and 4.
 GROWTH_DEPTHS_MM = (0.5, 1.0, 1.5, 2.0)
 SCENARIOS = ("growing crack, 50 deg", "healthy", "0.5 mm crack, 50 deg", "growing crack, 20 deg")
@@ -237,28 +239,21 @@ def run(options: argparse.Namespace) -> int:
     started = time.monotonic()
     watcher = threading.Thread(target=_watch, args=(gearboxes, stop, alarms, samples, started), daemon=True)
     group = ProcessGroup(specs)
-    interrupted = False
-
-    def on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        watcher.start()
-        group.start()
-        while not stop.is_set() and time.monotonic() - started < duration:
-            failed = group.failed()
-            if failed:
-                print(f"gear-monitor demo: a node exited early: {failed}", file=sys.stderr)
-                break
-            stop.wait(0.2)
-        interrupted = stop.is_set()
-    finally:
-        codes = group.stop()
-        stop.set()
-        watcher.join(5.0)
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    with stop_on_signals() as signalled:
+        try:
+            watcher.start()
+            group.start()
+            while not signalled and time.monotonic() - started < duration:
+                failed = group.failed()
+                if failed:
+                    print(f"gear-monitor demo: a node exited early: {failed}", file=sys.stderr)
+                    break
+                time.sleep(0.2)
+            interrupted = bool(signalled)
+        finally:
+            codes = group.stop()
+            stop.set()
+            watcher.join(5.0)
 
     print(f"\nsummary after {time.monotonic() - started:.1f} s{' (interrupted)' if interrupted else ''}:")
     for k in range(1, gearboxes + 1):
