@@ -4,7 +4,9 @@ Prints simulated seconds per wall second (one core) of ``StreamingEngine.advance
 (the node's block size), for the default average-acceleration integrator at 200 kHz and for the
 Fox-Goodwin option at 100 kHz, each with its peak error of delta against a 3.2 MHz reference; and,
 as the baseline measured in the same run, a straightforward Newmark loop in numpy (one 6x6 solve per
-step, no event splitting) at the same 200 kHz step.
+step, no event splitting) at the same 200 kHz step. Then where the default engine's time goes,
+in milliseconds per simulated second: the integration kernel, the output stage (anti-aliasing
+filter, derived channels, noise) and the Python around them.
 
     python benchmarks/bench_dynamics.py
 """
@@ -36,6 +38,42 @@ def engine_rtf(pair, **options) -> float:
             engine.advance(BLOCK)
         best = min(best, time.perf_counter() - start)
     return RUN_S / best
+
+
+def time_split(pair) -> tuple[float, float, float]:
+    """(kernel, output stage, rest) of the default engine, ms per simulated second, best of 3."""
+    engine = StreamingEngine(pair)
+    engine.advance(BLOCK)
+    spent = {"integrate": 0.0, "measure": 0.0}
+
+    def timed(name):
+        function = getattr(kernel, name)
+
+        def wrapper(*args):
+            start = time.perf_counter()
+            result = function(*args)
+            spent[name] += time.perf_counter() - start
+            return result
+        return function, wrapper
+
+    originals = {name: timed(name) for name in spent}
+    for name, (_, wrapper) in originals.items():
+        setattr(kernel, name, wrapper)
+    try:
+        best = None
+        for _ in range(3):
+            spent.update(integrate=0.0, measure=0.0)
+            start = time.perf_counter()
+            for _ in range(int(RUN_S * engine.sample_rate / BLOCK)):
+                engine.advance(BLOCK)
+            total = time.perf_counter() - start
+            split = (spent["integrate"], spent["measure"], total - spent["integrate"] - spent["measure"])
+            if best is None or sum(split) < sum(best):
+                best = split
+    finally:
+        for name, (function, _) in originals.items():
+            setattr(kernel, name, function)
+    return tuple(1e3 * part / RUN_S for part in best)
 
 
 def peak_error(pair, **options) -> float:
@@ -86,6 +124,9 @@ def main() -> None:
     for label, rtf, error in rows:
         err = "" if error is None else f"{100 * error:+.2f} %"
         print(f"{label:<62}{rtf:>8.1f}x{rtf / baseline:>12.0f}x{err:>12}")
+    integrate, measure, rest = time_split(pair)
+    print(f"default engine, ms per simulated second: kernel {integrate:.2f} (200,000 Newmark steps), "
+          f"output stage {measure:.2f} (filter, noise), Python per block {rest:.2f}")
 
 
 if __name__ == "__main__":

@@ -35,9 +35,9 @@ mesh terms are the symmetric ``k_m v v^T``.
 
 Rigid rotation: ``phi_rb = [0, 0, 1/r_bp, 0, 0, 1/r_bg]`` does not strain the mesh
 (``v . phi_rb = 0``) and is absent from ``K`` and ``C``, so the elastic motion does not depend on
-it. The friction losses would make it drift; the engine removes it (M-orthogonally) after every
-step, which is the model of an ideal speed-governed drive holding the nominal speed. The outputs
-``theta_p``, ``theta_g`` are therefore vibration about the nominal rotation.
+it. The friction losses would make it drift; the integrator keeps every step's acceleration
+M-orthogonal to it, which is the model of an ideal speed-governed drive holding the nominal speed.
+The outputs ``theta_p``, ``theta_g`` are therefore vibration about the nominal rotation.
 """
 
 from __future__ import annotations
@@ -149,9 +149,19 @@ class GearDynamics:
                        tables.healthy, tables.cracked, tables.cracked_tooth, u)
         return k, u
 
+    def phase_table(self, tables: MeshTables) -> tuple[np.ndarray, np.ndarray]:
+        """The mesh state on the integrator's grid of each segment between events
+        (:func:`~gear_vibration_sim.kernel.phase_table`)."""
+        return kernel.phase_table(self.kernel_geometry(), self.event_phases(), tables.positions, tables.healthy,
+                                  tables.cracked, tables.cracked_tooth)
+
     def kernel_geometry(self) -> np.ndarray:
         """Packed constants of the compiled kernel (see ``kernel.GEOMETRY_FIELDS``)."""
         return kernel.pack_geometry(self)
+
+    def kernel_model(self) -> np.ndarray:
+        """Packed masses, supports and damping of the compiled kernel (see ``kernel.MODEL_FIELDS``)."""
+        return kernel.pack_model(self)
 
     def static_deflection(self, tables: MeshTables, angle: float, pinion_torque: float) -> np.ndarray:
         """Static equilibrium ``q`` at a pinion angle (the start-up state).

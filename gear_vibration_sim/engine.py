@@ -6,16 +6,18 @@ Internal step and anti-aliasing: the model is integrated at ``D * sample_rate_hz
 error of delta below 0.5 %, see ``docs/dynamics.md``). The measured channels are low-pass
 filtered by a linear-phase FIR (Kaiser window, pass band to 0.4 x the output rate, 40 dB of
 attenuation from 0.6 x, so aliases in [0, 0.4 fs] stay 40 dB down, below the default noise) and
-taken every D-th internal sample. The filter's delay is compensated by integrating
-``(taps - 1) / 2`` internal steps ahead, so sample ``k`` is the filtered response *at*
-``k / sample_rate_hz``. ``mesh_stiffness_N_m``, time, angle and index are
-exact point samples (they are model state, not measurements).
+taken every D-th internal sample (``kernel.measure``; channels that are exact linear combinations
+of others, such as delta, are combined after filtering, which is the same as filtering them).
+The filter's delay is compensated by integrating ``(taps - 1) / 2`` internal steps ahead, so
+sample ``k`` is the filtered response *at* ``k / sample_rate_hz``. ``mesh_stiffness_N_m``, time,
+angle and index are exact point samples (they are model state, not measurements).
 
 Noise: Gaussian, independent per channel and sample, with standard deviation ``noise_std`` times
 the channel's RMS (about its mean) in healthy steady running at the engine's initial operating
 point, measured once at construction (a sensor's noise floor does not follow the load). Seeded
-(``numpy.random.default_rng(seed)``), so runs are reproducible and the stream does not depend on
-how it is cut into blocks.
+(``numpy.random.default_rng(seed)``, whose deviates the compiled output stage draws in the order
+of ``rng.standard_normal((n, channels))``), so runs are reproducible and the stream does not
+depend on how it is cut into blocks.
 """
 
 from __future__ import annotations
@@ -51,19 +53,22 @@ STOP_ATTENUATION_DB = 40.0
 MAX_SPEED_RPM = 20_000.0
 MAX_TORQUE_NM = 1.0e4
 
-# Kernel rows feeding each measured channel; velocities follow in kernel rows 6-11.
-_FILTERED_CHANNELS = ("pinion_x_m", "pinion_y_m", "pinion_theta_rad", "gear_x_m", "gear_y_m", "gear_theta_rad",
+# The measured channels, in the order of kernel.MEASURED; the velocities follow them.
+_MEASURED_CHANNELS = ("pinion_x_m", "pinion_y_m", "pinion_theta_rad", "gear_x_m", "gear_y_m", "gear_theta_rad",
                       "pinion_x_acc_m_s2", "pinion_y_acc_m_s2", "pinion_theta_acc_rad_s2",
                       "gear_x_acc_m_s2", "gear_y_acc_m_s2", "gear_theta_acc_rad_s2",
                       "mesh_deflection_m", "mesh_force_N")
-_FILTERED_ROWS = np.array([0, 1, 2, 3, 4, 5, 12, 13, 14, 15, 16, 17, 18, 19, 6, 7, 8, 9, 10, 11], dtype=np.int64)
-_STIFFNESS_ROW, _ANGLE_ROW = 20, 21
-_NOISY = len(_FILTERED_ROWS)          # every filtered row (channels and velocities) is measured
-
 VELOCITY_NAMES = ("pinion_x_vel_m_s", "pinion_y_vel_m_s", "pinion_theta_vel_rad_s",
                   "gear_x_vel_m_s", "gear_y_vel_m_s", "gear_theta_vel_rad_s")
 #: The measured channels, which carry noise, in the order of ``StreamingEngine.noise_reference``.
-NOISY_CHANNELS = _FILTERED_CHANNELS + VELOCITY_NAMES
+NOISY_CHANNELS = _MEASURED_CHANNELS + VELOCITY_NAMES
+_NOISY = len(NOISY_CHANNELS)
+assert _NOISY == len(kernel.MEASURED)
+# Where kernel.measure writes into the buffer behind a block (the channels, then the velocities):
+# the measured channels, then the stiffness and the angle.
+_RECORD_COLUMNS = np.array([CHANNEL_INDEX[name] for name in _MEASURED_CHANNELS]
+                           + [len(CHANNEL_NAMES) + i for i in range(len(VELOCITY_NAMES))]
+                           + [CHANNEL_INDEX["mesh_stiffness_N_m"], CHANNEL_INDEX["pinion_angle_rad"]])
 
 
 def check_speed_rpm(value: float) -> float:
@@ -180,13 +185,15 @@ class StreamingEngine:
         self.dynamics = GearDynamics(self._healthy_model)
         self._check_stability()
         self._geometry = self.dynamics.kernel_geometry()
+        self._model = self.dynamics.kernel_model()
         self._events = self.dynamics.event_phases()
-        self._gear_ratio = self.dynamics.r_bg / self.dynamics.r_bp
         self._taps = anti_alias_taps(self.internal_rate, self.sample_rate)
         self._lead = (len(self._taps) - 1) // 2
 
-        self._crack: RootCrack | None = None
-        self._tables = MeshTables.from_model(self._healthy_model)
+        # The run starts at the static equilibrium of the initial crack: no start-up transient from it.
+        initial = self._healthy_model.with_crack(crack)
+        self._crack: RootCrack | None = initial.crack
+        self._set_tables(MeshTables.from_model(initial))
         self._torque_from = self._torque_to = torque
         self._ramp_start = 0.0
         self._rng = np.random.default_rng(seed)
@@ -196,13 +203,13 @@ class StreamingEngine:
                                     sample_rate_hz=self.sample_rate, internal_rate_hz=internal_rate_hz,
                                     noise_std=0.0, newmark_beta=self.beta, noise_reference=np.zeros(_NOISY))
             revolution = max(1, round(self.sample_rate * 2.0 * math.pi / self._omega))
-            quiet._advance_raw(revolution)                  # settle the start-up transient
-            noise_reference = quiet._advance_raw(2 * revolution)[:_NOISY].std(axis=1)
+            measured = np.empty((2 * revolution, _NOISY + 2))
+            quiet._advance_raw(revolution, measured, np.arange(_NOISY + 2))    # settle the start-up transient
+            quiet._advance_raw(2 * revolution, measured, np.arange(_NOISY + 2))
+            noise_reference = measured[:, :_NOISY].std(axis=0)
         self.noise_reference = np.array(noise_reference, dtype=float)
         if self.noise_reference.shape != (_NOISY,) or not np.all(np.isfinite(self.noise_reference)):
             raise ParameterError("noise_reference", noise_reference, f"{_NOISY} finite RMS values")
-        if crack is not None:
-            self.set_crack(crack)
 
     # -- state ------------------------------------------------------------------------------
     def _reset_state(self) -> None:
@@ -214,15 +221,13 @@ class StreamingEngine:
         self._clock = kernel.new_clock(0.0, self._geometry, self._events)
         self._steps = 0                      # internal steps integrated
         self._emitted = 0                    # output samples returned
-        row = np.zeros(len(kernel.OUTPUT_ROWS))
-        row[:DOF] = self._d
-        row[18] = d.mesh_vector @ self._d
         k, _ = d.mesh_state(self._tables, 0.0)
-        row[19] = k * row[18]
-        row[20] = k
+        initial = dict(zip(("x_p", "y_p", "theta_p", "x_g", "y_g"), self._d),
+                       force=k * (d.mesh_vector @ self._d), stiffness=k)
+        record = np.array([initial.get(name, 0.0) for name in kernel.OUTPUT_ROWS])
         self._refresh_acceleration()         # the rigid-free remainder of the static state: ~0
         # Internal samples -lead .. 0 at the initial state: the run starts from rest at equilibrium.
-        self._history = np.repeat(row[:, None], self._lead + 1, axis=1)
+        self._history = np.repeat(record[:, None], self._lead + 1, axis=1)
         self._history_start = -self._lead    # internal index of history[:, 0]
         self._history_fill = self._lead + 1  # columns of history in use
 
@@ -279,7 +284,7 @@ class StreamingEngine:
     def set_crack(self, crack: RootCrack | None) -> None:
         """Replace the crack (``None`` or zero depth heals it). Validated before anything changes."""
         model = self._healthy_model.with_crack(crack)
-        self._tables = MeshTables.from_model(model)
+        self._set_tables(MeshTables.from_model(model))
         self._crack = model.crack
         self._refresh_acceleration()
 
@@ -302,13 +307,14 @@ class StreamingEngine:
     def _torque_at(self, t: float) -> float:
         return kernel.torque_at(t, self._torque_from, self._torque_to, self._ramp_start, self.torque_ramp_s)
 
+    def _set_tables(self, tables: MeshTables) -> None:
+        self._tables = tables
+        self._phase_table, self._variant_of = self.dynamics.phase_table(tables)
+        self._step_table = kernel.step_table(self._phase_table, self._h, self.beta, self._model, self._geometry)
+
     def _refresh_acceleration(self) -> None:
-        d, t = self.dynamics, self._tables
-        kernel.initial_acceleration(
-            self._d, self._v, self._a, kernel.clock_angle(self._clock, self._geometry),
-            self._torque_at(self._steps * self._h), self._gear_ratio,
-            d.mass, d.support_stiffness, d.support_damping, d.mesh_vector, d.mesh_damping, d.rigid_mode,
-            self._geometry, t.positions, t.healthy, t.cracked, t.cracked_tooth)
+        kernel.initial_acceleration(self._d, self._v, self._a, self._clock, self._torque_at(self._steps * self._h),
+                                    self._model, self._geometry, self._events, self._phase_table, self._variant_of)
 
     # -- stepping -------------------------------------------------------------------------------
     def _integrate(self, n_steps: int) -> None:
@@ -319,28 +325,24 @@ class StreamingEngine:
             grown[:, :self._history_fill] = self._history[:, :self._history_fill]
             self._history = grown
         out = self._history[:, self._history_fill:need]
-        d, t = self.dynamics, self._tables
-        kernel.integrate(
-            self._d, self._v, self._a, self._clock, self._steps, n_steps, self._h, self.beta,
-            self._omega, self._torque_from, self._torque_to, self._ramp_start, self.torque_ramp_s,
-            self._gear_ratio, d.mass, d.support_stiffness, d.support_damping, d.mesh_vector, d.mesh_damping,
-            d.rigid_mode, self._geometry, self._events, t.positions, t.healthy, t.cracked, t.cracked_tooth, out)
+        kernel.integrate(self._d, self._v, self._a, self._clock, self._steps, n_steps, self._h, self.beta,
+                         self._omega, self._torque_from, self._torque_to, self._ramp_start, self.torque_ramp_s,
+                         self._model, self._geometry, self._events, self._phase_table, self._step_table,
+                         self._variant_of, out)
         self._steps += n_steps
         self._history_fill = need
 
-    def _advance_raw(self, n: int) -> np.ndarray:
-        """The next ``n`` output samples before noise: rows = filtered rows, then stiffness, angle."""
+    def _advance_raw(self, n: int, out: np.ndarray, columns: np.ndarray) -> None:
+        """The next ``n`` output samples (see ``kernel.measure``): the measured channels
+        (``NOISY_CHANNELS``, noise added), the stiffness and the angle into ``out[:, columns]``."""
         first = self._emitted * self.decimation                 # internal index of the first sample
         last_needed = (self._emitted + n - 1) * self.decimation + self._lead
         new = last_needed - self._steps if n > 0 else 0
         if new > 0:
             self._integrate(new)
         offset = first - self._lead - self._history_start      # history column of the first tap
-        result = np.empty((_NOISY + 2, n))
-        kernel.fir_decimate(self._history, self._taps, offset, self.decimation, n, _FILTERED_ROWS, result)
-        centre = offset + self._lead + self.decimation * np.arange(n)
-        result[_NOISY] = self._history[_STIFFNESS_ROW, centre]
-        result[_NOISY + 1] = self._history[_ANGLE_ROW, centre]
+        kernel.measure(self._history, self._taps, offset, self.decimation, n, self._model, self._geometry,
+                       self._noise_std * self.noise_reference, self._rng, out, columns)
         self._emitted += n
         # Keep the columns the next output sample's filter still needs, moved to the front.
         keep_from = self._emitted * self.decimation - self._lead - self._history_start
@@ -348,21 +350,15 @@ class StreamingEngine:
         self._history[:, :kept] = self._history[:, keep_from:self._history_fill]
         self._history_fill = kept
         self._history_start += keep_from
-        return result
 
     def advance(self, n_samples: int) -> SimulationBlock:
         """Produce the next ``n_samples`` output samples (any number, 0 included)."""
         n = require_int("n_samples", n_samples, 0)
         start = self._emitted
-        raw = self._advance_raw(n)
-        if self._noise_std > 0.0 and n > 0:
-            raw[:_NOISY] += self._noise_std * self.noise_reference[:, None] * self._rng.standard_normal((n, _NOISY)).T
-        columns = np.empty((n, len(CHANNEL_NAMES)))
+        # One buffer: the block's channels, then the velocities (both returned as views).
+        record = np.empty((n, len(CHANNEL_NAMES) + len(VELOCITY_NAMES)))
+        self._advance_raw(n, record, _RECORD_COLUMNS)
+        columns = record[:, :len(CHANNEL_NAMES)]
         columns[:, CHANNEL_INDEX["sample_index"]] = np.arange(start, start + n)
-        columns[:, CHANNEL_INDEX["time_s"]] = np.arange(start, start + n) / self.sample_rate
-        columns[:, CHANNEL_INDEX["pinion_angle_rad"]] = raw[_NOISY + 1]
-        for i, name in enumerate(_FILTERED_CHANNELS):
-            columns[:, CHANNEL_INDEX[name]] = raw[i]
-        columns[:, CHANNEL_INDEX["mesh_stiffness_N_m"]] = raw[_NOISY]
-        velocities = raw[len(_FILTERED_CHANNELS):_NOISY].T.copy()
-        return SimulationBlock(start, self.sample_rate, columns, velocities)
+        columns[:, CHANNEL_INDEX["time_s"]] = columns[:, CHANNEL_INDEX["sample_index"]] / self.sample_rate
+        return SimulationBlock(start, self.sample_rate, columns, record[:, len(CHANNEL_NAMES):])

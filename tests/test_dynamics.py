@@ -7,10 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from gear_vibration_sim import simulate
+from gear_vibration_sim import kernel, simulate
 from gear_vibration_sim.crack import RootCrack
+from gear_vibration_sim.dynamics import GearDynamics
 from gear_vibration_sim.engine import StreamingEngine
-from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.stiffness import MeshStiffnessModel
 
 QUIET = dict(noise_std=0.0, seed=0)
 
@@ -176,3 +178,28 @@ def test_bad_runtime_changes_leave_the_engine_unchanged(paper_pair):
             change()
     assert engine.speed_rpm == 2400.0 and engine.crack.depth_mm == pytest.approx(1.0)
     assert len(engine.advance(10)) == 10
+
+
+def test_interpolated_mesh_stiffness_matches_the_direct_evaluation(paper_pair):
+    """The integrator reads k_m from its phase table; at every output sample of a cracked run it
+    agrees with the direct evaluation from the pair tables, on both sides of every event."""
+    engine = StreamingEngine(paper_pair, crack=RootCrack.from_mm_deg(2.0, 50), **QUIET)
+    block = engine.advance(int(0.05 * engine.sample_rate))             # two revolutions
+    angles = block.column("pinion_angle_rad")
+    direct = np.array([engine.dynamics.mesh_state(engine._tables, angle)[0] for angle in angles])
+    period = engine.dynamics.mesh_period_angle
+    phase = np.mod(angles, period)
+    events = engine.dynamics.event_phases()
+    off_event = np.min(np.abs(phase[:, None] - np.append(events, period)[None, :]), axis=1) > 1e-6 * period
+    table = block.column("mesh_stiffness_N_m")
+    assert np.max(np.abs(table - direct)[off_event] / direct[off_event]) < 2e-6
+    # ... over single and double contact alike, the cracked tooth included.
+    assert off_event.mean() > 0.9 and direct.max() > 1.5 * direct.min()
+
+
+def test_kernel_refuses_a_model_of_another_structure(paper_pair):
+    dynamics = GearDynamics(MeshStiffnessModel(paper_pair))
+    kernel.pack_model(dynamics)
+    dynamics.support_stiffness = dynamics.support_stiffness + np.array([0.0, 0.0, 1.0e3, 0.0, 0.0, 0.0])
+    with pytest.raises(GearSimError, match="unsupported rotations"):
+        kernel.pack_model(dynamics)
