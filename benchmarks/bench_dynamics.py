@@ -26,13 +26,15 @@ from gear_vibration_sim.stiffness import MeshStiffnessModel
 
 RUN_S = 2.0
 BLOCK = 1000
+#: Repeats of every timing; the best counts (this machine's speed varies from run to run).
+REPEATS = 5
 
 
 def engine_rtf(pair, **options) -> float:
     engine = StreamingEngine(pair, **options)
     engine.advance(BLOCK)                                  # compiled code warm
     best = math.inf
-    for _ in range(3):
+    for _ in range(REPEATS):
         start = time.perf_counter()
         for _ in range(int(RUN_S * engine.sample_rate / BLOCK)):
             engine.advance(BLOCK)
@@ -41,7 +43,7 @@ def engine_rtf(pair, **options) -> float:
 
 
 def time_split(pair) -> tuple[float, float, float]:
-    """(kernel, output stage, rest) of the default engine, ms per simulated second, best of 3."""
+    """(kernel, output stage, rest) of the default engine, ms per simulated second, best of REPEATS."""
     engine = StreamingEngine(pair)
     engine.advance(BLOCK)
     spent = {"integrate": 0.0, "measure": 0.0}
@@ -61,7 +63,7 @@ def time_split(pair) -> tuple[float, float, float]:
         setattr(kernel, name, wrapper)
     try:
         best = None
-        for _ in range(3):
+        for _ in range(REPEATS):
             spent.update(integrate=0.0, measure=0.0)
             start = time.perf_counter()
             for _ in range(int(RUN_S * engine.sample_rate / BLOCK)):
@@ -119,7 +121,7 @@ def main() -> None:
          peak_error(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN)),
         ("engine, average acceleration, 200 kHz, noise off", engine_rtf(pair, noise_std=0.0), None),
     ]
-    print(f"real-time factor (simulated s per wall s, one core), {RUN_S:g} s runs in {BLOCK}-sample blocks, best of 3")
+    print(f"real-time factor (simulated s per wall s, one core), {RUN_S:g} s runs in {BLOCK}-sample blocks, best of {REPEATS}")
     print(f"{'configuration':<62}{'RTF':>9}{'vs baseline':>13}{'peak error':>12}")
     for label, rtf, error in rows:
         err = "" if error is None else f"{100 * error:+.2f} %"

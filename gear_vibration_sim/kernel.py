@@ -218,12 +218,11 @@ def phase_table(geometry, events, positions, healthy, cracked, cracked_tooth, po
 
 @njit(cache=True, fastmath=True, error_model="numpy")
 def step_table(table, h, beta, model, geometry):
-    """The phase table turned into the coefficients of a full step of ``h`` seconds
-    (see ``_coefficients``; the last two of the eight columns are unused), so that a regular step
-    interpolates them instead of deriving them."""
+    """The phase table turned into the coefficients of a full step of ``h`` seconds (see
+    ``_coefficients``), so that a regular step interpolates them instead of deriving them."""
     mass, k_s, c_s, c_m, _, rigid = _unpack(model)
     inv = _inverse_diagonal(h, beta, mass, c_s, k_s)
-    steps = np.zeros((table.shape[0], table.shape[1], 8))
+    steps = np.empty((table.shape[0], table.shape[1], 6))
     for row in range(table.shape[0]):
         for i in range(table.shape[1]):
             mesh = (table[row, i, 0], table[row, i, 1], table[row, i, 2], table[row, i, 3])
