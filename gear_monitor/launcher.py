@@ -4,8 +4,9 @@ ROS 2's ``launch`` is not installable from PyPI, so this module starts the nodes
 processes (as ``ros2 launch`` would), one simulator and one monitor per gearbox, each gearbox in
 its own namespace (``/gearbox1`` ...), and one recorder for all of them. The launcher itself is a
 small node that prints every alarm transition as it is published on ``<ns>/monitor/alarm`` and
-keeps the simulators' sample counts from ``/diagnostics``. It stops after ``--duration-s`` or on
-Ctrl-C / SIGTERM: the nodes get SIGINT (then SIGTERM, then SIGKILL if they hang), the recorder
+keeps the simulators' sample counts from ``/diagnostics``. It stops ``--duration-s`` after every
+simulator has reported samples (the first run after an install spends several seconds compiling
+the numba kernels before the first sample), or on Ctrl-C / SIGTERM: the nodes get SIGINT (then SIGTERM, then SIGKILL if they hang), the recorder
 last, so that its file is closed with everything in it.
 
 Fleet scenarios (``--gearboxes N``), gearbox ``k`` cycling through:
@@ -38,6 +39,8 @@ from .shutdown import stop_on_signals
 GROWTH_DEPTHS_MM = (0.5, 1.0, 1.5, 2.0)
 SCENARIOS = ("growing crack, 50 deg", "healthy", "0.5 mm crack, 50 deg", "growing crack, 20 deg")
 STOP_TIMEOUT_S = 10.0
+#: How long the simulators may take to report their first samples before the demo gives up.
+STARTUP_TIMEOUT_S = 120.0
 
 
 @dataclass(frozen=True)
@@ -196,7 +199,7 @@ def default_output_name() -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``gear-monitor demo``."""
     parser.add_argument("--duration-s", type=float, default=45.0, metavar="S",
-                        help="how long to run (default 45)")
+                        help="how long to run once every simulator is publishing (default 45)")
     parser.add_argument("--gearboxes", type=int, default=1, metavar="N",
                         help="gearboxes side by side, each in its namespace /gearboxK (default 1)")
     parser.add_argument("--crack-onset-s", type=float, default=15.0, metavar="S",
@@ -243,10 +246,23 @@ def run(options: argparse.Namespace) -> int:
         try:
             watcher.start()
             group.start()
-            while not signalled and time.monotonic() - started < duration:
+            running_since = None                  # when every simulator had reported samples
+            never_started = False
+            while not signalled:
+                now = time.monotonic()
                 failed = group.failed()
                 if failed:
                     print(f"gear-monitor demo: a node exited early: {failed}", file=sys.stderr)
+                    break
+                if running_since is None and all(samples.get(f"gearbox{k}", 0) > 0 for k in range(1, gearboxes + 1)):
+                    running_since = now
+                    print(f"[{now - started:7.2f} s] simulators running", flush=True)
+                if running_since is None and now - started > STARTUP_TIMEOUT_S:
+                    print(f"gear-monitor demo: no samples from the simulators after {STARTUP_TIMEOUT_S:g} s",
+                          file=sys.stderr)
+                    never_started = True
+                    break
+                if running_since is not None and now - running_since >= duration:
                     break
                 time.sleep(0.2)
             interrupted = bool(signalled)
@@ -272,5 +288,4 @@ def run(options: argparse.Namespace) -> int:
     bad = {name: code for name, code in codes.items() if code not in (0, None)}
     if bad:
         print(f"  nodes that did not exit cleanly: {bad}", file=sys.stderr)
-        return 1
-    return 0
+    return 1 if bad or never_started else 0

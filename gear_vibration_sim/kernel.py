@@ -168,10 +168,12 @@ def torque_at(t, torque_from, torque_to, ramp_start, ramp_duration):
 def _segment_bounds(events, period):
     """(first, last) grid phase of each segment between events, EVENT_OFFSET inside its ends."""
     inset = EVENT_OFFSET * period
-    first = events + inset
-    last = np.empty_like(events)
-    last[:-1] = events[1:] - inset
-    last[-1] = period - inset
+    n = events.shape[0]
+    first = np.empty(n)
+    last = np.empty(n)
+    for i in range(n):
+        first[i] = events[i] + inset
+        last[i] = (events[i + 1] if i + 1 < n else period) - inset
     return first, last
 
 
