@@ -75,6 +75,10 @@ MEASURED = ("x_p", "y_p", "theta_p", "x_g", "y_g", "theta_g",
             "ax_p", "ay_p", "atheta_p", "ax_g", "ay_g", "atheta_g", "delta", "force",
             "vx_p", "vy_p", "vtheta_p", "vx_g", "vy_g", "vtheta_g")
 _MEASURED_SOURCE = (0, 1, 2, 3, 4, -1, 5, -1, 6, -1, -1, -1, -1, 7, 8, 9, 10, 11, 12, -1)
+# Positions in MEASURED of the channels the derived ones are combined from (numba reads module
+# constants as compile-time values).
+(_X_P, _Y_P, _THETA_P, _X_G, _Y_G, _THETA_G, _AX_P, _AY_P, _ATHETA_P, _AX_G, _AY_G, _ATHETA_G, _DELTA, _FORCE,
+ _VX_P, _VY_P, _VTHETA_P, _VX_G, _VY_G, _VTHETA_G) = range(len(MEASURED))
 _STIFFNESS_ROW = OUTPUT_ROWS.index("stiffness")
 _ANGLE_ROW = OUTPUT_ROWS.index("angle")
 
@@ -532,8 +536,7 @@ def measure(history, taps, first, step, n_out, model, geometry, noise_scale, rng
     """
     mass, k_s, c_s, _, _, rigid = _unpack(model)
     r_bp, r_bg = geometry[4], geometry[5]
-    # Free of rigid rotation, the wheels' rotations keep w_2 theta_p + w_5 theta_g = 0.
-    gear_per_pinion = -rigid[0] / rigid[1]
+    rho = _gear_per_pinion(rigid)
     n_taps = taps.shape[0]
     n_measured = len(_MEASURED_SOURCE)
     filtered = np.empty((n_measured, n_out))
@@ -547,8 +550,8 @@ def measure(history, taps, first, step, n_out, model, geometry, noise_scale, rng
         # dot products vectorise). A last, partial pass repeats its last window: every output
         # goes through the same arithmetic, so the result does not depend on how a run is cut
         # into calls.
+        last = n_out - 1
         for k in range(0, n_out, 8):
-            last = n_out - 1
             b0, b1 = first + k * step, first + min(k + 1, last) * step
             b2, b3 = first + min(k + 2, last) * step, first + min(k + 3, last) * step
             b4, b5 = first + min(k + 4, last) * step, first + min(k + 5, last) * step
@@ -571,16 +574,17 @@ def measure(history, taps, first, step, n_out, model, geometry, noise_scale, rng
             sums = (a0, a1, a2, a3, a4, a5, a6, a7)
             for i in range(min(8, n_out - k)):
                 row[k + i] = sums[i]
+    f = filtered
     for k in range(n_out):
-        theta_p, force = filtered[2, k], filtered[13, k]
-        filtered[5, k] = gear_per_pinion * theta_p
-        filtered[11, k] = gear_per_pinion * filtered[8, k]
-        filtered[19, k] = gear_per_pinion * filtered[16, k]
-        filtered[7, k] = -(c_s[1] * filtered[15, k] + k_s[1] * filtered[1, k] + force) / mass[1]
-        filtered[9, k] = -(mass[0] * filtered[6, k] + c_s[0] * filtered[14, k] + k_s[0] * filtered[0, k]
-                           + c_s[3] * filtered[17, k] + k_s[3] * filtered[3, k]) / mass[3]
-        filtered[10, k] = -(c_s[4] * filtered[18, k] + k_s[4] * filtered[4, k] - force) / mass[4]
-        filtered[12, k] = filtered[1, k] - filtered[4, k] + r_bp * theta_p - r_bg * filtered[5, k]
+        force = f[_FORCE, k]
+        f[_THETA_G, k] = rho * f[_THETA_P, k]
+        f[_ATHETA_G, k] = rho * f[_ATHETA_P, k]
+        f[_VTHETA_G, k] = rho * f[_VTHETA_P, k]
+        f[_AY_P, k] = -(c_s[1] * f[_VY_P, k] + k_s[1] * f[_Y_P, k] + force) / mass[1]
+        f[_AY_G, k] = -(c_s[4] * f[_VY_G, k] + k_s[4] * f[_Y_G, k] - force) / mass[4]
+        f[_AX_G, k] = -(mass[0] * f[_AX_P, k] + c_s[0] * f[_VX_P, k] + k_s[0] * f[_X_P, k]
+                        + c_s[3] * f[_VX_G, k] + k_s[3] * f[_X_G, k]) / mass[3]
+        f[_DELTA, k] = f[_Y_P, k] - f[_Y_G, k] + r_bp * f[_THETA_P, k] - r_bg * f[_THETA_G, k]
     noisy = np.any(noise_scale != 0.0)
     deviates = rng.standard_normal(n_out * n_measured if noisy else 0)
     centre = first + (n_taps - 1) // 2
