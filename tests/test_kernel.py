@@ -17,22 +17,21 @@ from gear_vibration_sim import kernel
 from gear_vibration_sim.crack import RootCrack
 from gear_vibration_sim.engine import StreamingEngine
 
-RATE_HZ = 200e3
-STEPS = 1200            # six mesh periods at 2400 rpm
+DURATION_S = 0.006      # six mesh periods at 2400 rpm
 TORQUE_NM = 0.68
 
 
-def _reference(engine, beta):
+def _reference(engine, beta, rate_hz, steps):
     """(delta, theta_p, y_g acceleration) at every step of a numpy Newmark loop."""
     dyn, tables = engine.dynamics, engine._tables
-    h, gamma = 1.0 / RATE_HZ, kernel.GAMMA
+    h, gamma = 1.0 / rate_hz, kernel.GAMMA
     omega = engine.speed_rpm * math.pi / 30.0
     mass = np.diag(dyn.mass)
     load = np.zeros(6)
     load[2], load[5] = TORQUE_NM, -dyn.gear_torque(TORQUE_NM)
     weight = dyn.mass * dyn.rigid_mode / np.sum(dyn.mass * dyn.rigid_mode ** 2)
     period = dyn.mesh_period_angle
-    events = np.concatenate([dyn.event_phases() + n * period for n in range(2 * STEPS)])
+    events = np.concatenate([dyn.event_phases() + n * period for n in range(steps)])
     offset = kernel.EVENT_OFFSET * period
 
     def matrices(angle):
@@ -56,7 +55,7 @@ def _reference(engine, beta):
     stiffness, damping = matrices(0.0)
     a = without_rigid(np.linalg.solve(mass, load - damping @ v - stiffness @ d))
     rows = [(dyn.mesh_vector @ d, d[2], a[4])]
-    for n in range(STEPS - 1):
+    for n in range(steps - 1):
         t, t_end = n * h, (n + 1) * h
         for event in events[(events > omega * t + 1e-9 * period) & (events <= omega * t_end + 1e-9 * period)]:
             # Up to the event with its left-hand limit, then restart from the right-hand limit.
@@ -70,14 +69,17 @@ def _reference(engine, beta):
     return np.array(rows)
 
 
-@pytest.mark.parametrize("beta", [kernel.AVERAGE_ACCELERATION, kernel.FOX_GOODWIN])
-def test_kernel_matches_a_textbook_newmark_loop(paper_pair, beta):
+# A coarse step too: the sub-steps at events are then long, so how they are handled shows.
+@pytest.mark.parametrize("beta, rate_hz", [(kernel.AVERAGE_ACCELERATION, 200e3), (kernel.FOX_GOODWIN, 200e3),
+                                           (kernel.AVERAGE_ACCELERATION, 60e3)])
+def test_kernel_matches_a_textbook_newmark_loop(paper_pair, beta, rate_hz):
     engine = StreamingEngine(paper_pair, crack=RootCrack.from_mm_deg(2.0, 50), torque_Nm=TORQUE_NM,
-                             sample_rate_hz=RATE_HZ, internal_rate_hz=RATE_HZ, newmark_beta=beta,
+                             sample_rate_hz=rate_hz, internal_rate_hz=rate_hz, newmark_beta=beta,
                              noise_std=0.0)
     assert len(engine._taps) == 1                       # no decimation: raw internal samples
-    block = engine.advance(STEPS)
-    expected = _reference(engine, beta)
+    steps = round(DURATION_S * rate_hz)
+    block = engine.advance(steps)
+    expected = _reference(engine, beta, rate_hz, steps)
     for column, name in enumerate(("mesh_deflection_m", "pinion_theta_rad", "gear_y_acc_m_s2")):
         got = block.column(name)
         scale = np.abs(expected[:, column]).max()
