@@ -3,18 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
-
-def gear_sim(*args, check=True):
-    result = subprocess.run([sys.executable, "-m", "gear_vibration_sim.cli", *args],
-                            capture_output=True, text=True, timeout=300)
-    if check and result.returncode != 0:
-        raise AssertionError(f"exit {result.returncode}: {result.stderr}")
-    return result
+from cli_harness import gear_sim
 
 
 def test_json_summary_healthy_and_cracked(tmp_path):

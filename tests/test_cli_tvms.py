@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
+import functools
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+import cli_harness
 
-def gear_sim(*args, check=True):
-    result = subprocess.run([sys.executable, "-m", "gear_vibration_sim.cli", *args],
-                            capture_output=True, text=True, timeout=120)
-    if check and result.returncode != 0:
-        raise AssertionError(f"exit {result.returncode}: {result.stderr}")
-    return result
+gear_sim = functools.partial(cli_harness.gear_sim, timeout_s=120.0)
 
 
 def test_json_has_the_documented_figures():
