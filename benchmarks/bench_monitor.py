@@ -36,12 +36,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from gear_monitor.analysis import analyze_recording, decode_block, recorded_messages
-from gear_vibration_sim.block_msg import msg_to_block
-from gear_vibration_sim.engine import StreamingEngine
-from gear_vibration_sim.mcap_io import BagReader
-from gear_vibration_sim.offline import write_mcap
-from gear_vibration_sim.params import load_gear_pair
+from gear_monitor.offline.analysis import analyze_recording, decode_block, recorded_messages
+from gear_vibration_sim.messages.block_msg import msg_to_block
+from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.messages.run_writer import write_mcap
+from gear_vibration_sim.model.params import load_gear_pair
 
 BLOCKS = "/vibration/block"
 RATE = 20_000
@@ -132,9 +132,9 @@ def live(seconds: float) -> dict:
     namespace = ["--ros-args", "-r", "__ns:=/bench_monitor"]
     log = tempfile.TemporaryFile()
     processes = {
-        "sim": subprocess.Popen([sys.executable, "-m", "gear_vibration_sim.sim_node", *namespace,
+        "sim": subprocess.Popen([sys.executable, "-m", "gear_vibration_sim.nodes.sim_node", *namespace,
                                  "-p", "seed:=1"], env=env, stderr=subprocess.DEVNULL),
-        "monitor": subprocess.Popen([sys.executable, "-m", "gear_monitor.monitor_node",
+        "monitor": subprocess.Popen([sys.executable, "-m", "gear_monitor.nodes.monitor_node",
                                      *namespace], env=env, stderr=log),
         "bare subscriber": subprocess.Popen([sys.executable, "-c", BARE_SUBSCRIBER, *namespace],
                                             env=env, stderr=subprocess.DEVNULL),

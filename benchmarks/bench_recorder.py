@@ -62,8 +62,8 @@ def stream_messages(seed: int, variants: int = 8):
     within a 1 MiB chunk) and one message of each dashboard topic, as the publisher sends them."""
     from geometry_msgs.msg import AccelStamped, Vector3Stamped
 
-    from gear_vibration_sim.block_msg import block_to_msg
-    from gear_vibration_sim.channels import CHANNEL_NAMES
+    from gear_vibration_sim.messages.block_msg import block_to_msg
+    from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 
     rng = np.random.default_rng(seed)
     t = np.arange(BLOCK_SAMPLES * variants).reshape(variants, BLOCK_SAMPLES, 1) / 20e3
@@ -137,7 +137,7 @@ def _listen(specs: list[str], idle_s: float) -> int:
     from rclpy.qos import QoSProfile
     from rclpy.signals import SignalHandlerOptions
 
-    from gear_vibration_sim.mcap_io import message_class
+    from gear_vibration_sim.bag.schema import message_class
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("bench_listener")
@@ -197,13 +197,13 @@ def _cpu_seconds(pid: int) -> float:
 def bench_recording(gearboxes: int, duration_s: float, directory: Path,
                     recorder_options: list[str]) -> dict:
     """Record ``gearboxes`` publishers for ``duration_s``; counts, CPU share, bytes/s."""
-    from gear_vibration_sim.mcap_io import BagReader
+    from gear_vibration_sim.bag.reader import BagReader
 
     path = directory / f"bench_{gearboxes}.mcap"
     topics = {}
     for i in range(gearboxes):
         topics.update(topics_of(f"/bench_gb{i}"))
-    recorder = _child("-m", "gear_monitor.cli", "record", "-o", str(path), "--topics", *topics,
+    recorder = _child("-m", "gear_monitor.cli.main", "record", "-o", str(path), "--topics", *topics,
                       *recorder_options, stdout=subprocess.DEVNULL)
     publishers = [_child(__file__, "publish", f"/bench_gb{i}", str(duration_s))
                   for i in range(gearboxes)]
@@ -240,7 +240,7 @@ def bench_writer_baseline(duration_s: float, directory: Path) -> dict:
     """CPU seconds the bare BagWriter needs per simulated second of one gearbox's stream."""
     from rclpy.serialization import serialize_message
 
-    from gear_vibration_sim.mcap_io import BagWriter
+    from gear_vibration_sim.bag.writer import BagWriter
 
     blocks, dashboard = stream_messages(0)
     block_bytes = [serialize_message(block) for block in blocks]
@@ -267,7 +267,7 @@ def bench_writer_baseline(duration_s: float, directory: Path) -> dict:
 
 def bench_replay(path: Path) -> dict:
     """Replay a one-gearbox recording into a listener; achieved vs recorded intervals."""
-    from gear_vibration_sim.mcap_io import BagReader
+    from gear_vibration_sim.bag.reader import BagReader
 
     with BagReader(path) as reader:
         topics = {name: info.type_name for name, info in reader.topics.items()}
@@ -276,7 +276,7 @@ def bench_replay(path: Path) -> dict:
             log_times[message.topic].append(message.log_time_ns)
     listener = _child(__file__, "listen", *[f"{n}={t}" for n, t in topics.items()])
     _wait_line(listener, _PUBLISHING)
-    player = _child("-m", "gear_monitor.cli", "replay", str(path), "--wait-for-subscribers", "1",
+    player = _child("-m", "gear_monitor.cli.main", "replay", str(path), "--wait-for-subscribers", "1",
                     "--delay", "0.2", stdout=subprocess.DEVNULL)
     try:
         received = json.loads(_wait_line(listener, _RESULT))

@@ -36,9 +36,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from ros_harness import RosProcess, TopicRecorder  # noqa: E402
 
-from gear_vibration_sim.engine import StreamingEngine  # noqa: E402
-from gear_vibration_sim.params import load_gear_pair  # noqa: E402
-from gear_vibration_sim.topics import MessageBuilder  # noqa: E402
+from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.messages.topics import MessageBuilder
 
 NAMESPACE = "/bench_sim"
 BLOCK_DURATION_S = 0.05
@@ -90,7 +90,7 @@ def measure_node(sample_rate_hz: float, duration_s: float) -> dict[str, float]:
     topics["/diagnostics"] = "diagnostic_msgs/msg/DiagnosticArray"
     block_topic = f"{NAMESPACE}/vibration/block"
     with TopicRecorder(topics) as subscriber:
-        node = RosProcess.python_module("gear_vibration_sim.sim_node", [
+        node = RosProcess.python_module("gear_vibration_sim.nodes.sim_node", [
             "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", f"sample_rate_hz:={sample_rate_hz:.1f}",
             "-p", "seed:=1"])
         try:

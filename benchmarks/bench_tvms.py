@@ -16,9 +16,9 @@ import time
 import numpy as np
 from scipy.integrate import quad
 
-from gear_vibration_sim.crack import RootCrack
-from gear_vibration_sim.params import load_gear_pair
-from gear_vibration_sim.stiffness import MeshStiffnessModel, ToothCompliance
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.model.stiffness import MeshStiffnessModel, ToothCompliance
 
 POINTS_PER_MESH = 200
 BASELINE_POINTS = 40

@@ -22,7 +22,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2
 
-from gear_vibration_sim.block_msg import msg_to_block
+from gear_vibration_sim.messages.block_msg import msg_to_block
 
 RATE_HZ = 20_000
 BLOCK_SAMPLES = 1000
@@ -33,7 +33,7 @@ def main() -> None:
     parser.add_argument("--duration-s", type=float, default=600.0)
     args = parser.parse_args()
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    sim = subprocess.Popen([sys.executable, "-m", "gear_vibration_sim.sim_node", "--ros-args",
+    sim = subprocess.Popen([sys.executable, "-m", "gear_vibration_sim.nodes.sim_node", "--ros-args",
                             "-r", "__ns:=/long_run", "-p", "seed:=1"], env=env)
     rclpy.init()
     node = rclpy.create_node("long_run_counter")

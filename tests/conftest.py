@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from gear_vibration_sim.params import load_gear_pair
-from gear_vibration_sim.stiffness import MeshStiffnessModel
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 
 
 @pytest.fixture(scope="session")

@@ -17,20 +17,21 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2
 
-from gear_monitor.alarms import AlarmLevel
-from gear_monitor.analysis import (RecordingError, analyze_recording, decode_block,
-                                   learn_baseline, recorded_messages)
-from gear_monitor.baseline import Baseline
-from gear_monitor.detector import DetectorConfig
-from gear_monitor.cli import main
-from gear_monitor.monitor_node import StreamMonitor
-from gear_vibration_sim.block_msg import block_to_msg, msg_to_block
-from gear_vibration_sim.crack import RootCrack
-from gear_vibration_sim.engine import StreamingEngine
-from gear_vibration_sim.mcap_io import BagReader, BagWriter
-from gear_vibration_sim.offline import McapRunWriter, write_mcap
-from gear_vibration_sim.params import load_gear_pair
-from gear_vibration_sim.topics import diagnostics_message
+from gear_monitor.detection.alarms import AlarmLevel
+from gear_monitor.offline.analysis import (RecordingError, analyze_recording, decode_block,
+                                           learn_baseline, recorded_messages)
+from gear_monitor.detection.baseline import Baseline
+from gear_monitor.detection.detector import DetectorConfig
+from gear_monitor.cli.main import main
+from gear_monitor.nodes.monitor_node import StreamMonitor
+from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.bag.writer import BagWriter
+from gear_vibration_sim.messages.run_writer import McapRunWriter, write_mcap
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.messages.topics import diagnostics_message
 
 CONFIG = DetectorConfig(window_revolutions=10, hop_revolutions=5)
 WINDOW = ["--window-revolutions", "10", "--hop-revolutions", "5"]
@@ -76,7 +77,7 @@ def test_analysis_of_a_cracked_recording_raises_error_right_after_the_onset(file
 def test_cli_json_lists_every_window_and_transition_and_plot_is_written(files):
     plot = files["directory"] / "cracked.png"
     completed = subprocess.run(
-        [sys.executable, "-m", "gear_monitor.cli", "analyze", str(files["cracked"]),
+        [sys.executable, "-m", "gear_monitor.cli.main", "analyze", str(files["cracked"]),
          "--baseline", str(files["baseline"]), "--json", "--plot", str(plot)],
         capture_output=True, text=True, timeout=120)
     assert completed.returncode == 0, completed.stderr

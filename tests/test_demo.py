@@ -19,7 +19,7 @@ QUICK = ["--baseline-revolutions", "70", "--crack-onset-s", "6", "--crack-step-s
 
 
 def demo(tmp_path, *args):
-    return subprocess.Popen([sys.executable, "-m", "gear_monitor.cli", "demo", *QUICK, *args],
+    return subprocess.Popen([sys.executable, "-m", "gear_monitor.cli.main", "demo", *QUICK, *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=ros_environment(), cwd=tmp_path)
 
@@ -69,7 +69,7 @@ def test_two_gearboxes_and_ctrl_c(tmp_path):
 def test_refuses_to_overwrite(tmp_path):
     out = tmp_path / "exists.mcap"
     out.write_bytes(b"keep me")
-    result = subprocess.run([sys.executable, "-m", "gear_monitor.cli", "demo", "-o", str(out)],
+    result = subprocess.run([sys.executable, "-m", "gear_monitor.cli.main", "demo", "-o", str(out)],
                             capture_output=True, text=True, env=ros_environment(), timeout=60)
     assert result.returncode == 2
     assert "--output" in result.stderr and "Traceback" not in result.stderr

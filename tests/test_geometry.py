@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gear_vibration_sim.geometry import involute_function, tooth_profile
+from gear_vibration_sim.model.geometry import involute_function, tooth_profile
 
 
 @pytest.mark.parametrize("teeth", [25, 30, 60])   # root circle below (25, 30) and above (60) base

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from gear_vibration_sim.errors import ParameterError
-from gear_monitor.indicators import (INDICATOR_NAMES, Indicators, RegularComponents,
-                                     compute_indicators, difference_signal, fm4,
-                                     indicator_array, kurtosis, na4)
+from gear_monitor.detection.indicators import (INDICATOR_NAMES, Indicators, RegularComponents,
+                                               compute_indicators, difference_signal, fm4,
+                                               indicator_array, kurtosis, na4)
 
 POINTS = 512
 ANGLE = 2 * np.pi * np.arange(POINTS) / POINTS

@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from gear_vibration_sim import kernel
-from gear_vibration_sim.crack import RootCrack
-from gear_vibration_sim.engine import StreamingEngine
+from gear_vibration_sim.numerics import kernel
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.numerics.engine import StreamingEngine
 
 DURATION_S = 0.006      # six mesh periods at 2400 rpm
 TORQUE_NM = 0.68

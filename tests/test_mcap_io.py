@@ -20,13 +20,16 @@ from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import PointCloud2
 
-from gear_vibration_sim.block_msg import block_to_msg, msg_to_block
-from gear_vibration_sim.channels import CHANNEL_NAMES
+from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.errors import GearSimError
-from gear_vibration_sim.mcap_io import (
-    BagExistsError, BagFormatError, BagNotFoundError, BagProfileError, BagReader, BagSchemaError,
-    BagTruncatedError, BagWriteError, BagWriter, MessageTypeError, qos_profiles_from_yaml,
-    ros2msg_schema)
+from gear_vibration_sim.bag.errors import (BagExistsError, BagFormatError, BagNotFoundError,
+                                           BagProfileError, BagSchemaError, BagTruncatedError,
+                                           BagWriteError, MessageTypeError)
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.bag.writer import BagWriter
+from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
+from gear_vibration_sim.bag.schema import ros2msg_schema
 
 SAMPLES = "/gear/samples"
 DIAGNOSTICS = "/diagnostics"
@@ -304,8 +307,8 @@ def test_recovery_keeps_log_time_order_across_overlapping_chunks(tmp_path):
 WRITER_SCRIPT = """
 import sys, time
 import numpy as np
-from gear_vibration_sim.block_msg import block_to_msg
-from gear_vibration_sim.mcap_io import BagWriter
+from gear_vibration_sim.messages.block_msg import block_to_msg
+from gear_vibration_sim.bag.writer import BagWriter
 bag = BagWriter(sys.argv[1], chunk_size=8 * 1024)
 bag.add_topic("/gear/samples", "sensor_msgs/msg/PointCloud2")
 for i in range(60):

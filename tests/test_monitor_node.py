@@ -24,23 +24,23 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from gear_monitor.alarms import AlarmLevel, AlarmTransition
-from gear_monitor.analysis import decode_block, learn_baseline
-from gear_monitor.baseline import OperatingPoint
-from gear_monitor.detector import DetectorConfig
-from gear_monitor.monitor_node import StreamMonitor, reported_operating_point, status_name
-from gear_monitor.synchronous import StreamEvent, StreamEventKind
-from gear_vibration_sim.block_msg import msg_to_block
-from gear_vibration_sim.crack import RootCrack
-from gear_vibration_sim.engine import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, StreamingEngine
+from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
+from gear_monitor.offline.analysis import decode_block, learn_baseline
+from gear_monitor.detection.baseline import OperatingPoint
+from gear_monitor.detection.detector import DetectorConfig
+from gear_monitor.nodes.monitor_node import StreamMonitor, reported_operating_point, status_name
+from gear_monitor.detection.resampling import StreamEvent, StreamEventKind
+from gear_vibration_sim.messages.block_msg import msg_to_block
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.numerics.engine import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, StreamingEngine
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.offline import write_mcap
-from gear_vibration_sim.topics import MessageBuilder, diagnostics_message, operating_point
+from gear_vibration_sim.messages.run_writer import write_mcap
+from gear_vibration_sim.messages.topics import MessageBuilder, diagnostics_message, operating_point
 
 from ros_harness import ParameterClient, RosProcess, TopicRecorder
 
-SIM = "gear_vibration_sim.sim_node"
-MONITOR = "gear_monitor.monitor_node"
+SIM = "gear_vibration_sim.nodes.sim_node"
+MONITOR = "gear_monitor.nodes.monitor_node"
 CONFIG = DetectorConfig(window_revolutions=10, hop_revolutions=5)
 REVOLUTION_S = 60.0 / DEFAULT_SPEED_RPM
 HOP_S = CONFIG.hop_revolutions * REVOLUTION_S
@@ -120,7 +120,7 @@ def baseline_file(tmp_path_factory):
 
 
 def _pair():
-    from gear_vibration_sim.params import load_gear_pair
+    from gear_vibration_sim.model.params import load_gear_pair
     return load_gear_pair()
 
 
@@ -309,7 +309,7 @@ def _blocks(engine: StreamingEngine, seconds: float, gearbox: str, start_ns: int
 
 
 def test_blocks_before_the_first_status_are_held_and_then_judged(baseline_file):
-    from gear_monitor.baseline import Baseline
+    from gear_monitor.detection.baseline import Baseline
     engine = StreamingEngine(_pair(), seed=5)
     monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb")
     updates = [monitor.on_block(block) for _, block in _blocks(engine, 1.0, "gb")]
@@ -328,7 +328,7 @@ def test_blocks_before_the_first_status_are_held_and_then_judged(baseline_file):
 def test_gap_restart_and_looped_time_reset_the_windows_without_an_alarm(baseline_file):
     """Blocks lost, the simulator restarted (sample 0 again, a new status needed) and a replay
     looping back to its start: each is one stream event, and healthy data raises no alarm."""
-    from gear_monitor.baseline import Baseline
+    from gear_monitor.detection.baseline import Baseline
     monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb")
     engine = StreamingEngine(_pair(), seed=6)
     monitor.on_status(_status(engine, "gb"))
@@ -373,7 +373,7 @@ def test_the_simulators_status_gives_the_operating_point_and_bad_values_are_repo
 
 
 def test_a_crack_raises_error_offline_in_the_same_stream_logic(baseline_file):
-    from gear_monitor.baseline import Baseline
+    from gear_monitor.detection.baseline import Baseline
     engine = StreamingEngine(_pair(), seed=8)
     monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb")
     monitor.on_status(_status(engine, "gb"))
@@ -394,7 +394,7 @@ def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_f
     """The restarted simulator runs at a torque outside the baseline's: its windows must be
     judged under its own status (not applicable), never under the old run's (as the node feeds
     blocks one by one, and as analyze feeds them in batches)."""
-    from gear_monitor.baseline import Baseline
+    from gear_monitor.detection.baseline import Baseline
     monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb",
                             batch_samples=batch_samples)
     first = StreamingEngine(_pair(), seed=9)

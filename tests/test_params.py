@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from gear_vibration_sim.errors import ConfigFileError, ParameterError
-from gear_vibration_sim.params import load_gear_pair
+from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.resources import config_path
 
 

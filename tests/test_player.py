@@ -20,8 +20,8 @@ import pytest
 
 from ros_harness import RosProcess
 
-from gear_vibration_sim.mcap_io import BagWriter
-from gear_monitor.player import Timeline, publisher_qos
+from gear_vibration_sim.bag.writer import BagWriter
+from gear_monitor.nodes.player import Timeline, publisher_qos
 
 pytestmark = pytest.mark.ros
 
@@ -122,7 +122,7 @@ class Listener:
 
 
 def replay(*args: str) -> RosProcess:
-    return RosProcess.python_module("gear_monitor.cli", ["replay", *args])
+    return RosProcess.python_module("gear_monitor.cli.main", ["replay", *args])
 
 
 def assert_clean(process: RosProcess) -> None:
@@ -182,11 +182,11 @@ def test_rate_topics_offset_and_clock(recording):
 
 def test_recorder_on_the_players_clock_logs_the_recorded_times(recording, tmp_path):
     """--clock drives a use_sim_time node: the recorder, whose log_time is its node clock."""
-    from gear_vibration_sim.mcap_io import BagReader
+    from gear_vibration_sim.bag.reader import BagReader
 
     a, _ = recorded_times()
     path = tmp_path / "sim_time.mcap"
-    with RosProcess.python_module("gear_monitor.cli", [
+    with RosProcess.python_module("gear_monitor.cli.main", [
             "record", "-o", str(path), "--topics", TOPIC_A,
             "--ros-args", "-p", "use_sim_time:=true"]) as recorder:
         player = replay(str(recording), "--clock", "--topics", TOPIC_A, *WAIT_FOR_LISTENER)

@@ -21,9 +21,10 @@ import yaml
 
 from ros_harness import RosProcess
 
-from gear_vibration_sim.channels import CHANNEL_NAMES
-from gear_vibration_sim.mcap_io import BagReader, BagTruncatedError
-from gear_monitor.recorder import default_output_name, subscription_qos
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.bag.errors import BagTruncatedError
+from gear_monitor.nodes.recorder import default_output_name, subscription_qos
 
 pytestmark = pytest.mark.ros
 
@@ -61,7 +62,7 @@ def _publish(namespace: str, kinds: list[str], duration_s: float) -> int:
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import String
 
-    from gear_vibration_sim.block_msg import block_to_msg
+    from gear_vibration_sim.messages.block_msg import block_to_msg
 
     rclpy.init()
     node = rclpy.create_node("test_publisher", namespace=namespace)
@@ -132,7 +133,7 @@ def sent_counts(publisher: RosProcess, timeout_s: float = 30.0) -> dict[str, int
 
 
 def start_recorder(*args: str) -> RosProcess:
-    return RosProcess.python_module("gear_monitor.cli", ["record", *args])
+    return RosProcess.python_module("gear_monitor.cli.main", ["record", *args])
 
 
 def assert_clean(process: RosProcess) -> None:
@@ -309,10 +310,10 @@ def test_killed_recorder_leaves_readable_complete_chunks(tmp_path):
             np.frombuffer(bytes(block.data), "<f8").reshape(BLOCK_SAMPLES, -1), block_table(k))
     _check_accel(accel)
 
-    info = RosProcess.python_module("gear_monitor.cli", ["info", str(path)])
+    info = RosProcess.python_module("gear_monitor.cli.main", ["info", str(path)])
     assert info.process.wait(30) == 2 and "--recover" in info.stderr
     assert_clean(info)
-    recovered = RosProcess.python_module("gear_monitor.cli", ["info", "--recover", str(path)])
+    recovered = RosProcess.python_module("gear_monitor.cli.main", ["info", "--recover", str(path)])
     assert recovered.process.wait(30) == 0, recovered.stderr
     assert f"messages:  {len(messages)}" in recovered.stdout
 
@@ -338,13 +339,13 @@ def test_refuses_to_overwrite_unless_told(tmp_path):
 # --- the real simulator --------------------------------------------------------------------------
 
 def test_records_the_simulator_node(tmp_path):
-    pytest.importorskip("gear_vibration_sim.sim_node")
+    pytest.importorskip("gear_vibration_sim.nodes.sim_node")
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     namespace = "/rec_sim"
     path = tmp_path / "sim.mcap"
-    with RosProcess.python_module("gear_vibration_sim.sim_node",
+    with RosProcess.python_module("gear_vibration_sim.nodes.sim_node",
                                   ["--ros-args", "-r", f"__ns:={namespace}"]) as sim, \
             start_recorder("-o", str(path), "--ros-args", "-r", f"__ns:={namespace}") as recorder:
         recorder.wait_for_output(f"subscribed to {namespace}/vibration/block", 30.0)
@@ -384,7 +385,7 @@ def test_subscription_qos_follows_rosbag2s_rule():
 def test_late_publisher_check_flags_what_the_subscription_cannot_match():
     from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 
-    from gear_monitor.recorder import _matches
+    from gear_monitor.nodes.recorder import _matches
 
     reliable = subscription_qos([QoSProfile(depth=10)])
     assert _matches(QoSProfile(depth=10), reliable)

@@ -16,11 +16,11 @@ import time
 import pytest
 from rosbags.highlevel import AnyReader
 
-from gear_monitor.analysis import learn_baseline
-from gear_monitor.detector import DetectorConfig
-from gear_vibration_sim.engine import DEFAULT_SPEED_RPM, StreamingEngine
-from gear_vibration_sim.offline import write_mcap
-from gear_vibration_sim.params import load_gear_pair
+from gear_monitor.offline.analysis import learn_baseline
+from gear_monitor.detection.detector import DetectorConfig
+from gear_vibration_sim.numerics.engine import DEFAULT_SPEED_RPM, StreamingEngine
+from gear_vibration_sim.messages.run_writer import write_mcap
+from gear_vibration_sim.model.params import load_gear_pair
 
 from ros_harness import RosProcess, TopicRecorder
 
@@ -45,7 +45,7 @@ def transitions(statuses) -> list[tuple[str, float]]:
 
 
 def start_monitor(baseline):
-    return RosProcess.python_module("gear_monitor.monitor_node", [
+    return RosProcess.python_module("gear_monitor.nodes.monitor_node", [
         "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", f"baseline_file:={baseline}",
         "-p", f"window_revolutions:={CONFIG.window_revolutions}",
         "-p", f"hop_revolutions:={CONFIG.hop_revolutions}"])
@@ -59,11 +59,11 @@ def test_replay_reproduces_live_alarm_times(tmp_path):
     learn_baseline(healthy, CONFIG).save(baseline)
     recording = tmp_path / "live.mcap"
 
-    recorder = RosProcess.python_module("gear_monitor.recorder", [
+    recorder = RosProcess.python_module("gear_monitor.nodes.recorder", [
         "--output", str(recording), "--topics", BLOCKS, "/diagnostics", ALARM])
     live_alarms = TopicRecorder({ALARM: ARRAY})
     monitor = start_monitor(baseline)
-    sim = RosProcess.python_module("gear_vibration_sim.sim_node", [
+    sim = RosProcess.python_module("gear_vibration_sim.nodes.sim_node", [
         "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", "seed:=5",
         "-p", "crack_schedule_times_s:=[4.0]", "-p", "crack_schedule_depths_mm:=[1.5]"])
     try:
@@ -82,7 +82,7 @@ def test_replay_reproduces_live_alarm_times(tmp_path):
 
     replayed_alarms = TopicRecorder({ALARM: ARRAY})
     monitor = start_monitor(baseline)
-    player = RosProcess.python_module("gear_monitor.player", [
+    player = RosProcess.python_module("gear_monitor.nodes.player", [
         str(recording), "--topics", BLOCKS, "/diagnostics", "--wait-for-subscribers", "1"])
     try:
         replayed_alarms.wait_until(ALARM, lambda r: transitions(m.msg.status[0] for m in r),

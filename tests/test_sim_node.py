@@ -20,15 +20,15 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import PointField
 
-from gear_vibration_sim.block_msg import msg_to_block
-from gear_vibration_sim.channels import CHANNEL_NAMES
-from gear_vibration_sim.crack import RootCrack
-from gear_vibration_sim.engine import StreamingEngine
+from gear_vibration_sim.messages.block_msg import msg_to_block
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.params import load_gear_pair
-from gear_vibration_sim.sim_node import (blocks_due, concatenate_blocks, crack_schedule,
-                                         default_gearbox_name)
-from gear_vibration_sim.topics import MessageBuilder, topic_layout
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.nodes.sim_node import (blocks_due, concatenate_blocks, crack_schedule,
+                                               default_gearbox_name)
+from gear_vibration_sim.messages.topics import MessageBuilder, topic_layout
 
 from ros_harness import ParameterClient, RosProcess, TopicRecorder
 
@@ -37,7 +37,7 @@ SEED = 7
 RATE = 20_000.0
 BLOCK = 1000
 SCHEDULE_SAMPLE = 40_250                  # 2.0125 s
-NODE_MODULE = "gear_vibration_sim.sim_node"
+NODE_MODULE = "gear_vibration_sim.nodes.sim_node"
 TOPICS = {
     f"{NAMESPACE}/vibration/block": "sensor_msgs/msg/PointCloud2",
     f"{NAMESPACE}/dashboard/pinion_accel": "geometry_msgs/msg/AccelStamped",

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from gear_vibration_sim.crack import RootCrack
+from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.stiffness import MeshStiffnessModel
+from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 
 PPM = 200
 

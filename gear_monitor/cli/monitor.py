@@ -1,0 +1,263 @@
+"""Crack-monitor subcommands of ``gear-monitor``: ``monitor``, ``analyze``, ``baseline``, ``fig13``.
+
+:data:`SUBCOMMANDS` maps each name to ``(help, add_arguments, run)``, the shape of
+``gear_monitor.cli``'s commands, which include them: ``run(options, argv) -> exit status`` takes
+the parsed options and the whole command line (``rclpy.init`` reads its ``--ros-args`` part) and
+raises :class:`~gear_vibration_sim.errors.GearSimError` for the CLI to print.
+
+monitor
+    The ``monitor`` node (:mod:`gear_monitor.monitor_node`).
+analyze
+    The crack detector over a recording (:mod:`gear_monitor.analysis`).
+baseline
+    Learn a baseline from a healthy recording and save it for the node (``baseline_file``).
+fig13
+    The paper's Fig. 13, residual indicators against crack grade (:mod:`gear_monitor.paper_fig13`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+from pathlib import Path
+from typing import Callable, Iterator, Sequence
+
+from rclpy.parameter import Parameter
+
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.bag.errors import BagTruncatedError
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.validation import require_int
+
+from gear_monitor.detection.alarms import AlarmConfig
+from gear_monitor.detection.baseline import Baseline, OperatingPoint
+from gear_monitor.detection.detector import DetectorConfig
+
+# The node, the analysis and Fig. 13 import the simulator's engine (scipy, numba: seconds), so
+# they are imported by the commands that need them, not by ``gear-monitor --help``.
+
+PROG = "gear-monitor"
+
+Run = Callable[[argparse.Namespace, Sequence[str]], int]
+
+
+def _require_matplotlib() -> None:
+    try:
+        import matplotlib
+    except ImportError:
+        raise GearSimError("--plot needs matplotlib: pip install "
+                           "'gear_vibration_sim[plot]'") from None
+    matplotlib.use("Agg")
+
+
+# -- monitor ------------------------------------------------------------------------------------
+
+def _add_monitor_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--baseline-file", metavar="FILE.npz",
+                        help="baseline to monitor against (parameter baseline_file; default: "
+                             "learn one from the stream)")
+
+
+def _run_monitor(options: argparse.Namespace, argv: Sequence[str]) -> int:
+    from gear_monitor.nodes.monitor_node import run
+    overrides = ([] if options.baseline_file is None
+                 else [Parameter("baseline_file", value=options.baseline_file)])
+    return run(list(argv), overrides)
+
+
+# -- analyze and baseline -----------------------------------------------------------------------
+
+def _add_detector_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group(
+        "detector", "default: the baseline file's channel, points and window, else the "
+                    "node's defaults")
+    group.add_argument("--channel", choices=CHANNEL_NAMES, metavar="CHANNEL",
+                       help="block channel monitored (default pinion_y_acc_m_s2)")
+    group.add_argument("--points-per-revolution", type=int, metavar="P")
+    group.add_argument("--window-revolutions", type=int, metavar="N")
+    group.add_argument("--hop-revolutions", type=int, metavar="H")
+    group.add_argument("--baseline-revolutions", type=int, metavar="K",
+                       help="healthy revolutions learned into a baseline")
+    group.add_argument("--settle-revolutions", type=int, metavar="S",
+                       help="revolutions skipped after the start and each discontinuity")
+    recording = parser.add_argument_group("recording")
+    recording.add_argument("--speed-rpm", type=float, metavar="RPM",
+                           help="operating point of the whole recording, with --torque-Nm "
+                                "(default: the simulator's statuses on /diagnostics)")
+    recording.add_argument("--torque-Nm", type=float, metavar="NM")
+    recording.add_argument("--topic", help="block topic (default: the only .../vibration/block)")
+    recording.add_argument("--gearbox",
+                           help="gearbox whose status gives the operating point (default: the "
+                                "blocks' frame_id)")
+    recording.add_argument("--recover", action="store_true",
+                           help="read a recording whose recorder was killed (no index)")
+
+
+def _detector_config(options: argparse.Namespace, baseline: Baseline | None = None
+                     ) -> DetectorConfig:
+    """DetectorConfig from the options; unset ones from ``baseline``, then the defaults."""
+    given = {"channel": options.channel, "points_per_revolution": options.points_per_revolution,
+             "window_revolutions": options.window_revolutions,
+             "hop_revolutions": options.hop_revolutions,
+             "baseline_revolutions": options.baseline_revolutions,
+             "settle_revolutions": options.settle_revolutions}
+    if baseline is not None:
+        for name, value in (("channel", baseline.channel),
+                            ("points_per_revolution", baseline.points_per_revolution),
+                            ("window_revolutions", baseline.window_revolutions),
+                            ("hop_revolutions", baseline.hop_revolutions)):
+            if given[name] is None:
+                given[name] = value
+    alarm = {name: getattr(options, name, None) for name in ("k_warn", "k_error", "k_immediate")}
+    settings = {name: value for name, value in given.items() if value is not None}
+    return DetectorConfig(**settings, alarm=AlarmConfig(
+        **{name: value for name, value in alarm.items() if value is not None}))
+
+
+def _operating_point(options: argparse.Namespace) -> OperatingPoint | None:
+    if options.speed_rpm is None and options.torque_Nm is None:
+        return None
+    if options.speed_rpm is None or options.torque_Nm is None:
+        raise ParameterError("--speed-rpm/--torque-Nm", (options.speed_rpm, options.torque_Nm),
+                             "both or neither")
+    return OperatingPoint(options.speed_rpm, options.torque_Nm)
+
+
+def _recording_options(options: argparse.Namespace) -> dict:
+    return dict(operating_point=_operating_point(options), topic=options.topic,
+                gearbox=options.gearbox, recover=options.recover)
+
+
+@contextlib.contextmanager
+def _recover_hint() -> Iterator[None]:
+    """Name the command-line flag in the reader's advice about truncated files."""
+    try:
+        yield
+    except BagTruncatedError as error:
+        raise BagTruncatedError(f"{error} (command line: --recover)",
+                                error.readable_bytes) from None
+
+
+def _add_analyze_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("file", metavar="FILE.mcap", help="recording to analyse")
+    parser.add_argument("--baseline", metavar="FILE.mcap|FILE.npz",
+                        help="baseline file (.npz), or a healthy recording to learn it from "
+                             "(default: learn it from the start of FILE.mcap)")
+    _add_detector_arguments(parser)
+    alarm = parser.add_argument_group("alarm")
+    alarm.add_argument("--k-warn", type=float, metavar="Z", help="WARN threshold (default 5)")
+    alarm.add_argument("--k-error", type=float, metavar="Z", help="ERROR threshold (default 10)")
+    alarm.add_argument("--k-immediate", type=float, metavar="Z",
+                       help="one window over this raises ERROR at once (default 50)")
+    parser.add_argument("--json", action="store_true",
+                        help="print every window's indicators and every alarm transition")
+    parser.add_argument("--plot", type=Path, metavar="FILE.png",
+                        help="draw the z-scores over time with the alarm levels shaded")
+
+
+def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
+    from gear_monitor.offline.analysis import analyze_recording, learn_baseline
+    if options.plot:
+        _require_matplotlib()
+    baseline, source = None, ""
+    if options.baseline is not None and Path(options.baseline).suffix == ".npz":
+        baseline, source = Baseline.load(options.baseline), options.baseline
+    config = _detector_config(options, baseline)
+    with _recover_hint():
+        if options.baseline is not None and baseline is None:
+            baseline = learn_baseline(options.baseline, config, **_recording_options(options))
+            source = f"learned from {options.baseline}"
+        analysis = analyze_recording(options.file, config, baseline=baseline,
+                                     baseline_source=source, **_recording_options(options))
+    if options.plot:
+        analysis.plot(options.plot)
+    report = analysis.as_dict()
+    if options.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    summary = report["summary"]
+    print(f"{analysis.recording}: {analysis.topic}, {analysis.samples} samples, "
+          f"{summary['windows']} windows in {analysis.wall_s:.2f} s")
+    print(f"baseline: {report['baseline']['source'] if report['baseline'] else 'none'}")
+    for transition in report["transitions"]:
+        print(f"  t = {transition['time_s']:9.3f} s: {transition['previous']} -> "
+              f"{transition['level']} (severity {transition['severity']}): {transition['reason']}")
+    print(f"highest level: {summary['highest_level']}, final level: {summary['final_level']}")
+    return 0
+
+
+def _add_baseline_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("file", metavar="HEALTHY.mcap", help="recording of the healthy gearbox")
+    parser.add_argument("-o", "--out", type=Path, required=True, metavar="FILE.npz",
+                        help="baseline file to write (the node's baseline_file)")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    _add_detector_arguments(parser)
+
+
+def _run_baseline(options: argparse.Namespace, argv: Sequence[str]) -> int:
+    from gear_monitor.offline.analysis import learn_baseline
+    if options.out.exists() and not options.overwrite:
+        raise ParameterError("--out", str(options.out), "a file that does not exist (or "
+                                                        "--overwrite)")
+    with _recover_hint():
+        baseline = learn_baseline(options.file, _detector_config(options),
+                                  **_recording_options(options))
+    baseline.save(options.out)
+    point = baseline.operating_point
+    print(f"{options.out}: baseline of {baseline.revolution_count} revolutions of "
+          f"{baseline.channel} at {point.speed_rpm:g} rpm, {point.torque_Nm:g} N m (window "
+          f"{baseline.window_revolutions}, hop {baseline.hop_revolutions} revolutions)")
+    return 0
+
+
+# -- fig13 --------------------------------------------------------------------------------------
+
+def _add_fig13_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=Path, metavar="FILE",
+                        help="gear-pair YAML (default: the paper's Table 2)")
+    parser.add_argument("--channel", choices=CHANNEL_NAMES, default="mesh_deflection_m",
+                        metavar="CHANNEL", help="channel averaged (default mesh_deflection_m)")
+    parser.add_argument("--revolutions", type=int, default=40, metavar="N",
+                        help="revolutions averaged per condition (default 40)")
+    parser.add_argument("--noise-std", type=float, default=0.0, metavar="F",
+                        help="measurement noise, fraction of the healthy RMS (default 0)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plot", type=Path, metavar="FILE.png",
+                        help="draw both series as the paper's Fig. 13")
+
+
+def _run_fig13(options: argparse.Namespace, argv: Sequence[str]) -> int:
+    from gear_vibration_sim.numerics.engine import check_noise_std
+    from gear_monitor.offline.fig13 import PAPER_INDICATORS, fig13
+    require_int("--revolutions", options.revolutions, 1)
+    check_noise_std(options.noise_std)
+    if options.plot:
+        _require_matplotlib()
+    result = fig13(load_gear_pair(options.config), options.channel, options.revolutions,
+                   options.noise_std)
+    if options.plot:
+        result.plot(options.plot)
+    if options.json:
+        print(json.dumps(result.as_dict(), indent=2))
+        return 0
+    for title, series in (("depth 0.5-2.0 mm at 50 deg", result.depth),
+                          ("angle 20-50 deg at 1.0 mm", result.angle)):
+        print(f"{title} ({result.channel}), grades 0-4:")
+        for name in PAPER_INDICATORS:
+            print(f"  {name:<10}" + "".join(f"{value:>13.4g}" for value in series[name]))
+    return 0
+
+
+#: Name -> (help, add_arguments, run).
+SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Run]] = {
+    "monitor": ("run the crack monitor node on a live block stream",
+                _add_monitor_arguments, _run_monitor),
+    "analyze": ("run the crack monitor over a recording",
+                _add_analyze_arguments, _run_analyze),
+    "baseline": ("learn a baseline from a healthy recording, for the node's baseline_file",
+                 _add_baseline_arguments, _run_baseline),
+    "fig13": ("the paper's Fig. 13: residual indicators against crack grade",
+              _add_fig13_arguments, _run_fig13),
+}

@@ -1,0 +1,324 @@
+"""The crack monitor pipeline as one stateful object, fed with sample blocks.
+
+``blocks -> RevolutionResampler -> (learning: BaselineBuilder) -> SlidingSynchronousAverage ->
+residual = window TSA - baseline TSA, difference signal -> indicators -> z-scores -> AlarmMonitor``
+
+The first ``settle_revolutions`` complete revolutions after the start and after every stream
+discontinuity are skipped (a restarted simulation starts with a transient); the next
+``baseline_revolutions`` learn the baseline unless one is given; from then on every
+``hop_revolutions`` revolutions give a :class:`WindowResult` for the last ``window_revolutions``.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.validation import require_int, require_range
+
+from .alarms import AlarmConfig, AlarmLevel, AlarmMonitor, AlarmTransition
+from .baseline import Baseline, BaselineBuilder, OperatingPoint, minimum_baseline_revolutions
+from gear_monitor.errors import BaselineMismatchError
+from .indicators import Indicators, RegularComponents
+from .resampling import RevolutionBatch, RevolutionResampler, SlidingSynchronousAverage, StreamEvent
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Parameters of :class:`CrackDetector`.
+
+    Parameters
+    ----------
+    channel : str
+        Simulator channel monitored (recorded in the baseline). Default ``pinion_y_acc_m_s2``,
+        the pinion acceleration along the line of action, where the mesh force acts.
+    points_per_revolution : int
+        Angle points ``P`` per revolution. Default 512: at least the 500 samples per revolution
+        of 20 kHz at 2400 rpm (no aliasing there), a fast FFT size, 20 points per mesh period.
+    baseline_revolutions : int
+        Healthy revolutions ``K`` averaged into the baseline (at least ``N + 9 H``, ten windows
+        for the spread). Default 400: 10 s at 2400 rpm, 39 windows (20 independent ones) for
+        the indicator spread, and a regular signal whose own noise is ``sqrt(N / K) = 22 %`` of
+        a window's.
+    settle_revolutions : int
+        Revolutions skipped after the start and after each discontinuity (>= 0). Default 10.
+    window_revolutions : int
+        Revolutions ``N`` per monitored window (>= 2). Default 20: 0.5 s at 2400 rpm; averaging
+        divides the non-synchronous noise by ``sqrt(20) = 4.5``.
+    hop_revolutions : int
+        Revolutions ``H`` between window ends (>= 1). Default 5: a result every 0.125 s at
+        2400 rpm. One outlying revolution enters ``N / H = 4`` consecutive windows, more than the
+        three the alarm persistence needs, so persistence alone does not protect against a single
+        wild revolution; measured on the simulator (``benchmarks/bench_detection.py``), healthy
+        runs at the default noise raised no false alarm in 10 minutes, and a 0.5 mm crack is
+        reported about twice as fast as with ``H = 10``.
+    components : RegularComponents
+        Regular meshing components removed for FM4 and NA4 (mesh order 25, shaft orders 1-2).
+    spread_floor_fraction : float
+        See :func:`gear_monitor.baseline.build_baseline`. Default 1e-6.
+    sample_rate_hz : float or None
+        Nominal sample rate for the gap check; ``None`` estimates it from the stream.
+    gap_tolerance : float
+        Relative time-step excess taken as a gap. Default 0.5.
+    alarm : AlarmConfig
+        Alarm thresholds, persistence, hysteresis and operating-point tolerances.
+    """
+
+    channel: str = "pinion_y_acc_m_s2"
+    points_per_revolution: int = 512
+    baseline_revolutions: int = 400
+    settle_revolutions: int = 10
+    window_revolutions: int = 20
+    hop_revolutions: int = 5
+    components: RegularComponents = field(default_factory=RegularComponents)
+    spread_floor_fraction: float = 1e-6
+    sample_rate_hz: float | None = None
+    gap_tolerance: float = 0.5
+    alarm: AlarmConfig = field(default_factory=AlarmConfig)
+
+    def __post_init__(self) -> None:
+        if self.channel not in CHANNEL_NAMES:
+            raise ParameterError("channel", self.channel, "one of " + ", ".join(CHANNEL_NAMES))
+        if not isinstance(self.components, RegularComponents):
+            raise ParameterError("components", self.components, "a RegularComponents")
+        if not isinstance(self.alarm, AlarmConfig):
+            raise ParameterError("alarm", self.alarm, "an AlarmConfig")
+        require_int("points_per_revolution", self.points_per_revolution,
+                    self.components.minimum_points(), 1 << 16)
+        window = require_int("window_revolutions", self.window_revolutions, 2, 100000)
+        hop = require_int("hop_revolutions", self.hop_revolutions, 1, 100000)
+        require_int("baseline_revolutions", self.baseline_revolutions,
+                    minimum_baseline_revolutions(window, hop), 10 ** 7)
+        require_int("settle_revolutions", self.settle_revolutions, 0, 10 ** 7)
+        require_range("spread_floor_fraction", self.spread_floor_fraction, 0.0, 1.0)
+        if self.sample_rate_hz is not None:
+            require_range("sample_rate_hz", self.sample_rate_hz, 0.0, low_open=True, unit="Hz")
+        require_range("gap_tolerance", self.gap_tolerance, 0.0, 1e3, low_open=True)
+
+
+class DetectorEventKind(enum.Enum):
+    """Events of the detector itself (stream and alarm events have their own types)."""
+
+    BASELINE_LEARNED = "baseline_learned"
+    #: The operating point changed while learning: the revolutions collected were dropped.
+    BASELINE_RESTARTED = "baseline_restarted"
+
+
+@dataclass(frozen=True)
+class DetectorEvent:
+    """A detector event at ``time_s`` with a human-readable ``message``."""
+
+    kind: DetectorEventKind
+    time_s: float
+    message: str
+
+
+@dataclass(frozen=True)
+class WindowResult:
+    """Verdict on one window of ``window_revolutions`` revolutions.
+
+    Attributes
+    ----------
+    start_time_s, end_time_s : float
+        Start of the first and end of the last revolution of the window.
+    last_revolution_index : int
+        Index of the window's last revolution (see ``RevolutionBatch.index``).
+    speed_rpm : float
+        Mean pinion speed measured over the window.
+    indicators : Indicators
+        Indicator values.
+    z_scores : Indicators
+        ``(value - healthy mean) / healthy spread`` per indicator.
+    score : float
+        Largest ``|z|`` of the monitored indicators (NaN when not applicable).
+    level : AlarmLevel
+        Level after this window.
+    severity : int
+        Heuristic crack grade 0-4 (see :mod:`gear_monitor.alarms`).
+    fired : tuple of str
+        Indicators with ``|z| >= k_warn`` in this window.
+    """
+
+    start_time_s: float
+    end_time_s: float
+    last_revolution_index: int
+    speed_rpm: float
+    indicators: Indicators
+    z_scores: Indicators
+    score: float
+    level: AlarmLevel
+    severity: int
+    fired: tuple[str, ...]
+
+
+Event = StreamEvent | AlarmTransition | DetectorEvent
+
+
+@dataclass(frozen=True)
+class DetectorOutput:
+    """What one :meth:`CrackDetector.feed` produced, in time order within each list."""
+
+    results: list[WindowResult]
+    events: list[Event]
+
+
+def check_baseline(baseline: Baseline, config: DetectorConfig) -> None:
+    """Raise :class:`BaselineMismatchError` if ``baseline`` was not learned like ``config``."""
+    for name, baseline_value, expected in (
+            ("channel", baseline.channel, config.channel),
+            ("points_per_revolution", baseline.points_per_revolution,
+             config.points_per_revolution),
+            ("window_revolutions", baseline.window_revolutions, config.window_revolutions),
+            ("components", baseline.components, config.components)):
+        if baseline_value != expected:
+            raise BaselineMismatchError(name, baseline_value, expected)
+
+
+class CrackDetector:
+    """Stream crack detector: learns or takes a baseline, then judges sliding windows.
+
+    Parameters
+    ----------
+    config : DetectorConfig
+        Parameters.
+    baseline : Baseline, optional
+        A baseline to monitor against from the start (no learning phase).
+
+    Raises
+    ------
+    BaselineMismatchError
+        If ``baseline`` does not match ``config`` (channel, points, window length, components).
+    """
+
+    def __init__(self, config: DetectorConfig | None = None, baseline: Baseline | None = None):
+        self._config = DetectorConfig() if config is None else config
+        self._resampler = RevolutionResampler(self._config.points_per_revolution,
+                                              sample_rate_hz=self._config.sample_rate_hz,
+                                              gap_tolerance=self._config.gap_tolerance)
+        self._windows = SlidingSynchronousAverage(self._config.window_revolutions,
+                                                  self._config.hop_revolutions)
+        self._builder: BaselineBuilder | None = None
+        self._baseline: Baseline | None = None
+        self._alarm: AlarmMonitor | None = None
+        if baseline is not None:
+            check_baseline(baseline, self._config)
+            self._use(baseline)
+
+    def _use(self, baseline: Baseline) -> None:
+        self._baseline = baseline
+        self._alarm = AlarmMonitor(self._config.alarm, baseline.operating_point)
+
+    @property
+    def config(self) -> DetectorConfig:
+        """The parameters."""
+        return self._config
+
+    @property
+    def baseline(self) -> Baseline | None:
+        """The baseline in use (``None`` while learning)."""
+        return self._baseline
+
+    @property
+    def learning_progress(self) -> tuple[int, int]:
+        """Baseline revolutions collected and needed (equal once a baseline is in use)."""
+        needed = self._config.baseline_revolutions
+        if self._baseline is not None:
+            return self._baseline.revolution_count, self._baseline.revolution_count
+        return (0 if self._builder is None else self._builder.collected), needed
+
+    @property
+    def level(self) -> AlarmLevel | None:
+        """Current alarm level (``None`` while learning)."""
+        return None if self._alarm is None else self._alarm.level
+
+    def reset_stream(self) -> None:
+        """Forget the partial revolution and window (e.g. after re-subscribing); keeps the
+        baseline, the learning progress and the alarm level."""
+        self._resampler.reset()
+        self._windows.reset()
+
+    def feed(self, time_s: np.ndarray, angle_rad: np.ndarray, values: np.ndarray, *,
+             operating_point: OperatingPoint,
+             sample_index: np.ndarray | None = None) -> DetectorOutput:
+        """Process one block of samples.
+
+        Parameters
+        ----------
+        time_s, angle_rad, values, sample_index : array_like, shape (n,)
+            As in :meth:`gear_monitor.synchronous.RevolutionResampler.push`; ``values`` is the
+            configured channel.
+        operating_point : OperatingPoint
+            Declared operating point during the block.
+
+        Returns
+        -------
+        DetectorOutput
+            Window results completed by the block and the events (stream discontinuities,
+            baseline learned or restarted, alarm transitions).
+        """
+        if not isinstance(operating_point, OperatingPoint):
+            raise ParameterError("operating_point", operating_point, "an OperatingPoint")
+        resampled = self._resampler.push(time_s, angle_rad, values, sample_index)
+        events: list[Event] = list(resampled.events)
+        revolutions = resampled.revolutions
+        settle = self._config.settle_revolutions
+        if settle and len(revolutions):
+            revolutions = revolutions.select(revolutions.index_in_segment >= settle)
+        if self._baseline is None and len(revolutions):
+            revolutions = self._learn(revolutions, operating_point, events)
+        results: list[WindowResult] = []
+        if self._baseline is None or not len(revolutions):
+            return DetectorOutput(results, events)
+
+        windows = self._windows.push(revolutions)
+        if not len(windows):
+            return DetectorOutput(results, events)
+        indicator_values, z_scores = self._baseline.evaluate(windows.averages)
+        speeds_rpm = windows.speed_rpm
+        for i in range(len(windows)):
+            decision = self._alarm.update(windows.end_time_s[i], z_scores[i], operating_point,
+                                          float(speeds_rpm[i]))
+            results.append(WindowResult(
+                float(windows.start_time_s[i]), float(windows.end_time_s[i]),
+                int(windows.last_revolution_index[i]), float(speeds_rpm[i]),
+                Indicators.from_array(indicator_values[i]), Indicators.from_array(z_scores[i]),
+                decision.score, decision.level, decision.severity, decision.fired))
+            if decision.transition is not None:
+                events.append(decision.transition)
+        return DetectorOutput(results, events)
+
+    def _learn(self, revolutions: RevolutionBatch, operating_point: OperatingPoint,
+               events: list[Event]) -> RevolutionBatch:
+        """Feed the baseline builder; return the revolutions left once the baseline exists."""
+        config = self._config
+        if self._builder is not None:
+            reason = config.alarm.inapplicability(self._builder.operating_point, operating_point)
+            if reason is not None:
+                events.append(DetectorEvent(
+                    DetectorEventKind.BASELINE_RESTARTED, float(revolutions.start_time_s[0]),
+                    f"baseline learning restarted after {self._builder.collected} revolutions: "
+                    f"{reason}"))
+                self._builder = None
+        if self._builder is None:
+            self._builder = BaselineBuilder(
+                config.baseline_revolutions, operating_point, config.channel,
+                window_revolutions=config.window_revolutions,
+                hop_revolutions=config.hop_revolutions, components=config.components,
+                spread_floor_fraction=config.spread_floor_fraction)
+        used = len(revolutions)
+        rest = self._builder.add(revolutions)
+        if not self._builder.is_complete:
+            return rest
+        end_time = float(revolutions.end_time_s[used - len(rest) - 1])
+        self._use(self._builder.build())
+        self._builder = None
+        events.append(DetectorEvent(
+            DetectorEventKind.BASELINE_LEARNED, end_time,
+            f"baseline learned from {config.baseline_revolutions} revolutions at "
+            f"{self._baseline.operating_point.speed_rpm:g} rpm, "
+            f"{self._baseline.operating_point.torque_Nm:g} N m"))
+        return rest

@@ -1,0 +1,255 @@
+"""Condition indicators of a synchronous-averaged revolution.
+
+Two derived signals are used, both of one revolution sampled at ``P`` equal angle steps:
+
+* the **residual** of Ren et al. (2022, Machines 10, 664, section 4.3): the signal minus the
+  regular signal of the healthy gear (in this package, window TSA minus the baseline TSA). The
+  paper's five indicators, Max, Min, Peak, RMS and Variance, plus kurtosis and crest factor are
+  taken on it.
+* the **difference signal** used by FM4 and NA4: the TSA minus its regular meshing components,
+  i.e. with the shaft orders ``1 .. shaft_orders`` (and the mean) and every harmonic of the mesh
+  order, optionally with ``mesh_sidebands`` sidebands on each side, removed in the order domain
+  (:class:`RegularComponents`). With ``mesh_sidebands = 0`` this is the "residual signal" of
+  Zakrajsek, Townsend & Decker (1993); Lebold et al. (2000, "Review of vibration analysis methods
+  for gearbox diagnostics and prognostics", 54th MFPT meeting) call "difference signal" the
+  variant that also removes the first-order sidebands (``mesh_sidebands = 1``). In a one-revolution
+  TSA every order is a shaft harmonic, so "shaft frequency and harmonics" is read as the low
+  orders carrying run-out and misalignment.
+
+All functions reduce along the last axis, so a stack of windows of shape ``(W, P)`` is evaluated
+in one vectorised call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import astuple, dataclass, fields
+
+import numpy as np
+
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.validation import require_int
+
+from gear_monitor.errors import SignalShapeError
+
+#: Indicator names, in the column order of :func:`indicator_array`.
+INDICATOR_NAMES: tuple[str, ...] = ("max_value", "min_value", "peak", "rms", "variance",
+                                    "kurtosis", "crest_factor", "fm4", "na4")
+
+#: Indicators that scale with the signal amplitude (the others are dimensionless shape factors,
+#: ``variance`` scales with its square).
+AMPLITUDE_INDICATORS: tuple[str, ...] = ("max_value", "min_value", "peak", "rms")
+
+
+@dataclass(frozen=True)
+class Indicators:
+    """One value per indicator (also used for their z-scores against a baseline).
+
+    Attributes
+    ----------
+    max_value, min_value : float
+        Largest and smallest sample of the residual (Ren et al. 2022, "Max value", "Min value").
+    peak : float
+        ``max |x|`` of the residual (Ren et al. 2022, "Peak value").
+    rms : float
+        ``sqrt(mean(x^2))`` of the residual, mean not removed (Ren et al. 2022, "RMS").
+    variance : float
+        ``mean((x - mean x)^2)`` of the residual, population variance (Ren et al. 2022).
+    kurtosis : float
+        ``m4 / m2^2`` of the residual, central moments, 3 for Gaussian samples (not the excess).
+    crest_factor : float
+        ``peak / rms`` of the residual.
+    fm4 : float
+        Kurtosis of the difference signal (Stewart 1977).
+    na4 : float
+        Fourth moment of the difference signal over the squared average variance of the
+        reference ensemble (Zakrajsek, Townsend & Decker 1993).
+    """
+
+    max_value: float
+    min_value: float
+    peak: float
+    rms: float
+    variance: float
+    kurtosis: float
+    crest_factor: float
+    fm4: float
+    na4: float
+
+    @classmethod
+    def from_array(cls, row: np.ndarray) -> Indicators:
+        """Build from one row of :func:`indicator_array` (order :data:`INDICATOR_NAMES`)."""
+        return cls(*(float(value) for value in row))
+
+    def as_array(self) -> np.ndarray:
+        """Values in the order of :data:`INDICATOR_NAMES`."""
+        return np.array(astuple(self), dtype=np.float64)
+
+    def as_dict(self) -> dict[str, float]:
+        """``{name: value}`` in the order of :data:`INDICATOR_NAMES`."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class RegularComponents:
+    """The regular meshing components removed from a pinion TSA to get the difference signal.
+
+    Parameters
+    ----------
+    mesh_order : int
+        Mesh frequency in pinion orders, the pinion tooth count (25 here).
+    shaft_orders : int
+        Shaft orders ``1 .. shaft_orders`` removed (0 = none); the mean is always removed.
+    mesh_sidebands : int
+        Sidebands ``k * mesh_order +- 1 .. mesh_sidebands`` removed around every mesh harmonic
+        (0 = harmonics only; 1 = the difference signal of Lebold et al. 2000).
+    """
+
+    mesh_order: int = 25
+    shaft_orders: int = 2
+    mesh_sidebands: int = 0
+
+    def __post_init__(self) -> None:
+        require_int("mesh_order", self.mesh_order, 1, 100000)
+        require_int("shaft_orders", self.shaft_orders, 0, 100000)
+        require_int("mesh_sidebands", self.mesh_sidebands, 0, max((self.mesh_order - 1) // 2, 0))
+
+    def minimum_points(self) -> int:
+        """Fewest points per revolution that resolve the first mesh harmonic and its sidebands."""
+        return 2 * (max(self.mesh_order + self.mesh_sidebands, self.shaft_orders) + 1)
+
+    def removed_orders(self, points_per_revolution: int) -> np.ndarray:
+        """Boolean mask over the ``P // 2 + 1`` orders of a real FFT: True = removed.
+
+        Raises
+        ------
+        ParameterError
+            If ``points_per_revolution`` is below :meth:`minimum_points`.
+        """
+        if points_per_revolution < self.minimum_points():
+            raise ParameterError("points_per_revolution", points_per_revolution,
+                                 f">= {self.minimum_points()} to resolve mesh order "
+                                 f"{self.mesh_order} with {self.mesh_sidebands} sidebands")
+        orders = np.arange(points_per_revolution // 2 + 1)
+        removed = orders <= self.shaft_orders
+        offset = np.mod(orders, self.mesh_order)
+        near_harmonic = np.minimum(offset, self.mesh_order - offset) <= self.mesh_sidebands
+        return removed | (near_harmonic & (orders >= self.mesh_order - self.mesh_sidebands))
+
+
+def difference_signal(tsa: np.ndarray, components: RegularComponents) -> np.ndarray:
+    """TSA with its regular meshing components removed (see the module docstring).
+
+    Parameters
+    ----------
+    tsa : ndarray, shape (..., P)
+        Synchronous average(s) of one revolution.
+    components : RegularComponents
+        What to remove.
+
+    Returns
+    -------
+    ndarray, shape (..., P)
+    """
+    points = tsa.shape[-1]
+    spectrum = np.fft.rfft(tsa, axis=-1)
+    spectrum[..., components.removed_orders(points)] = 0.0
+    return np.fft.irfft(spectrum, n=points, axis=-1)
+
+
+def _central_moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Second and fourth central moments along the last axis."""
+    centred = x - x.mean(axis=-1, keepdims=True)
+    squared = centred * centred
+    return squared.mean(axis=-1), (squared * squared).mean(axis=-1)
+
+
+def kurtosis(x: np.ndarray) -> np.ndarray:
+    """Normalised fourth central moment ``m4 / m2^2`` along the last axis (3 for a Gaussian).
+
+    Returns NaN for a constant signal.
+    """
+    variance, fourth = _central_moments(np.asarray(x, dtype=np.float64))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return fourth / (variance * variance)
+
+
+def fm4(difference: np.ndarray) -> np.ndarray:
+    """FM4 of Stewart (1977), the kurtosis of the difference signal ``d``.
+
+    ``FM4 = N sum_i (d_i - dbar)^4 / (sum_i (d_i - dbar)^2)^2`` over the ``N`` points of one
+    revolution (R. M. Stewart, "Some useful data analysis techniques for gearbox diagnostics",
+    Report MHM/R/10/77, ISVR, University of Southampton, 1977). About 3 for a healthy gear whose
+    difference signal is Gaussian; larger when a few teeth produce impacts.
+    """
+    return kurtosis(difference)
+
+
+def na4(difference: np.ndarray, reference_variance: float | np.ndarray | None = None) -> np.ndarray:
+    """NA4 of Zakrajsek, Townsend & Decker (1993).
+
+    ``NA4 = N sum_i (r_i - rbar)^4 / ((1/M) sum_j sum_i (r_ij - rbar_j)^2)^2``: the fourth moment
+    of the current record's residual ``r`` (here the difference signal, shaft and mesh harmonics
+    removed) over the squared average variance of the ``M`` records of the reference ensemble
+    (J. J. Zakrajsek, D. P. Townsend, H. J. Decker, "An analysis of gear fault detection methods
+    as applied to pitting fatigue failure data", NASA TM-105950, 1993). The original averages over
+    all records of the run up to the current one; the detector of this package uses the healthy
+    baseline windows as the ensemble, so NA4 is ~3 when healthy and grows with any change of the
+    difference signal's energy or shape instead of adapting to it.
+
+    Parameters
+    ----------
+    difference : ndarray, shape (..., P)
+        Difference signal(s).
+    reference_variance : float or ndarray or None
+        Average variance of the ensemble; ``None`` uses each record's own variance (an ensemble of
+        one record, ``M = 1``), which makes NA4 equal FM4.
+    """
+    variance, fourth = _central_moments(np.asarray(difference, dtype=np.float64))
+    reference = variance if reference_variance is None else np.asarray(reference_variance)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return fourth / (reference * reference)
+
+
+def indicator_array(residual: np.ndarray, difference: np.ndarray | None = None,
+                    na4_reference_variance: float | np.ndarray | None = None) -> np.ndarray:
+    """All indicators of :data:`INDICATOR_NAMES`, vectorised over leading axes.
+
+    Parameters
+    ----------
+    residual : array_like, shape (..., P)
+        Residual signal(s): window TSA minus the healthy regular signal (Ren et al. 2022).
+    difference : array_like, shape (..., P), optional
+        Difference signal(s) for FM4 and NA4; ``None`` takes ``residual`` (when it already is
+        free of regular meshing components).
+    na4_reference_variance : float or ndarray or None
+        See :func:`na4`.
+
+    Returns
+    -------
+    ndarray, shape (..., 9)
+        Columns in the order of :data:`INDICATOR_NAMES`; NaN where a ratio is 0/0 (a constant
+        signal).
+    """
+    residual = np.asarray(residual, dtype=np.float64)
+    difference = residual if difference is None else np.asarray(difference, dtype=np.float64)
+    if residual.shape[-1] < 2 or difference.shape != residual.shape:
+        raise SignalShapeError(f"residual {residual.shape} and difference {difference.shape} "
+                               "must share one shape with at least 2 points on the last axis")
+    variance, fourth = _central_moments(residual)
+    maximum = residual.max(axis=-1)
+    minimum = residual.min(axis=-1)
+    peak = np.maximum(maximum, -minimum)
+    rms = np.sqrt(np.mean(residual * residual, axis=-1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        columns = (maximum, minimum, peak, rms, variance, fourth / (variance * variance),
+                   peak / rms, fm4(difference), na4(difference, na4_reference_variance))
+    return np.stack(columns, axis=-1)
+
+
+def compute_indicators(residual: np.ndarray, difference: np.ndarray | None = None,
+                       na4_reference_variance: float | None = None) -> Indicators:
+    """Indicators of one revolution-long signal; see :func:`indicator_array`."""
+    residual = np.asarray(residual, dtype=np.float64)
+    if residual.ndim != 1:
+        raise SignalShapeError(f"residual must be one-dimensional, got shape {residual.shape}")
+    return Indicators.from_array(indicator_array(residual, difference, na4_reference_variance))

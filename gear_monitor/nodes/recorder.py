@@ -1,0 +1,383 @@
+"""MCAP recorder node: what ``ros2 bag record -s mcap`` does, for this project's topics.
+
+The node polls the ROS graph and subscribes to each wanted topic as soon as it has a publisher
+(graph polling, as rosbag2 does), with a *raw* subscription: the executor hands over the CDR
+bytes, which go to :class:`~gear_vibration_sim.mcap_io.BagWriter` as they are, so recording costs
+no deserialization and memory stays bounded (the writer flushes each full chunk to the OS).
+
+Which topics
+    ``topics`` (``--topics``) lists them (relative names are resolved in the node's namespace);
+    empty, the node records every topic of its namespace (all topics in ``/``) plus
+    ``/diagnostics``, leaving out hidden topics (a name part starting with ``_``).
+QoS
+    The subscription is reliable only if every publisher offers reliable, transient-local only if
+    every publisher offers it (so latched messages published before the recorder started are
+    recorded), keep-last ``queue_depth``; the publishers' offered profiles go into the channel
+    metadata ``offered_qos_profiles`` for the player. This is rosbag2's rule. A publisher that
+    joins later with an incompatible profile is reported by a warning.
+Time stamps
+    ``log_time`` is the node clock when the message is taken: system time, or ``/clock`` with
+    ``use_sim_time:=true`` (rosbag2 uses its node clock too). ``publish_time`` is the DDS source
+    timestamp of the message (the sender's system time) from rclpy's message info, or
+    ``log_time`` when the middleware gives none.
+Stopping
+    SIGINT and SIGTERM finish the file (open chunk, indexes, statistics, footer) and exit with 0.
+    After SIGKILL the complete chunks are readable with ``BagReader(path, recover=True)`` or
+    ``gear-monitor info --recover`` / ``gear-monitor replay --recover``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import NameValidationException, ParameterException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+
+from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
+from gear_vibration_sim.bag.errors import BagExistsError, MessageTypeError
+from gear_vibration_sim.bag.writer import BagWriter
+from gear_vibration_sim.bag.schema import message_class
+
+from gear_vibration_sim.nodes.runner import stop_on_signals
+
+#: Topic recorded besides the namespace's topics when no list is given (aggregated diagnostics).
+DIAGNOSTICS_TOPIC = "/diagnostics"
+#: Default subscription history depth: 1 s of a 1 kHz topic, the burst the simulator's own
+#: publishers keep. Memory is used only while messages wait, up to depth x message size.
+DEFAULT_QUEUE_DEPTH = 1000
+#: rosbag2's default topic polling interval.
+DEFAULT_DISCOVERY_PERIOD_S = 0.1
+#: How long the executor may block before the stop flag is looked at again.
+_SPIN_TIMEOUT_S = 0.1
+
+
+def subscription_qos(offered: Sequence[QoSProfile], depth: int = DEFAULT_QUEUE_DEPTH) -> QoSProfile:
+    """The QoS to subscribe with so that every offered profile matches (rosbag2's rule).
+
+    Reliable if every publisher is reliable, else best effort (a reliable request does not match a
+    best-effort offer); transient local if every publisher is, else volatile. Deadline, lifespan
+    and liveliness keep their defaults, which match any offer.
+
+    Parameters
+    ----------
+    offered : sequence of QoSProfile
+        The publishers' profiles (``get_publishers_info_by_topic``); empty gives reliable and
+        volatile.
+    depth : int
+        Keep-last history depth.
+    """
+    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in offered)
+    transient = bool(offered) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient
+                    else DurabilityPolicy.VOLATILE))
+
+
+def default_output_name(now: datetime.datetime | None = None) -> str:
+    """``recording_<UTC time>.mcap``, e.g. ``recording_20250114T093000Z.mcap``."""
+    now = now or datetime.datetime.now(datetime.timezone.utc)
+    return f"recording_{now.astimezone(datetime.timezone.utc):%Y%m%dT%H%M%SZ}.mcap"
+
+
+def _matches(offered: QoSProfile, requested: QoSProfile) -> bool:
+    """Whether a publisher's offer satisfies a subscription's reliability and durability."""
+    return not ((requested.reliability == ReliabilityPolicy.RELIABLE
+                 and offered.reliability != ReliabilityPolicy.RELIABLE)
+                or (requested.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                    and offered.durability != DurabilityPolicy.TRANSIENT_LOCAL))
+
+
+@dataclass
+class _Recording:
+    """A recorded topic's subscription and the publisher count last looked at."""
+
+    subscription: Any
+    publishers: int
+
+
+def _is_hidden(topic: str) -> bool:
+    return any(part.startswith("_") for part in topic.split("/"))
+
+
+class RecorderNode(Node):
+    """Record topics to an MCAP file as rosbag2 would.
+
+    Parameters (ROS)
+    ----------------
+    output : str
+        File to write, or a directory for the default name; ``""``: the default name in the
+        working directory.
+    topics : string array
+        Topics to record; empty: the namespace's topics plus ``/diagnostics``.
+    overwrite : bool
+        Replace an existing file (default: refuse).
+    max_bytes : int
+        Split into ``<stem>_<n>.mcap`` files of at most this many bytes of messages (0: no split).
+    max_duration_s : float
+        Split when a file spans this long (0: no split).
+    chunk_size : int
+        Uncompressed bytes per chunk: the most a killed recorder loses.
+    queue_depth : int
+        Subscription history depth.
+    discovery_period_s : float
+        Graph polling period.
+
+    Raises
+    ------
+    BagExistsError
+        The output exists and ``overwrite`` is false.
+    ParameterError
+        A parameter is out of range.
+    """
+
+    def __init__(self, **node_kwargs: Any):
+        super().__init__("recorder", **node_kwargs)
+        output = self.declare_parameter("output", "").value
+        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or []
+        overwrite = self.declare_parameter("overwrite", False).value
+        max_bytes = self.declare_parameter("max_bytes", 0).value
+        max_duration_s = self.declare_parameter("max_duration_s", 0.0).value
+        chunk_size = self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE).value
+        self._depth = self.declare_parameter("queue_depth", DEFAULT_QUEUE_DEPTH).value
+        period = self.declare_parameter("discovery_period_s", DEFAULT_DISCOVERY_PERIOD_S).value
+        if self._depth < 1:
+            raise ParameterError("queue_depth", self._depth, "an integer >= 1")
+        if not period > 0:
+            raise ParameterError("discovery_period_s", period, "> 0 s")
+        if max_bytes < 0 or max_duration_s < 0:
+            raise ParameterError("max_bytes/max_duration_s", (max_bytes, max_duration_s),
+                                 ">= 0 (0: no split)")
+
+        path = Path(output) if output else Path(default_output_name())
+        if path.is_dir():
+            path = path / default_output_name()
+        self._wanted = {self.resolve_topic_name(t) for t in topics}
+        try:
+            self._writer = BagWriter(path, overwrite=overwrite, chunk_size=chunk_size,
+                                     max_bytes=max_bytes or None,
+                                     max_duration_s=max_duration_s or None)
+        except BagExistsError as error:
+            raise BagExistsError(f"{error} (command line: --overwrite)") from None
+        self._topic_subscriptions: dict[str, _Recording] = {}
+        self._skipped: set[str] = set()
+        self._counts: dict[str, int] = {}
+        #: Set when writing failed (disk full...): the recording stops with a non-zero status.
+        self.failure: str | None = None
+        self.get_logger().info(
+            f"recording to {path} "
+            f"({', '.join(sorted(self._wanted)) if self._wanted else self._scope()})")
+        # Steady clock: with use_sim_time a node-clock timer would wait for /clock, and a player
+        # waiting for our subscriptions before it publishes /clock would wait forever.
+        self.create_timer(period, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._discover()
+
+    @property
+    def paths(self) -> tuple[Path, ...]:
+        """Files written so far."""
+        return self._writer.paths
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages recorded per topic."""
+        return dict(self._counts)
+
+    def close(self) -> None:
+        """Finish the file(s): open chunk, indexes, statistics, footer."""
+        self._writer.close()
+        total = sum(self._counts.values())
+        self.get_logger().info(
+            f"recorded {total} messages on {len(self._counts)} topics to "
+            f"{', '.join(str(p) for p in self._writer.paths)}")
+
+    # discovery
+
+    def _scope(self) -> str:
+        namespace = self.get_namespace()
+        return ("all topics" if namespace == "/"
+                else f"topics under {namespace}/ and {DIAGNOSTICS_TOPIC}")
+
+    def _wants(self, topic: str) -> bool:
+        if self._wanted:
+            return topic in self._wanted
+        namespace = self.get_namespace().rstrip("/")
+        return (topic == DIAGNOSTICS_TOPIC or topic.startswith(namespace + "/")) \
+            and not _is_hidden(topic)
+
+    def _discover(self) -> None:
+        self._check_new_publishers()
+        for topic, types in self.get_topic_names_and_types():
+            known = topic in self._topic_subscriptions or topic in self._skipped
+            if known or not self._wants(topic):
+                continue
+            if len(types) != 1:
+                self._skip(topic, f"it has {len(types)} types ({', '.join(types)})")
+                continue
+            offered = [info.qos_profile for info in self.get_publishers_info_by_topic(topic)]
+            if offered:  # subscribe only once a publisher tells us the QoS to ask for
+                self._subscribe(topic, types[0], offered)
+
+    def _skip(self, topic: str, reason: str) -> None:
+        self._skipped.add(topic)
+        self.get_logger().warning(f"not recording {topic}: {reason}")
+
+    def _subscribe(self, topic: str, type_name: str, offered: list[QoSProfile]) -> None:
+        try:
+            msg_class = message_class(type_name)
+            self._writer.add_topic(topic, type_name, offered)
+        except MessageTypeError as error:
+            self._skip(topic, str(error))
+            return
+        qos = subscription_qos(offered, self._depth)
+        self._counts[topic] = 0
+        self._topic_subscriptions[topic] = _Recording(
+            self.create_subscription(msg_class, topic, self._receiver(topic, msg_class), qos,
+                                     raw=True),
+            len(offered))
+        self.get_logger().info(f"subscribed to {topic} [{type_name}] "
+                               f"{qos.reliability.name.lower()}/{qos.durability.name.lower()}")
+
+    def _check_new_publishers(self) -> None:
+        """Warn about publishers that joined with a QoS the subscription cannot match.
+
+        Polled with the graph instead of an incompatible-QoS event handler: rclpy's executor
+        walks every event handler on each wake, which costs about 10 % of a core at 5 kHz.
+        """
+        for topic, recording in self._topic_subscriptions.items():
+            count = self.count_publishers(topic)
+            if count == recording.publishers:
+                continue
+            recording.publishers = count
+            qos = recording.subscription.qos_profile
+            incompatible = [info.node_name for info in self.get_publishers_info_by_topic(topic)
+                            if not _matches(info.qos_profile, qos)]
+            if incompatible:
+                self.get_logger().warning(
+                    f"publisher(s) {', '.join(incompatible)} of {topic} offer a QoS that the "
+                    f"recorder's {qos.reliability.name.lower()}/{qos.durability.name.lower()} "
+                    f"subscription does not match: their messages are not recorded")
+
+    def _receiver(self, topic: str, msg_class: type) -> Callable[[bytes, dict], None]:
+        clock = self.get_clock()
+        write = self._writer.write
+        counts = self._counts
+
+        def record(data: bytes, info: dict) -> None:
+            log_time = clock.now().nanoseconds
+            write(topic, data, log_time, info.get("source_timestamp") or log_time)
+            counts[topic] += 1
+
+        def receive(data: bytes, info: dict) -> None:
+            if self.failure is not None:
+                return
+            try:
+                record(data, info)
+                # Take what queued up meanwhile in this same callback: one executor wake (about
+                # 0.1 ms of Python) then serves a batch, so a loaded recorder catches up instead
+                # of falling further behind. This is the executor's own take call.
+                handle = self._topic_subscriptions[topic].subscription.handle
+                with handle:
+                    for _ in range(self._depth):
+                        taken = handle.take_message(msg_class, True)
+                        if taken is None:
+                            break
+                        record(*taken)
+            except (OSError, GearSimError) as error:
+                self.failure = f"cannot write {topic}: {error}"
+
+        return receive
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The recorder's command-line options (shared by ``gear-monitor record`` and ``record``)."""
+    parser.add_argument("-o", "--output", metavar="FILE",
+                        help="MCAP file, or a directory for the default name "
+                             "(default: recording_<UTC time>.mcap here)")
+    parser.add_argument("--topics", nargs="+", metavar="TOPIC",
+                        help="topics to record (default: every topic of the node's namespace "
+                             "plus /diagnostics)")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    parser.add_argument("--max-bytes", type=int, metavar="N",
+                        help="split into FILE_0.mcap, FILE_1.mcap... of at most N bytes")
+    parser.add_argument("--max-duration", type=float, metavar="S",
+                        help="split into files of at most S seconds")
+    parser.add_argument("--chunk-size", type=int, metavar="BYTES",
+                        help=f"uncompressed bytes per chunk, the most a killed recorder loses "
+                             f"(default {DEFAULT_CHUNK_SIZE})")
+    parser.add_argument("--queue-depth", type=int, metavar="N",
+                        help=f"subscription history depth (default {DEFAULT_QUEUE_DEPTH})")
+
+
+def _overrides(options: argparse.Namespace) -> list[Parameter]:
+    """Command-line options as parameter overrides (they win over ``--ros-args -p``)."""
+    pairs = [("output", options.output), ("topics", options.topics),
+             ("overwrite", options.overwrite or None), ("max_bytes", options.max_bytes),
+             ("max_duration_s", options.max_duration), ("chunk_size", options.chunk_size),
+             ("queue_depth", options.queue_depth)]
+    return [Parameter(name, value=value) for name, value in pairs if value is not None]
+
+
+def run(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
+    """Record until SIGINT or SIGTERM; return the exit status.
+
+    Parameters
+    ----------
+    options : argparse.Namespace
+        Parsed :func:`add_arguments` options.
+    ros_args : sequence of str
+        Command line handed to ``rclpy.init`` (``--ros-args ...``).
+    """
+    with stop_on_signals() as stop:
+        return _record(options, ros_args, stop)
+
+
+def _record(options: argparse.Namespace, ros_args: Sequence[str], stop: list[bool]) -> int:
+    # The flag is looked at between executor waits, so the file is never cut in a write.
+    rclpy.init(args=list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        node = RecorderNode(parameter_overrides=_overrides(options))
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop and node.failure is None and rclpy.ok():
+            executor.spin_once(timeout_sec=_SPIN_TIMEOUT_S)
+        if node.failure is not None:
+            print(f"record: error: {node.failure}", file=sys.stderr)
+            return 1
+        return 0
+    except (GearSimError, ParameterException, NameValidationException) as error:
+        print(f"record: error: {error}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.close()  # also after an unexpected exception: the file stays readable
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run gear_monitor record [options] [--ros-args ...]``."""
+    argv = list(sys.argv[1:] if args is None else args)
+    parser = argparse.ArgumentParser(prog="record", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    options = parser.parse_args(remove_ros_args(argv))
+    return run(options, [parser.prog, *argv])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,17 @@
+"""The rosbag2 MCAP storage format: the constants writer and reader agree on."""
+
+from __future__ import annotations
+
+import struct
+
+PROFILE = "ros2"
+SCHEMA_ENCODING = "ros2msg"
+MESSAGE_ENCODING = "cdr"
+#: Uncompressed bytes after which a chunk is closed and written (the mcap writer's default).
+DEFAULT_CHUNK_SIZE = 1024 * 1024
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+RECORD_HEADER = struct.Struct("<BQ")  # opcode, content length
+#: Opcode, length, channel id, sequence, log time, publish time: a message record minus its data.
+MESSAGE_RECORD_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
+MAX_TIME_NS = 2**64 - 1  # MCAP times are uint64

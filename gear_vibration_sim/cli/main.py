@@ -1,0 +1,251 @@
+"""Command line: ``gear-sim <command>``.
+
+Commands
+--------
+tvms
+    Time-varying mesh stiffness and load-sharing ratio of the pair, healthy or cracked.
+simulate
+    Offline run of the 6-DOF dynamics, faster than real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Callable, Sequence
+
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.model.params import GearPair, load_gear_pair
+from gear_vibration_sim.model.stiffness import MeshStiffness, MeshStiffnessModel
+
+
+def _add_config(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=Path, default=None, metavar="FILE",
+                        help="gear-pair YAML (default: the paper's Table 2, config/paper_table2.yaml)")
+
+
+def _pair_dict(pair: GearPair) -> dict:
+    """Gear-pair parameters as plain JSON-able data."""
+    import dataclasses
+    return dataclasses.asdict(pair)
+
+
+def _require_plot_backend() -> None:
+    try:
+        import matplotlib
+    except ImportError:
+        raise GearSimError("--plot needs matplotlib: pip install 'gear_vibration_sim[plot]'") from None
+    matplotlib.use("Agg")
+
+
+def _save_figure(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _tvms_cases(args: argparse.Namespace) -> list[RootCrack]:
+    depths, angles = args.crack_depth_mm, args.crack_angle_deg
+    if len(depths) > 1 and len(angles) > 1:
+        raise ParameterError("--crack-depth-mm/--crack-angle-deg", f"{depths} / {angles}",
+                             "several values for one of the two only (the other is held fixed)")
+    return [RootCrack.from_mm_deg(d, a, args.cracked_tooth) for d in depths for a in angles]
+
+
+def _case_label(crack: RootCrack) -> str:
+    return "healthy" if crack.is_healthy else f"q = {crack.depth_mm:g} mm, {crack.angle_deg:g} deg"
+
+
+def _write_tvms_csv(path: Path, results: list[tuple[RootCrack, MeshStiffness]]) -> None:
+    if len(results) == 1:
+        results[0][1].to_csv(path)
+        return
+    import numpy as np
+    columns, header = [results[0][1].angle], ["pinion_angle_rad"]
+    for crack, result in results:
+        tag = f"q{crack.depth_mm:g}mm_a{crack.angle_deg:g}deg"
+        columns.append(result.stiffness)
+        header.append(f"tvms_N_per_m_{tag}")
+        for slot in range(result.lsr.shape[0]):
+            columns.append(result.lsr[slot])
+            header.append(f"lsr_pair{slot + 1}_{tag}")
+    np.savetxt(path, np.column_stack(columns), delimiter=",", header=",".join(header),
+               comments="", fmt="%.9g")
+
+
+def cmd_tvms(args: argparse.Namespace) -> int:
+    """``gear-sim tvms``: TVMS, LSR and summary figures."""
+    pair = load_gear_pair(args.config)
+    cases = _tvms_cases(args)
+    if args.plot:
+        _require_plot_backend()
+    healthy = MeshStiffnessModel(pair)
+    results = [(crack, healthy.with_crack(crack).revolution(args.points_per_mesh)) for crack in cases]
+    report = dict(results[0][1].summary())
+    report["parameters"] = {
+        "config": str(args.config) if args.config else "paper_table2.yaml",
+        "points_per_mesh": args.points_per_mesh, "cracked_tooth": args.cracked_tooth,
+        "crack_depth_mm": cases[0].depth_mm, "crack_angle_deg": cases[0].angle_deg,
+        "gear_pair": _pair_dict(pair)}
+    report["cases"] = [{"crack_depth_mm": c.depth_mm, "crack_angle_deg": c.angle_deg, **r.summary()}
+                       for c, r in results]
+    if args.csv:
+        _write_tvms_csv(args.csv, results)
+    if args.plot:
+        import matplotlib.pyplot as plt
+        fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+        tooth = cases[0].tooth
+        if not all(c.is_healthy for c in cases):
+            healthy.revolution(args.points_per_mesh).plot(axes, label="healthy", tooth=tooth)
+        for crack, result in results:
+            result.plot(axes, label=_case_label(crack), tooth=tooth)
+        axes[0].set_title(f"TVMS and LSR, pinion tooth {tooth} (contact ratio {healthy.contact_ratio:.3f})")
+        _save_figure(fig, args.plot)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        for crack, result in results:
+            s = result.summary()
+            print(f"{_case_label(crack)}: mean {s['mean_stiffness_N_per_m']:.4g} N/m, "
+                  f"min {s['min_stiffness_N_per_m']:.4g}, max {s['max_stiffness_N_per_m']:.4g}, "
+                  f"single-pair mean {s['single_pair_mean_N_per_m']:.4g}, "
+                  f"double-pair mean {s['double_pair_mean_N_per_m']:.4g}, "
+                  f"cracked-interval reduction {100 * s['cracked_interval_mean_reduction']:.2f} %")
+        print(f"contact ratio {healthy.contact_ratio:.4f}, Hertz stiffness {healthy.hertz_stiffness:.4g} N/m")
+    return 0
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr (only drawn when stderr is a terminal, or forced)."""
+
+    def __init__(self, label: str, enabled: bool | None = None, width: int = 40):
+        self.label = label
+        self.width = width
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self._shown = -1
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        percent = int(100 * fraction)
+        if percent == self._shown:
+            return
+        self._shown = percent
+        filled = int(self.width * fraction)
+        sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {percent:3d} %")
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``gear-sim simulate``: offline run, summary, figure and MCAP file."""
+    from gear_vibration_sim.numerics import simulate
+    from gear_vibration_sim.numerics.engine import StreamingEngine
+
+    pair = load_gear_pair(args.config)
+    crack = RootCrack.from_mm_deg(args.crack_depth_mm, args.crack_angle_deg, args.cracked_tooth)
+    if args.plot:
+        _require_plot_backend()
+    engine = StreamingEngine(pair, speed_rpm=args.speed_rpm, torque_Nm=args.torque_Nm, crack=crack,
+                             sample_rate_hz=args.sample_rate_hz, noise_std=args.noise_std, seed=args.seed)
+    on_block, close = None, None
+    if args.out:
+        from gear_vibration_sim.messages.run_writer import McapRunWriter
+        writer = McapRunWriter(args.out, engine, frame_id=args.frame_id, overwrite=args.overwrite)
+        on_block, close = writer.write_block, writer.close
+    long_run = args.duration_s * engine.internal_rate > 2e6
+    progress = ProgressBar("simulate", True if args.progress else (None if long_run else False))
+    try:
+        result = simulate.run(engine, args.duration_s, on_block=on_block, progress=progress)
+    finally:
+        if close is not None:
+            close()
+    report = result.summary()
+    report["parameters"] = {
+        "config": str(args.config) if args.config else "paper_table2.yaml",
+        "duration_s": args.duration_s, "crack_depth_mm": args.crack_depth_mm,
+        "crack_angle_deg": args.crack_angle_deg, "cracked_tooth": args.cracked_tooth,
+        "torque_Nm": args.torque_Nm, "speed_rpm": args.speed_rpm,
+        "sample_rate_hz": args.sample_rate_hz, "internal_rate_hz": engine.internal_rate,
+        "noise_std": args.noise_std, "seed": args.seed, "out": str(args.out) if args.out else None}
+    if args.plot:
+        axes = result.plot()
+        axes[0].set_title(f"{_case_label(crack)}, {args.speed_rpm:g} rpm, {args.torque_Nm:g} N m")
+        _save_figure(axes[0].figure, args.plot)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"{_case_label(crack)}: peak delta {report['max_mesh_displacement_m']:.4g} m, "
+              f"peak |y_p| {report['max_abs_pinion_y_m']:.4g} m, impact period {report['impact_period_s']:.4g} s, "
+              f"{report['steps']} steps in {report['wall_s']:.3g} s ({report['realtime_factor']:.1f}x real time)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``gear-sim`` argument parser."""
+    parser = argparse.ArgumentParser(prog="gear-sim", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    tvms = commands.add_parser("tvms", help="time-varying mesh stiffness and load-sharing ratio",
+                               description="TVMS by the potential-energy method (paper section 2).")
+    _add_config(tvms)
+    tvms.add_argument("--crack-depth-mm", type=float, nargs="+", default=[0.0], metavar="MM",
+                      help="crack depth q_c; several values overlay (default 0 = healthy)")
+    tvms.add_argument("--crack-angle-deg", type=float, nargs="+", default=[50.0], metavar="DEG",
+                      help="crack angle to the tooth centre line; several values overlay (default 50)")
+    tvms.add_argument("--cracked-tooth", type=int, default=0, metavar="I",
+                      help="index of the cracked pinion tooth (default 0)")
+    tvms.add_argument("--points-per-mesh", type=int, default=200, metavar="N",
+                      help="angle samples per mesh period (default 200)")
+    tvms.add_argument("--json", action="store_true", help="print one JSON object")
+    tvms.add_argument("--csv", type=Path, metavar="FILE", help="write angle, TVMS and LSR per pair")
+    tvms.add_argument("--plot", type=Path, metavar="FILE.png", help="draw TVMS and LSR")
+    tvms.set_defaults(handler=cmd_tvms)
+
+    from gear_vibration_sim.numerics.engine import (DEFAULT_NOISE_STD, DEFAULT_SAMPLE_RATE_HZ,
+                                                    DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM)
+    sim = commands.add_parser("simulate", help="offline run of the 6-DOF dynamics",
+                              description="Offline run of the 6-DOF model (paper section 4), faster than real time.")
+    _add_config(sim)
+    sim.add_argument("--duration-s", type=float, default=0.1, metavar="S", help="simulated time (default 0.1)")
+    sim.add_argument("--crack-depth-mm", type=float, default=0.0, metavar="MM", help="crack depth (default 0)")
+    sim.add_argument("--crack-angle-deg", type=float, default=50.0, metavar="DEG", help="crack angle (default 50)")
+    sim.add_argument("--cracked-tooth", type=int, default=0, metavar="I", help="cracked pinion tooth (default 0)")
+    sim.add_argument("--torque-Nm", type=float, default=DEFAULT_TORQUE_NM, metavar="NM",
+                     help=f"pinion torque (default {DEFAULT_TORQUE_NM:g})")
+    sim.add_argument("--speed-rpm", type=float, default=DEFAULT_SPEED_RPM, metavar="RPM",
+                     help=f"pinion speed (default {DEFAULT_SPEED_RPM:g})")
+    sim.add_argument("--sample-rate-hz", type=float, default=DEFAULT_SAMPLE_RATE_HZ, metavar="HZ",
+                     help=f"output sample rate (default {DEFAULT_SAMPLE_RATE_HZ:g})")
+    sim.add_argument("--noise-std", type=float, default=DEFAULT_NOISE_STD, metavar="F",
+                     help=f"measurement noise, fraction of the healthy RMS (default {DEFAULT_NOISE_STD:g}; 0 = off)")
+    sim.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    sim.add_argument("--out", type=Path, metavar="FILE.mcap", help="write the node's messages to MCAP")
+    sim.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    sim.add_argument("--frame-id", default="gearbox", help="gearbox name in the messages (default gearbox)")
+    sim.add_argument("--json", action="store_true", help="print one JSON object")
+    sim.add_argument("--plot", type=Path, metavar="FILE.png", help="draw delta and pinion acceleration")
+    sim.add_argument("--progress", action="store_true", help="draw the progress bar even when not a terminal")
+    sim.set_defaults(handler=cmd_simulate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``gear-sim``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler: Callable[[argparse.Namespace], int] = args.handler
+    try:
+        return handler(args)
+    except GearSimError as exc:
+        print(f"gear-sim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

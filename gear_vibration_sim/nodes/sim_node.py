@@ -1,0 +1,520 @@
+"""ROS 2 node ``sim``: the gear pair's vibration, published in real time by a StreamingEngine.
+
+Run with ``ros2 run gear_vibration_sim sim [--ros-args --params-file config/sim.yaml
+-r __ns:=/gearbox1 -p speed_rpm:=3000.0]`` or ``python -m gear_vibration_sim.sim_node``. Topics
+and messages: :mod:`gear_vibration_sim.topics`; parameters, QoS and diagnostics:
+``docs/ros_interface.md``.
+
+Pacing. Sample ``k`` is stamped ``start + k / sample_rate`` on the ROS clock (system time, or
+``/clock`` with ``use_sim_time``; with simulated time the run starts at the first clock reading
+that is not zero). A timer at the block period publishes, at each tick, every whole block that the
+clock says is complete: ``floor(elapsed * sample_rate / block_samples)`` blocks since the start,
+minus those already published. Counting from the clock rather than from ticks keeps the sample
+count equal to elapsed time x rate (within one block) whatever the timer's jitter, catches up
+after a stall, and never drops or repeats a sample. One tick publishes at most one second of
+blocks, so the executor keeps serving parameter requests while the node catches up.
+
+Changes. Speed, torque, noise and crack set through parameters take effect at the next block,
+continuously (the engine keeps its state; the torque is ramped). A crack schedule changes the
+crack at given simulated times, exactly at the sample of that time (the block is simulated in
+two parts), and the node then updates ``crack_depth_mm`` and ``crack_angle_deg`` so that they
+always show the crack in force.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import secrets
+import sys
+import time
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.context import Context
+from rclpy.exceptions import ParameterException
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos_overriding_options import QoSOverridingOptions
+
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.numerics.engine import (DEFAULT_NOISE_STD, DEFAULT_SAMPLE_RATE_HZ,
+                                                DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, MAX_SPEED_RPM,
+                                                MAX_TORQUE_NM, SimulationBlock, StreamingEngine,
+                                                check_noise_std, check_speed_rpm, check_torque_nm)
+from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.model.geometry import ToothProfile
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.messages.topics import (BLOCK_TOPIC, BURST_S, DEFAULT_DASHBOARD_RATE_HZ,
+                                                DIAGNOSTICS_TOPIC, MessageBuilder,
+                                                dashboard_decimation, diagnostics_message,
+                                                operating_point, topic_layout)
+from gear_vibration_sim.units import NS_PER_S
+
+NODE_NAME = "sim"
+DEFAULT_BLOCK_DURATION_S = 0.05
+DEFAULT_CRACK_ANGLE_DEG = 50.0
+MAX_SAMPLE_RATE_HZ = 100_000.0
+DIAGNOSTICS_PERIOD_S = 1.0
+
+_MAX_SEED = 2**63 - 1
+
+# Double parameters (an integer set at run time is taken as the double it means), the schedule
+# arrays, and every parameter the set-parameters callback applies.
+_DOUBLE_PARAMETERS = ("speed_rpm", "torque_Nm", "crack_depth_mm", "crack_angle_deg", "noise_std",
+                      "sample_rate_hz", "block_duration_s", "dashboard_rate_hz")
+_SCHEDULE_PARAMETERS = ("crack_schedule_times_s", "crack_schedule_depths_mm",
+                        "crack_schedule_angles_deg")
+_RUNTIME_PARAMETERS = ("speed_rpm", "torque_Nm", "noise_std", "crack_depth_mm", "crack_angle_deg",
+                       "cracked_tooth") + _SCHEDULE_PARAMETERS
+
+
+@dataclass(frozen=True)
+class CrackChange:
+    """The crack becomes ``crack`` (``depth_mm``, ``angle_deg`` as given) just before sample
+    ``sample_index``."""
+
+    sample_index: int
+    depth_mm: float
+    angle_deg: float
+    crack: RootCrack
+
+
+@dataclass(frozen=True)
+class RuntimeSettings:
+    """The operating point the parameters ask for (validated)."""
+
+    speed_rpm: float
+    torque_Nm: float
+    noise_std: float
+    crack: RootCrack
+    schedule: tuple[CrackChange, ...]
+
+
+def validated_crack(depth_mm: float, angle_deg: float, tooth: int, profile: ToothProfile) -> RootCrack:
+    """A crack that fits the pinion tooth, else :class:`ParameterError` in the parameters' units."""
+    crack = RootCrack.from_mm_deg(depth_mm, angle_deg, tooth)
+    crack.check_fits(profile)
+    return crack
+
+
+def crack_schedule(times_s: Sequence[float], depths_mm: Sequence[float],
+                   angles_deg: Sequence[float], *, default_angle_deg: float, tooth: int,
+                   sample_rate_hz: float, profile: ToothProfile) -> tuple[CrackChange, ...]:
+    """Validate the schedule parameters and turn them into crack changes at sample indices.
+
+    Parameters
+    ----------
+    times_s : sequence of float
+        Simulated times since the start of the run, non-decreasing, >= 0. The change happens at
+        the first sample at or after the time.
+    depths_mm : sequence of float
+        Crack depth from each time on, one per time.
+    angles_deg : sequence of float
+        Crack angle from each time on, one per time, or empty for ``default_angle_deg``.
+    default_angle_deg : float
+        ``crack_angle_deg``.
+    tooth : int
+        ``cracked_tooth``.
+    sample_rate_hz : float
+    profile : ToothProfile
+        Pinion tooth, to check that each crack fits.
+
+    Raises
+    ------
+    ParameterError
+        Naming the schedule parameter (and entry) at fault.
+    """
+    times, depths, angles = list(times_s), list(depths_mm), list(angles_deg)
+    if len(depths) != len(times):
+        raise ParameterError("crack_schedule_depths_mm", depths,
+                             f"{len(times)} value(s), one per crack_schedule_times_s entry "
+                             "(set the schedule parameters together, atomically)")
+    if angles and len(angles) != len(times):
+        raise ParameterError("crack_schedule_angles_deg", angles,
+                             f"{len(times)} value(s), one per crack_schedule_times_s entry, or "
+                             "none for crack_angle_deg")
+    previous = 0.0
+    for t in times:
+        if not (math.isfinite(t) and t >= previous):
+            raise ParameterError("crack_schedule_times_s", times,
+                                 "non-decreasing finite times >= 0 s since the start of the run")
+        previous = t
+    changes = []
+    for i, (t, depth) in enumerate(zip(times, depths)):
+        angle = angles[i] if angles else default_angle_deg
+        try:
+            crack = validated_crack(depth, angle, tooth, profile)
+        except ParameterError as error:
+            name = {"crack_depth_mm": "crack_schedule_depths_mm",
+                    "crack_angle_deg": "crack_schedule_angles_deg"}.get(error.name, error.name)
+            raise ParameterError(f"{name}[{i}]", error.value, error.allowed) from None
+        # round() absorbs float noise in t * rate (0.1 * 20000 is 2000.0000000000002).
+        changes.append(CrackChange(math.ceil(round(t * sample_rate_hz, 6)), depth, angle, crack))
+    return tuple(changes)
+
+
+def concatenate_blocks(parts: Sequence[SimulationBlock]) -> SimulationBlock:
+    """One block of consecutive parts."""
+    if len(parts) == 1:
+        return parts[0]
+    return SimulationBlock(parts[0].start_index, parts[0].sample_rate,
+                           np.concatenate([p.columns for p in parts]),
+                           np.concatenate([p.velocities for p in parts]))
+
+
+def blocks_due(elapsed_ns: int, sample_rate: Fraction, block_samples: int) -> int:
+    """Whole blocks complete ``elapsed_ns`` after the start (exact; 0 before the start)."""
+    if elapsed_ns <= 0:
+        return 0
+    return (elapsed_ns * sample_rate.numerator) // (sample_rate.denominator * NS_PER_S * block_samples)
+
+
+@contextlib.contextmanager
+def publishing_until_shutdown(context: Context) -> Iterator[None]:
+    """Let a callback's publishing stop quietly once ``context`` is shut down.
+
+    rclpy's SIGINT/SIGTERM handler shuts the context down at once, even in the middle of a
+    callback, and the next ``publish`` then raises; the spin loop ends right after the callback.
+    """
+    try:
+        yield
+    except Exception:
+        if context.ok():
+            raise
+
+
+def default_gearbox_name(namespace: str) -> str:
+    """The namespace without its leading slash (``/plant/gb1`` -> ``plant/gb1``), or ``gearbox``."""
+    return namespace.strip("/") or "gearbox"
+
+
+class SimNode(Node):
+    """Publish the vibration of one simulated gearbox in real time (see the module docstring).
+
+    Parameters
+    ----------
+    **node_options
+        Passed to :class:`rclpy.node.Node` (``context``, ``parameter_overrides``, ...).
+
+    Raises
+    ------
+    GearSimError
+        A parameter is out of range (:class:`ParameterError`) or the gear config is unreadable.
+    rclpy.exceptions.ParameterException
+        A parameter override has the wrong type or is outside its descriptor's range.
+    """
+
+    def __init__(self, **node_options: Any):
+        super().__init__(NODE_NAME, **node_options)
+        self._declare_parameters()
+        pair = load_gear_pair(self._value("gear_config") or None)
+        self._declare_runtime_parameters(pair.pinion.teeth)
+
+        self.gearbox_name = self._value("gearbox_name")
+        seed = self._value("seed")
+        self.seed = secrets.randbits(63) if seed == -1 else seed
+        sample_rate_hz = self._value("sample_rate_hz")
+        dashboard_rate_hz = self._value("dashboard_rate_hz")
+        dashboard_decimation(sample_rate_hz, dashboard_rate_hz)
+        # The engine checks speed, torque, noise and the crack, with the parameters' names.
+        self._engine = StreamingEngine(
+            pair, sample_rate_hz=sample_rate_hz, seed=self.seed, speed_rpm=self._value("speed_rpm"),
+            torque_Nm=self._value("torque_Nm"), noise_std=self._value("noise_std"),
+            crack=RootCrack.from_mm_deg(self._value("crack_depth_mm"), self._value("crack_angle_deg"),
+                                        self._value("cracked_tooth")))
+        self._profile = self._engine.mesh_stiffness_model.pinion_profile
+        self.block_samples = max(1, round(self._value("block_duration_s") * sample_rate_hz))
+        self.block_duration_s = self.block_samples / sample_rate_hz
+        self._rate = Fraction(sample_rate_hz)
+        self._block_period_ns = round(self.block_duration_s * NS_PER_S)
+        self._max_blocks_per_tick = max(1, math.ceil(BURST_S * sample_rate_hz / self.block_samples))
+
+        self._settings = self._runtime_settings({})
+        self._crack = self._settings.crack
+        self._pending_changes = list(self._settings.schedule)
+
+        # Data topics accept the standard start-up overrides of history, depth and reliability
+        # (-p qos_overrides./gearbox1/vibration/block.publisher.depth:=100).
+        self._topic_publishers = {
+            spec.name: self.create_publisher(
+                spec.msg_type, spec.name, spec.qos,
+                qos_overriding_options=None if spec.name == DIAGNOSTICS_TOPIC
+                else QoSOverridingOptions.with_default_policies())
+            for spec in topic_layout(sample_rate_hz, self.block_samples, dashboard_rate_hz)}
+        self._builder: MessageBuilder | None = None
+        self._dashboard_rate_hz = dashboard_rate_hz
+
+        self.blocks_published = 0
+        self.samples_published = 0
+        self.overruns = 0
+        self._start_ns: int | None = None
+        self._worst_lag_s = 0.0
+        self._overruns_reported = 0
+        self._cpu_mark = (time.monotonic(), time.process_time())
+
+        self.add_pre_set_parameters_callback(self._accept_integers_for_doubles)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # The start is read before the timer exists, so tick k finds exactly k blocks due.
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns > 0:
+            self._start(now_ns)
+        self._block_timer = self.create_timer(self.block_duration_s, self._publish_due_blocks)
+        self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.get_logger().info(
+            f"{self.gearbox_name}: {self.block_samples} samples x {sample_rate_hz:g} Hz per block "
+            f"on {self._topic_publishers[BLOCK_TOPIC].topic_name}, dashboard {dashboard_rate_hz:g} Hz, "
+            f"seed {self.seed}")
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _declare(self, name: str, default: Any, description: str, *, read_only: bool = False,
+                 value_range: tuple[float, float] | None = None) -> None:
+        descriptor = ParameterDescriptor(description=description, read_only=read_only)
+        if value_range is not None and isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(from_value=value_range[0], to_value=value_range[1])]
+        elif value_range is not None:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(value_range[0]), to_value=float(value_range[1]))]
+        self.declare_parameter(name, default, descriptor)
+
+    def _declare_parameters(self) -> None:
+        """The structural parameters, read-only after start."""
+        fixed = " Read-only: fixed for the run."
+        self._declare("gear_config", "", "Gear-pair YAML file; empty = the paper's Table 2 "
+                      "(share/gear_vibration_sim/config/paper_table2.yaml)." + fixed, read_only=True)
+        self._declare("gearbox_name", default_gearbox_name(self.get_namespace()),
+                      "header.frame_id of every message and diagnostics hardware_id; default: "
+                      "the namespace, or 'gearbox'." + fixed, read_only=True)
+        # Up to half the engine's default internal rate: at the internal rate itself the engine
+        # has no decimation filter to design and fails.
+        self._declare("sample_rate_hz", DEFAULT_SAMPLE_RATE_HZ, "Output sample rate, Hz." + fixed,
+                      read_only=True, value_range=(1000.0, MAX_SAMPLE_RATE_HZ))
+        self._declare("block_duration_s", DEFAULT_BLOCK_DURATION_S,
+                      "Duration of one vibration/block message, s (rounded to whole samples)." + fixed,
+                      read_only=True, value_range=(0.001, 1.0))
+        self._declare("dashboard_rate_hz", DEFAULT_DASHBOARD_RATE_HZ,
+                      "Rate of the dashboard/* streams, Hz (block means of sample_rate_hz / "
+                      "dashboard_rate_hz samples, a whole number)." + fixed,
+                      read_only=True, value_range=(1.0, MAX_SAMPLE_RATE_HZ))
+        self._declare("seed", -1, "Seed of the measurement noise; -1 = a random seed (logged)." + fixed,
+                      read_only=True, value_range=(-1, _MAX_SEED))
+
+    def _declare_runtime_parameters(self, pinion_teeth: int) -> None:
+        """The operating point, changeable at run time."""
+        self._declare("speed_rpm", DEFAULT_SPEED_RPM, "Pinion speed, rpm, (0, 20000].",
+                      value_range=(0.0, MAX_SPEED_RPM))
+        self._declare("torque_Nm", DEFAULT_TORQUE_NM, "Pinion torque, N m; changes are ramped.",
+                      value_range=(0.0, MAX_TORQUE_NM))
+        self._declare("noise_std", DEFAULT_NOISE_STD,
+                      "Measurement noise, fraction of each channel's healthy RMS (0 = none).",
+                      value_range=(0.0, 1.0))
+        self._declare("crack_depth_mm", 0.0,
+                      "Root crack depth, mm (0 = healthy); at most the depth whose tip reaches the "
+                      "tooth centre line (2.38 mm at 50 deg for Table 2).",
+                      value_range=(0.0, math.inf))
+        self._declare("crack_angle_deg", DEFAULT_CRACK_ANGLE_DEG,
+                      "Angle between crack and tooth centre line, deg, (0, 90].",
+                      value_range=(0.0, 90.0))
+        self._declare("cracked_tooth", 0, "Index of the cracked pinion tooth.",
+                      value_range=(0, pinion_teeth - 1))
+        schedule = (" Set the schedule parameters together (set_parameters_atomically); a new "
+                    "schedule replaces the changes still to come.")
+        for name, description in (
+                ("crack_schedule_times_s", "Simulated times (s since the start) at which the crack "
+                                           "changes; unset = no schedule."),
+                ("crack_schedule_depths_mm", "Crack depth from each schedule time on, mm."),
+                ("crack_schedule_angles_deg", "Crack angle from each schedule time on, deg; unset = "
+                                              "crack_angle_deg.")):
+            # Typed declaration: an empty list cannot carry a type in ROS 2, so 'no schedule' is
+            # an unset parameter.
+            self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY,
+                                   ParameterDescriptor(description=description + schedule))
+
+    def _value(self, name: str) -> Any:
+        """A parameter's value; None for an unset schedule array."""
+        return self.get_parameter_or(name, Parameter(name, Parameter.Type.NOT_SET)).value
+
+    def _runtime_settings(self, changes: Mapping[str, Any]) -> RuntimeSettings:
+        """The settings of the current parameters with ``changes`` applied, validated."""
+        values = {name: changes.get(name, self._value(name)) for name in _RUNTIME_PARAMETERS}
+        tooth = values["cracked_tooth"]
+        return RuntimeSettings(
+            speed_rpm=check_speed_rpm(values["speed_rpm"]),
+            torque_Nm=check_torque_nm(values["torque_Nm"]),
+            noise_std=check_noise_std(values["noise_std"]),
+            crack=validated_crack(values["crack_depth_mm"], values["crack_angle_deg"], tooth,
+                                  self._profile),
+            schedule=crack_schedule(
+                values["crack_schedule_times_s"] or (), values["crack_schedule_depths_mm"] or (),
+                values["crack_schedule_angles_deg"] or (), default_angle_deg=values["crack_angle_deg"],
+                tooth=tooth, sample_rate_hz=self._engine.sample_rate, profile=self._profile))
+
+    @staticmethod
+    def _accept_integers_for_doubles(parameters: list[Parameter]) -> list[Parameter]:
+        """``ros2 param set ... speed_rpm 3000`` sends an integer; take it as the double it means."""
+        accepted = []
+        for parameter in parameters:
+            if parameter.name in _DOUBLE_PARAMETERS and parameter.type_ == Parameter.Type.INTEGER:
+                parameter = Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
+            elif (parameter.name in _SCHEDULE_PARAMETERS
+                  and parameter.type_ == Parameter.Type.INTEGER_ARRAY):
+                parameter = Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
+                                      [float(v) for v in parameter.value])
+            accepted.append(parameter)
+        return accepted
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Validate a change as a whole, then apply it to the engine before the next block."""
+        try:
+            settings = self._runtime_settings({p.name: p.value for p in parameters})
+        except ParameterError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self._apply(settings)
+        return SetParametersResult(successful=True)
+
+    def _apply(self, settings: RuntimeSettings) -> None:
+        engine, old = self._engine, self._settings
+        if settings.speed_rpm != old.speed_rpm:
+            engine.set_speed(settings.speed_rpm)
+        if settings.torque_Nm != old.torque_Nm:
+            engine.set_torque(settings.torque_Nm)
+        if settings.noise_std != old.noise_std:
+            engine.set_noise(settings.noise_std)
+        if settings.crack != self._crack:
+            engine.set_crack(settings.crack)
+            self._crack = settings.crack
+        if settings.schedule != old.schedule:
+            self._pending_changes = [change for change in settings.schedule
+                                     if change.sample_index >= engine.samples_emitted]
+        self._settings = settings
+
+    # -- publishing -----------------------------------------------------------------------------
+    def _start(self, now_ns: int) -> None:
+        self._start_ns = now_ns
+        self._builder = MessageBuilder.for_engine(self._engine, self.gearbox_name,
+                                                  self._dashboard_rate_hz, now_ns)
+
+    def _next_block(self) -> SimulationBlock:
+        """Simulate one block, changing the crack mid-block where the schedule says."""
+        engine = self._engine
+        end = engine.samples_emitted + self.block_samples
+        parts, applied = [], None
+        while self._pending_changes and self._pending_changes[0].sample_index < end:
+            applied = self._pending_changes.pop(0)
+            if applied.sample_index > engine.samples_emitted:
+                parts.append(engine.advance(applied.sample_index - engine.samples_emitted))
+            engine.set_crack(applied.crack)
+            self._crack = applied.crack
+        parts.append(engine.advance(end - engine.samples_emitted))
+        if applied is not None:
+            self._show_crack_in_parameters(applied)
+        return concatenate_blocks(parts)
+
+    def _show_crack_in_parameters(self, change: CrackChange) -> None:
+        """Make crack_depth_mm / crack_angle_deg show the crack the schedule put in force (the
+        values as given, so the callback finds the crack unchanged)."""
+        result = self.set_parameters_atomically([
+            Parameter("crack_depth_mm", Parameter.Type.DOUBLE, change.depth_mm),
+            Parameter("crack_angle_deg", Parameter.Type.DOUBLE, change.angle_deg)])
+        if not result.successful:
+            self.get_logger().warning(f"crack parameters not updated: {result.reason}")
+
+    def _publish_due_blocks(self) -> None:
+        clock = self.get_clock()
+        tick_ns = clock.now().nanoseconds
+        if self._start_ns is None:
+            if tick_ns > 0:         # simulated time: the clock has started
+                self._start(tick_ns)
+                # Tick k must come k periods after the start, not on the grid of the timer's
+                # creation at time 0, or every block would wait for a later tick.
+                self._block_timer.reset()
+            return
+        due = blocks_due(tick_ns - self._start_ns, self._rate, self.block_samples) - self.blocks_published
+        with publishing_until_shutdown(self.context):
+            for _ in range(min(due, self._max_blocks_per_tick)):
+                block = self._next_block()
+                for topic, msg, _ in self._builder.build(block):
+                    self._topic_publishers[topic].publish(msg)
+                self.blocks_published += 1
+                self.samples_published += len(block)
+        end_ns = clock.now().nanoseconds
+        if end_ns - tick_ns > self._block_period_ns:
+            self.overruns += 1
+        if due > 0:
+            self._worst_lag_s = max(self._worst_lag_s, self._lag_s(end_ns, self.blocks_published))
+
+    def _lag_s(self, now_ns: int, blocks: int) -> float:
+        """How long after block ``blocks - 1`` was complete on the clock ``now_ns`` is."""
+        return (now_ns - self._builder.sample_stamp_ns(blocks * self.block_samples)) / NS_PER_S
+
+    def _publish_diagnostics(self) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        wall, cpu = time.monotonic(), time.process_time()
+        cpu_percent = 100.0 * (cpu - self._cpu_mark[1]) / max(wall - self._cpu_mark[0], 1e-9)
+        self._cpu_mark = (wall, cpu)
+        # The worst publication delay since the last report, or the delay of a block that is due
+        # and not yet published (a stalled node).
+        lag_s = 0.0 if self._start_ns is None else max(
+            self._worst_lag_s, self._lag_s(now_ns, self.blocks_published + 1), 0.0)
+        recent_overruns = self.overruns - self._overruns_reported
+        self._worst_lag_s, self._overruns_reported = 0.0, self.overruns
+        if self._start_ns is None:
+            level, message = DiagnosticStatus.OK, "waiting for the clock (use_sim_time)"
+        elif lag_s > self.block_duration_s:
+            level, message = DiagnosticStatus.WARN, f"behind real time by {lag_s:.3g} s"
+        elif recent_overruns:
+            level, message = DiagnosticStatus.WARN, f"{recent_overruns} overrun(s) in the last second"
+        else:
+            level, message = DiagnosticStatus.OK, "running in real time"
+        values = {"lag_s": lag_s, "overruns": self.overruns, "blocks_published": self.blocks_published,
+                  "samples_published": self.samples_published, **operating_point(self._engine),
+                  "cpu_percent": cpu_percent, "seed": self.seed}
+        with publishing_until_shutdown(self.context):
+            self._topic_publishers[DIAGNOSTICS_TOPIC].publish(
+                diagnostics_message(now_ns, self.gearbox_name, level, message, values))
+
+
+def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
+    """Create a node and spin it until Ctrl-C or SIGTERM, the way every node of the project runs.
+
+    Returns 0, or 2 with one line on stderr when the node refuses its start-up parameters
+    (``GearSimError`` or rclpy's ``ParameterException``).
+    """
+    try:
+        rclpy.init(args=None if args is None else list(args))
+        try:
+            node = make_node()
+        except (GearSimError, ParameterException) as error:
+            print(f"{name}: error: {error}", file=sys.stderr)
+            return 2
+        try:
+            rclpy.spin(node)
+        except RCLError:
+            # SIGINT shuts the context down from the signal handler; if that lands while the
+            # executor builds its wait set, rclpy raises this instead of ExternalShutdownException.
+            if rclpy.ok():
+                raise
+        finally:
+            node.destroy_node()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until Ctrl-C or SIGTERM; returns the exit status (0, or 2 on a bad setting)."""
+    return spin_node(SimNode, NODE_NAME, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

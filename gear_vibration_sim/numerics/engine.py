@@ -1,0 +1,365 @@
+"""Streaming simulation engine: the 6-DOF model stepped by Newmark-beta, decimated to the output
+rate, with measurement noise, and changes of crack, speed, torque and noise between calls.
+
+Internal step and anti-aliasing: the model is integrated at ``D * sample_rate_hz`` with
+``D = ceil(internal_rate_hz / sample_rate_hz)`` (200 kHz or more by default, which keeps the peak
+error of delta below 0.5 %, see ``docs/dynamics.md``). The measured channels are low-pass
+filtered by a linear-phase FIR (Kaiser window, pass band to 0.4 x the output rate, 40 dB of
+attenuation from 0.6 x, so aliases in [0, 0.4 fs] stay 40 dB down, below the default noise) and
+taken every D-th internal sample (``kernel.measure``; channels that are exact linear combinations
+of others, such as delta, are combined after filtering, which is the same as filtering them).
+The filter's delay is compensated by integrating ``(taps - 1) / 2`` internal steps ahead, so
+sample ``k`` is the filtered response *at* ``k / sample_rate_hz``. ``mesh_stiffness_N_m``, time,
+angle and index are exact point samples (they are model state, not measurements).
+
+Noise: Gaussian, independent per channel and sample, with standard deviation ``noise_std`` times
+the channel's RMS (about its mean) in healthy steady running at the engine's initial operating
+point, measured once at construction (a sensor's noise floor does not follow the load). Seeded
+(``numpy.random.default_rng(seed)``, whose deviates the compiled output stage draws in the order
+of ``rng.standard_normal((n, channels))``), so runs are reproducible and the stream does not
+depend on how it is cut into blocks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import signal
+
+from . import kernel
+from .channels import CHANNEL_INDEX, CHANNEL_NAMES
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.model.dynamics import DOF, GearDynamics, MeshTables
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.model.params import GearPair
+from gear_vibration_sim.validation import require_int, require_range
+from gear_vibration_sim.model.stiffness import MeshStiffnessModel
+
+DEFAULT_SPEED_RPM = 2400.0
+#: Pinion torque that gives the paper's healthy peak delta of about 1.25e-7 m at 2400 rpm
+#: (section 4.2; the paper does not state its torque). See README, "Dynamics".
+DEFAULT_TORQUE_NM = 0.68
+DEFAULT_SAMPLE_RATE_HZ = 20_000.0
+DEFAULT_INTERNAL_RATE_HZ = 200_000.0
+DEFAULT_NOISE_STD = 0.05
+DEFAULT_TORQUE_RAMP_S = 0.02
+
+#: Anti-aliasing filter: pass band edge and stop band edge as fractions of the output rate.
+PASS_EDGE = 0.4
+STOP_EDGE = 0.6
+STOP_ATTENUATION_DB = 40.0
+
+MAX_SPEED_RPM = 20_000.0
+MAX_TORQUE_NM = 1.0e4
+
+# The measured channels, in the order of kernel.MEASURED; the velocities follow them.
+_MEASURED_CHANNELS = ("pinion_x_m", "pinion_y_m", "pinion_theta_rad", "gear_x_m", "gear_y_m", "gear_theta_rad",
+                      "pinion_x_acc_m_s2", "pinion_y_acc_m_s2", "pinion_theta_acc_rad_s2",
+                      "gear_x_acc_m_s2", "gear_y_acc_m_s2", "gear_theta_acc_rad_s2",
+                      "mesh_deflection_m", "mesh_force_N")
+VELOCITY_NAMES = ("pinion_x_vel_m_s", "pinion_y_vel_m_s", "pinion_theta_vel_rad_s",
+                  "gear_x_vel_m_s", "gear_y_vel_m_s", "gear_theta_vel_rad_s")
+#: The measured channels, which carry noise, in the order of ``StreamingEngine.noise_reference``.
+NOISY_CHANNELS = _MEASURED_CHANNELS + VELOCITY_NAMES
+_NOISY = len(NOISY_CHANNELS)
+assert _NOISY == len(kernel.MEASURED)
+# Where kernel.measure writes into the buffer behind a block (the channels, then the velocities):
+# the measured channels, then the stiffness and the angle.
+_RECORD_COLUMNS = np.array([CHANNEL_INDEX[name] for name in _MEASURED_CHANNELS]
+                           + [len(CHANNEL_NAMES) + i for i in range(len(VELOCITY_NAMES))]
+                           + [CHANNEL_INDEX["mesh_stiffness_N_m"], CHANNEL_INDEX["pinion_angle_rad"]])
+
+
+def check_speed_rpm(value: float) -> float:
+    """Validate a pinion speed in rpm."""
+    return require_range("speed_rpm", value, 0.0, MAX_SPEED_RPM, low_open=True, unit="rpm")
+
+
+def check_torque_nm(value: float) -> float:
+    """Validate a pinion torque in N m (the model has one loaded flank, so no reversal)."""
+    return require_range("torque_Nm", value, 0.0, MAX_TORQUE_NM, unit="N m")
+
+
+def check_noise_std(value: float) -> float:
+    """Validate a relative noise level."""
+    return require_range("noise_std", value, 0.0, 1.0, unit="(fraction of the healthy RMS)")
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationBlock:
+    """Samples ``start_index .. start_index + n - 1`` of a run.
+
+    Attributes
+    ----------
+    start_index : int
+        Index of the first sample since the start of the run.
+    sample_rate : float
+        Samples per second.
+    columns : ndarray, shape (n, len(CHANNELS))
+        The channels of ``channels.CHANNELS``, in that order.
+    velocities : ndarray, shape (n, 6)
+        Velocities in the order of ``VELOCITY_NAMES``.
+    """
+
+    start_index: int
+    sample_rate: float
+    columns: np.ndarray
+    velocities: np.ndarray = field(repr=False)
+
+    def __len__(self) -> int:
+        return self.columns.shape[0]
+
+    def column(self, name: str) -> np.ndarray:
+        """One channel by name (``channels.CHANNEL_NAMES`` or ``VELOCITY_NAMES``)."""
+        if name in CHANNEL_INDEX:
+            return self.columns[:, CHANNEL_INDEX[name]]
+        if name in VELOCITY_NAMES:
+            return self.velocities[:, VELOCITY_NAMES.index(name)]
+        raise KeyError(f"unknown channel {name!r}; known: {', '.join(CHANNEL_NAMES + VELOCITY_NAMES)}")
+
+
+def anti_alias_taps(internal_rate: float, sample_rate: float) -> np.ndarray:
+    """Symmetric low-pass FIR of the decimation (see the module docstring); a single unit tap
+    when the output rate is the internal rate (nothing to decimate)."""
+    if internal_rate <= sample_rate:
+        return np.ones(1)
+    width = (STOP_EDGE - PASS_EDGE) * sample_rate / (0.5 * internal_rate)
+    taps, beta = signal.kaiserord(STOP_ATTENUATION_DB, width)
+    taps |= 1                                   # odd length: integer delay
+    cutoff = 0.5 * (PASS_EDGE + STOP_EDGE) * sample_rate
+    return signal.firwin(taps, cutoff, window=("kaiser", beta), fs=internal_rate)
+
+
+class StreamingEngine:
+    """The gear pair's vibration, produced block by block.
+
+    Parameters
+    ----------
+    pair : GearPair
+    speed_rpm : float
+        Pinion speed, (0, 20000] rpm.
+    torque_Nm : float
+        Pinion (input) torque, [0, 1e4] N m; the gear carries ``T r_bg / r_bp``.
+    crack : RootCrack or None
+    sample_rate_hz : float
+        Output rate; at most ``internal_rate_hz``.
+    internal_rate_hz : float
+        Lowest integration rate; the actual one is the next multiple of the output rate.
+    noise_std : float
+        Measurement noise, fraction of each channel's healthy RMS, [0, 1]; 0 turns it off.
+    seed : int or None
+        Seed of the noise generator.
+    torque_ramp_s : float
+        Duration of the raised-cosine ramp applied to every torque change (0 = step).
+    newmark_beta : float
+        Newmark beta in [1/12, 1/4]; 1/4 is average acceleration.
+    noise_reference : ndarray or None
+        Per-channel RMS the noise is relative to (``noise_reference`` of another engine, to share
+        a noise floor); ``None`` measures healthy steady running at construction.
+    """
+
+    def __init__(self, pair: GearPair, *, speed_rpm: float = DEFAULT_SPEED_RPM,
+                 torque_Nm: float = DEFAULT_TORQUE_NM, crack: RootCrack | None = None,
+                 sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ,
+                 internal_rate_hz: float = DEFAULT_INTERNAL_RATE_HZ,
+                 noise_std: float = DEFAULT_NOISE_STD, seed: int | None = None,
+                 torque_ramp_s: float = DEFAULT_TORQUE_RAMP_S, newmark_beta: float = kernel.AVERAGE_ACCELERATION,
+                 noise_reference: np.ndarray | None = None):
+        self._omega = check_speed_rpm(speed_rpm) * math.pi / 30.0
+        torque = check_torque_nm(torque_Nm)
+        self._noise_std = check_noise_std(noise_std)
+        internal_rate_hz = require_range("internal_rate_hz", internal_rate_hz, 1.0e3, 1.0e8, unit="Hz")
+        self.sample_rate = require_range("sample_rate_hz", sample_rate_hz, 0.0, internal_rate_hz,
+                                         low_open=True, unit="Hz (at most internal_rate_hz)")
+        self.torque_ramp_s = require_range("torque_ramp_s", torque_ramp_s, 0.0, 10.0, unit="s")
+        self.beta = require_range("newmark_beta", newmark_beta, kernel.FOX_GOODWIN, kernel.AVERAGE_ACCELERATION)
+        if seed is not None:
+            require_int("seed", seed, 0)
+        self.seed = seed
+        self.decimation = math.ceil(internal_rate_hz / self.sample_rate - 1e-9)
+        self.internal_rate = self.decimation * self.sample_rate
+        self._h = 1.0 / self.internal_rate
+
+        self._healthy_model = MeshStiffnessModel(pair)
+        self.dynamics = GearDynamics(self._healthy_model)
+        self._check_stability()
+        self._geometry = self.dynamics.kernel_geometry()
+        self._model = self.dynamics.kernel_model()
+        self._events = self.dynamics.event_phases()
+        self._taps = anti_alias_taps(self.internal_rate, self.sample_rate)
+        self._lead = (len(self._taps) - 1) // 2
+
+        # The run starts at the static equilibrium of the initial crack: no start-up transient from it.
+        initial = self._healthy_model.with_crack(crack)
+        self._crack: RootCrack | None = initial.crack
+        self._set_tables(MeshTables.from_model(initial))
+        self._torque_from = self._torque_to = torque
+        self._ramp_start = 0.0
+        self._rng = np.random.default_rng(seed)
+        self._reset_state()
+        if noise_reference is None:
+            quiet = StreamingEngine(pair, speed_rpm=self.speed_rpm, torque_Nm=torque,
+                                    sample_rate_hz=self.sample_rate, internal_rate_hz=internal_rate_hz,
+                                    noise_std=0.0, newmark_beta=self.beta, noise_reference=np.zeros(_NOISY))
+            revolution = max(1, round(self.sample_rate * 2.0 * math.pi / self._omega))
+            measured = np.empty((2 * revolution, _NOISY + 2))
+            quiet._advance_raw(revolution, measured, np.arange(_NOISY + 2))    # settle the start-up transient
+            quiet._advance_raw(2 * revolution, measured, np.arange(_NOISY + 2))
+            noise_reference = measured[:, :_NOISY].std(axis=0)
+        self.noise_reference = np.array(noise_reference, dtype=float)
+        if self.noise_reference.shape != (_NOISY,) or not np.all(np.isfinite(self.noise_reference)):
+            raise ParameterError("noise_reference", noise_reference, f"{_NOISY} finite RMS values")
+
+    # -- state ------------------------------------------------------------------------------
+    def _reset_state(self) -> None:
+        """Static equilibrium at angle 0, time 0, and the filter history of that state."""
+        d = self.dynamics
+        self._d = d.static_deflection(self._tables, 0.0, self._torque_to)
+        self._v = np.zeros(DOF)
+        self._a = np.zeros(DOF)
+        self._clock = kernel.new_clock(0.0, self._geometry, self._events)
+        self._steps = 0                      # internal steps integrated
+        self._emitted = 0                    # output samples returned
+        k, _ = d.mesh_state(self._tables, 0.0)
+        initial = dict(zip(("x_p", "y_p", "theta_p", "x_g", "y_g"), self._d),
+                       force=k * (d.mesh_vector @ self._d), stiffness=k)
+        record = np.array([initial.get(name, 0.0) for name in kernel.OUTPUT_ROWS])
+        self._refresh_acceleration()         # the rigid-free remainder of the static state: ~0
+        # Internal samples -lead .. 0 at the initial state: the run starts from rest at equilibrium.
+        self._history = np.repeat(record[:, None], self._lead + 1, axis=1)
+        self._history_start = -self._lead    # internal index of history[:, 0]
+        self._history_fill = self._lead + 1  # columns of history in use
+
+    def _check_stability(self) -> None:
+        if self.beta >= kernel.AVERAGE_ACCELERATION:
+            return
+        # Conditionally stable for omega_max h < 1 / sqrt(gamma/2 - beta); keep a 20 % margin.
+        d = self.dynamics
+        k = np.diag(d.support_stiffness) + 2.0 * d.mean_stiffness * np.outer(d.mesh_vector, d.mesh_vector)
+        omega_max = math.sqrt(max(np.linalg.eigvals(k / d.mass[:, None]).real))
+        limit = 1.0 / math.sqrt(kernel.GAMMA / 2 - self.beta)
+        if omega_max * self._h > 0.8 * limit:
+            raise ParameterError("internal_rate_hz", self.internal_rate,
+                                 f">= {omega_max / (0.8 * limit):.0f} Hz for newmark_beta = {self.beta:g}")
+
+    @property
+    def time(self) -> float:
+        """Time of the next output sample, s."""
+        return self._emitted / self.sample_rate
+
+    @property
+    def internal_steps(self) -> int:
+        """Internal integration steps taken so far (including the filter's look-ahead)."""
+        return self._steps
+
+    @property
+    def samples_emitted(self) -> int:
+        """Output samples returned so far."""
+        return self._emitted
+
+    @property
+    def speed_rpm(self) -> float:
+        return self._omega * 30.0 / math.pi
+
+    @property
+    def torque_Nm(self) -> float:
+        """Torque the engine is heading to (the end of a ramp in progress)."""
+        return self._torque_to
+
+    @property
+    def noise_std(self) -> float:
+        return self._noise_std
+
+    @property
+    def crack(self) -> RootCrack | None:
+        return self._crack
+
+    @property
+    def mesh_stiffness_model(self) -> MeshStiffnessModel:
+        """Healthy model of the pair."""
+        return self._healthy_model
+
+    # -- changes between calls ----------------------------------------------------------------
+    def set_crack(self, crack: RootCrack | None) -> None:
+        """Replace the crack (``None`` or zero depth heals it). Validated before anything changes."""
+        model = self._healthy_model.with_crack(crack)
+        self._set_tables(MeshTables.from_model(model))
+        self._crack = model.crack
+        self._refresh_acceleration()
+
+    def set_speed(self, speed_rpm: float) -> None:
+        """New pinion speed from the current instant; the angle stays continuous."""
+        self._omega = check_speed_rpm(speed_rpm) * math.pi / 30.0
+
+    def set_torque(self, torque_Nm: float) -> None:
+        """Ramp the torque to a new value over ``torque_ramp_s`` from the current instant."""
+        target = check_torque_nm(torque_Nm)
+        now = self._steps * self._h
+        self._torque_from = self._torque_at(now)
+        self._torque_to = target
+        self._ramp_start = now
+
+    def set_noise(self, noise_std: float) -> None:
+        """New relative noise level."""
+        self._noise_std = check_noise_std(noise_std)
+
+    def _torque_at(self, t: float) -> float:
+        return kernel.torque_at(t, self._torque_from, self._torque_to, self._ramp_start, self.torque_ramp_s)
+
+    def _set_tables(self, tables: MeshTables) -> None:
+        self._tables = tables
+        self._phase_table, self._variant_of = self.dynamics.phase_table(tables)
+        self._step_table = kernel.step_table(self._phase_table, self._h, self.beta, self._model, self._geometry)
+
+    def _refresh_acceleration(self) -> None:
+        kernel.initial_acceleration(self._d, self._v, self._a, self._clock, self._torque_at(self._steps * self._h),
+                                    self._model, self._geometry, self._events, self._phase_table, self._variant_of)
+
+    # -- stepping -------------------------------------------------------------------------------
+    def _integrate(self, n_steps: int) -> None:
+        """Integrate ``n_steps`` internal steps, appending them to the filter history."""
+        need = self._history_fill + n_steps
+        if need > self._history.shape[1]:
+            grown = np.empty((self._history.shape[0], max(need, 2 * self._history.shape[1])))
+            grown[:, :self._history_fill] = self._history[:, :self._history_fill]
+            self._history = grown
+        out = self._history[:, self._history_fill:need]
+        kernel.integrate(self._d, self._v, self._a, self._clock, self._steps, n_steps, self._h, self.beta,
+                         self._omega, self._torque_from, self._torque_to, self._ramp_start, self.torque_ramp_s,
+                         self._model, self._geometry, self._events, self._phase_table, self._step_table,
+                         self._variant_of, out)
+        self._steps += n_steps
+        self._history_fill = need
+
+    def _advance_raw(self, n: int, out: np.ndarray, columns: np.ndarray) -> None:
+        """The next ``n`` output samples (see ``kernel.measure``): the measured channels
+        (``NOISY_CHANNELS``, noise added), the stiffness and the angle into ``out[:, columns]``."""
+        first = self._emitted * self.decimation                 # internal index of the first sample
+        last_needed = (self._emitted + n - 1) * self.decimation + self._lead
+        new = last_needed - self._steps if n > 0 else 0
+        if new > 0:
+            self._integrate(new)
+        offset = first - self._lead - self._history_start      # history column of the first tap
+        kernel.measure(self._history, self._taps, offset, self.decimation, n, self._model, self._geometry,
+                       self._noise_std * self.noise_reference, self._rng, out, columns)
+        self._emitted += n
+        # Keep the columns the next output sample's filter still needs, moved to the front.
+        keep_from = self._emitted * self.decimation - self._lead - self._history_start
+        kept = self._history_fill - keep_from
+        self._history[:, :kept] = self._history[:, keep_from:self._history_fill]
+        self._history_fill = kept
+        self._history_start += keep_from
+
+    def advance(self, n_samples: int) -> SimulationBlock:
+        """Produce the next ``n_samples`` output samples (any number, 0 included)."""
+        n = require_int("n_samples", n_samples, 0)
+        start = self._emitted
+        # One buffer: the block's channels, then the velocities (both returned as views).
+        record = np.empty((n, len(CHANNEL_NAMES) + len(VELOCITY_NAMES)))
+        self._advance_raw(n, record, _RECORD_COLUMNS)
+        columns = record[:, :len(CHANNEL_NAMES)]
+        columns[:, CHANNEL_INDEX["sample_index"]] = np.arange(start, start + n)
+        columns[:, CHANNEL_INDEX["time_s"]] = columns[:, CHANNEL_INDEX["sample_index"]] / self.sample_rate
+        return SimulationBlock(start, self.sample_rate, columns, record[:, len(CHANNEL_NAMES):])
