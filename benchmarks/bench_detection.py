@@ -24,8 +24,9 @@ from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.detection.detector import CrackDetector, DetectorConfig
 from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, StreamingEngine
 from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
 
 GRADES = {1: 0.5, 2: 1.0, 3: 1.5, 4: 2.0}
 CRACK_ANGLE_DEG = 50.0

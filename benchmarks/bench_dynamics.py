@@ -18,11 +18,12 @@ import time
 
 import numpy as np
 
-from gear_vibration_sim.numerics import kernel, simulate
 from gear_vibration_sim.model.dynamics import DOF, GearDynamics, MeshTables
-from gear_vibration_sim.numerics.engine import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, StreamingEngine
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
+from gear_vibration_sim.numerics import kernel, simulate
+from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
 
 RUN_S = 2.0
 BLOCK = 1000

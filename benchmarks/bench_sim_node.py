@@ -36,9 +36,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from ros_harness import RosProcess, TopicRecorder  # noqa: E402
 
-from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.messages.topics import MessageBuilder
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.numerics.engine import StreamingEngine
 
 NAMESPACE = "/bench_sim"
 BLOCK_DURATION_S = 0.05

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from gear_vibration_sim.numerics import kernel, simulate
 from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.numerics import kernel, simulate
+from gear_vibration_sim.numerics.engine import StreamingEngine
 
 DURATION_S = 0.06
 REFERENCE_RATE_HZ = 3.2e6

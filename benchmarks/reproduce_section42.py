@@ -8,10 +8,10 @@ noise off, 0.1 s runs, peak after the 10 ms start-up transient.
 
 from __future__ import annotations
 
-from gear_vibration_sim.numerics import simulate
 from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.numerics import simulate
+from gear_vibration_sim.numerics.engine import StreamingEngine
 
 PAPER_DEPTH = {0.5: 1.28, 1.0: 1.32, 1.5: 1.36, 2.0: 1.45}     # x 1e-7 m, crack angle 50 deg
 PAPER_ANGLE = {20: 1.27, 30: 1.29, 40: 1.31, 50: 1.33}         # x 1e-7 m, crack depth 1.0 mm

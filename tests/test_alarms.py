@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from gear_vibration_sim.errors import ParameterError
 from gear_monitor.detection.alarms import AlarmConfig, AlarmLevel, AlarmMonitor
 from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.detection.indicators import INDICATOR_NAMES
+from gear_vibration_sim.errors import ParameterError
 
 BASELINE_POINT = OperatingPoint(speed_rpm=2400.0, torque_Nm=50.0)
 CONFIG = AlarmConfig(k_warn=4.0, k_error=8.0, clear_ratio=0.75, raise_windows=3,

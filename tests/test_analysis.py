@@ -17,21 +17,26 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2
 
+from gear_monitor.cli.main import main
 from gear_monitor.detection.alarms import AlarmLevel
-from gear_monitor.offline.analysis import (RecordingError, analyze_recording, decode_block,
-                                           learn_baseline, recorded_messages)
 from gear_monitor.detection.baseline import Baseline
 from gear_monitor.detection.detector import DetectorConfig
-from gear_monitor.cli.main import main
 from gear_monitor.nodes.monitor_node import StreamMonitor
-from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
-from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_monitor.offline.analysis import (
+    RecordingError,
+    analyze_recording,
+    decode_block,
+    learn_baseline,
+    recorded_messages,
+)
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.bag.writer import BagWriter
+from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
 from gear_vibration_sim.messages.run_writer import McapRunWriter, write_mcap
-from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.messages.topics import diagnostics_message
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.numerics.engine import StreamingEngine
 
 CONFIG = DetectorConfig(window_revolutions=10, hop_revolutions=5)
 WINDOW = ["--window-revolutions", "10", "--hop-revolutions", "5"]

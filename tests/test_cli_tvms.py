@@ -5,10 +5,9 @@ from __future__ import annotations
 import functools
 import json
 
+import cli_harness
 import numpy as np
 import pytest
-
-import cli_harness
 
 gear_sim = functools.partial(cli_harness.gear_sim, timeout_s=120.0)
 

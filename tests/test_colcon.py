@@ -20,7 +20,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from ros_harness import RosProcess, TopicRecorder, ros_environment
 
 REPO = Path(__file__).resolve().parent.parent

@@ -9,9 +9,8 @@ import sys
 import time
 
 import pytest
-from rosbags.highlevel import AnyReader
-
 from ros_harness import ros_environment
+from rosbags.highlevel import AnyReader
 
 pytestmark = pytest.mark.ros
 

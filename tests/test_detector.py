@@ -6,13 +6,12 @@ import zipfile
 import numpy as np
 import pytest
 
-from gear_vibration_sim.errors import ParameterError
 from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint, build_baseline
-from gear_monitor.detection.detector import (CrackDetector, DetectorConfig, DetectorEvent,
-                                             DetectorEventKind)
-from gear_monitor.errors import BaselineFileError, BaselineMismatchError
+from gear_monitor.detection.detector import CrackDetector, DetectorConfig, DetectorEvent, DetectorEventKind
 from gear_monitor.detection.resampling import StreamEvent, StreamEventKind, resample_revolutions
+from gear_monitor.errors import BaselineFileError, BaselineMismatchError
+from gear_vibration_sim.errors import ParameterError
 
 SAMPLE_RATE_HZ = 20_000.0
 SHAFT_HZ = 40.0  # 2400 rpm

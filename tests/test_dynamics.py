@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from gear_vibration_sim.numerics import kernel, simulate
+from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.dynamics import GearDynamics
-from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
+from gear_vibration_sim.numerics import kernel, simulate
+from gear_vibration_sim.numerics.engine import StreamingEngine
 
 QUIET = dict(noise_std=0.0, seed=0)
 

@@ -5,10 +5,18 @@ import math
 import numpy as np
 import pytest
 
+from gear_monitor.detection.indicators import (
+    INDICATOR_NAMES,
+    Indicators,
+    RegularComponents,
+    compute_indicators,
+    difference_signal,
+    fm4,
+    indicator_array,
+    kurtosis,
+    na4,
+)
 from gear_vibration_sim.errors import ParameterError
-from gear_monitor.detection.indicators import (INDICATOR_NAMES, Indicators, RegularComponents,
-                                               compute_indicators, difference_signal, fm4,
-                                               indicator_array, kurtosis, na4)
 
 POINTS = 512
 ANGLE = 2 * np.pi * np.arange(POINTS) / POINTS

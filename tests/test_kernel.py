@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from gear_vibration_sim.numerics import kernel
 from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.numerics import kernel
 from gear_vibration_sim.numerics.engine import StreamingEngine
 
 DURATION_S = 0.006      # six mesh periods at 2400 rpm

@@ -20,16 +20,23 @@ from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import PointCloud2
 
+from gear_vibration_sim.bag.errors import (
+    BagExistsError,
+    BagFormatError,
+    BagNotFoundError,
+    BagProfileError,
+    BagSchemaError,
+    BagTruncatedError,
+    BagWriteError,
+    MessageTypeError,
+)
+from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.bag.schema import ros2msg_schema
+from gear_vibration_sim.bag.writer import BagWriter
+from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
-from gear_vibration_sim.errors import GearSimError
-from gear_vibration_sim.bag.errors import (BagExistsError, BagFormatError, BagNotFoundError,
-                                           BagProfileError, BagSchemaError, BagTruncatedError,
-                                           BagWriteError, MessageTypeError)
-from gear_vibration_sim.bag.reader import BagReader
-from gear_vibration_sim.bag.writer import BagWriter
-from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
-from gear_vibration_sim.bag.schema import ros2msg_schema
 
 SAMPLES = "/gear/samples"
 DIAGNOSTICS = "/diagnostics"

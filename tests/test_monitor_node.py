@@ -23,21 +23,21 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from ros_harness import ParameterClient, RosProcess, TopicRecorder
 
 from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
-from gear_monitor.offline.analysis import decode_block, learn_baseline
 from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.detection.detector import DetectorConfig
-from gear_monitor.nodes.monitor_node import StreamMonitor, reported_operating_point, status_name
 from gear_monitor.detection.resampling import StreamEvent, StreamEventKind
-from gear_vibration_sim.messages.block_msg import msg_to_block
-from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, StreamingEngine
+from gear_monitor.nodes.monitor_node import StreamMonitor, reported_operating_point, status_name
+from gear_monitor.offline.analysis import decode_block, learn_baseline
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.run_writer import write_mcap
 from gear_vibration_sim.messages.topics import MessageBuilder, diagnostics_message, operating_point
-
-from ros_harness import ParameterClient, RosProcess, TopicRecorder
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
 
 SIM = "gear_vibration_sim.nodes.sim_node"
 MONITOR = "gear_monitor.nodes.monitor_node"

@@ -17,11 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from ros_harness import RosProcess
 
-from gear_vibration_sim.bag.writer import BagWriter
 from gear_monitor.nodes.player import Timeline, publisher_qos
+from gear_vibration_sim.bag.writer import BagWriter
 
 pytestmark = pytest.mark.ros
 

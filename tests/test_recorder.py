@@ -18,13 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
 from ros_harness import RosProcess
 
-from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
-from gear_vibration_sim.bag.reader import BagReader
-from gear_vibration_sim.bag.errors import BagTruncatedError
 from gear_monitor.nodes.recorder import default_output_name, subscription_qos
+from gear_vibration_sim.bag.errors import BagTruncatedError
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 
 pytestmark = pytest.mark.ros
 
@@ -370,8 +369,7 @@ def test_records_the_simulator_node(tmp_path):
 # --- pure functions ------------------------------------------------------------------------------
 
 def test_subscription_qos_follows_rosbag2s_rule():
-    from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
-                           qos_profile_sensor_data)
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
     reliable = QoSProfile(depth=10)
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)

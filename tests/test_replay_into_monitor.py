@@ -14,15 +14,15 @@ import signal
 import time
 
 import pytest
+from ros_harness import RosProcess, TopicRecorder
 from rosbags.highlevel import AnyReader
 
-from gear_monitor.offline.analysis import learn_baseline
 from gear_monitor.detection.detector import DetectorConfig
-from gear_vibration_sim.numerics.engine import DEFAULT_SPEED_RPM, StreamingEngine
+from gear_monitor.offline.analysis import learn_baseline
 from gear_vibration_sim.messages.run_writer import write_mcap
 from gear_vibration_sim.model.params import load_gear_pair
-
-from ros_harness import RosProcess, TopicRecorder
+from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_SPEED_RPM
 
 pytestmark = pytest.mark.ros
 

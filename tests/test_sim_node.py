@@ -18,19 +18,19 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from ros_harness import ParameterClient, RosProcess, TopicRecorder
 from sensor_msgs.msg import PointField
 
-from gear_vibration_sim.messages.block_msg import msg_to_block
-from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
-from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.model.params import load_gear_pair
-from gear_vibration_sim.nodes.sim_node import (blocks_due, concatenate_blocks, crack_schedule,
-                                               default_gearbox_name)
+from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.topics import MessageBuilder, topic_layout
-
-from ros_harness import ParameterClient, RosProcess, TopicRecorder
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.nodes.runner import default_gearbox_name
+from gear_vibration_sim.nodes.sim_node import blocks_due
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.numerics.crack_schedule import crack_schedule
+from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 
 NAMESPACE = "/gearbox1"
 SEED = 7
@@ -152,7 +152,7 @@ def _simulate(pair, n_samples, crack_changes):
             parts.append(engine.advance(index - engine.samples_emitted))
             engine.set_crack(crack)
         parts.append(engine.advance(end - engine.samples_emitted))
-        blocks.append(concatenate_blocks(parts))
+        blocks.append(SimulationBlock.concatenate(parts))
     return blocks, engine
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 
 PPM = 200

@@ -5,11 +5,16 @@ import math
 import numpy as np
 import pytest
 
+from gear_monitor.detection.resampling import (
+    RevolutionBatch,
+    RevolutionResampler,
+    SlidingSynchronousAverage,
+    StreamEventKind,
+    angle_from_tach_pulses,
+    resample_revolutions,
+    window_means,
+)
 from gear_monitor.errors import SignalShapeError
-from gear_monitor.detection.resampling import (RevolutionBatch, RevolutionResampler,
-                                               SlidingSynchronousAverage, StreamEventKind,
-                                               angle_from_tach_pulses, resample_revolutions,
-                                               window_means)
 
 SAMPLE_RATE_HZ = 20_000.0
 SHAFT_HZ = 40.0  # 2400 rpm

@@ -13,20 +13,29 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import PointCloud2, TimeReference
 
-from gear_vibration_sim.messages.block_msg import msg_to_block
-from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
-from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
-from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.bag.errors import BagExistsError
-from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.run_writer import McapRunWriter, write_mcap
-from gear_vibration_sim.messages.topics import (BLOCK_TOPIC, DIAGNOSTICS_TOPIC, GEAR_ACCEL_TOPIC,
-                                                GEAR_DISPLACEMENT_TOPIC, MESH_TOPIC, MessageBuilder,
-                                                PINION_ACCEL_TOPIC, PINION_DISPLACEMENT_TOPIC,
-                                                StampedVectorsCdr, TACH_TOPIC, dashboard_decimation,
-                                                topic_layout)
+from gear_vibration_sim.messages.topics import (
+    BLOCK_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    GEAR_ACCEL_TOPIC,
+    GEAR_DISPLACEMENT_TOPIC,
+    MESH_TOPIC,
+    PINION_ACCEL_TOPIC,
+    PINION_DISPLACEMENT_TOPIC,
+    TACH_TOPIC,
+    MessageBuilder,
+    StampedVectorsCdr,
+    dashboard_decimation,
+    topic_layout,
+)
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
+from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 
 RATE = 20_000.0
 START_NS = 1_700_000_000_123_456_789

@@ -31,9 +31,8 @@ from pathlib import Path
 from typing import Sequence
 
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.validation import require_int, require_range
-
 from gear_vibration_sim.nodes.runner import stop_on_signals
+from gear_vibration_sim.validation import require_int, require_range
 
 #: Depths (mm) of the growing crack of scenarios 1 and 4.
 GROWTH_DEPTHS_MM = (0.5, 1.0, 1.5, 2.0)

@@ -30,12 +30,13 @@ from typing import Callable, Sequence
 
 from rclpy.utilities import remove_ros_args
 
-from gear_vibration_sim.errors import GearSimError
-from gear_vibration_sim.bag.reader import BagReader
-from gear_vibration_sim.bag.errors import BagTruncatedError
-
-from . import demo as launcher, monitor as monitor_cli
 from gear_monitor.nodes import player, recorder
+from gear_vibration_sim.bag.errors import BagTruncatedError
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.errors import GearSimError
+
+from . import demo as launcher
+from . import monitor as monitor_cli
 
 PROG = "gear-monitor"
 

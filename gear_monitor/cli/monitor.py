@@ -25,15 +25,14 @@ from typing import Callable, Iterator, Sequence
 
 from rclpy.parameter import Parameter
 
-from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
-from gear_vibration_sim.errors import GearSimError, ParameterError
-from gear_vibration_sim.bag.errors import BagTruncatedError
-from gear_vibration_sim.model.params import load_gear_pair
-from gear_vibration_sim.validation import require_int
-
 from gear_monitor.detection.alarms import AlarmConfig
 from gear_monitor.detection.baseline import Baseline, OperatingPoint
 from gear_monitor.detection.detector import DetectorConfig
+from gear_vibration_sim.bag.errors import BagTruncatedError
+from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.validation import require_int
 
 # The node, the analysis and Fig. 13 import the simulator's engine (scipy, numba: seconds), so
 # they are imported by the commands that need them, not by ``gear-monitor --help``.
@@ -229,8 +228,8 @@ def _add_fig13_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_fig13(options: argparse.Namespace, argv: Sequence[str]) -> int:
-    from gear_vibration_sim.numerics.engine import check_noise_std
     from gear_monitor.offline.fig13 import PAPER_INDICATORS, fig13
+    from gear_vibration_sim.numerics.limits import check_noise_std
     require_int("--revolutions", options.revolutions, 1)
     check_noise_std(options.noise_std)
     if options.plot:

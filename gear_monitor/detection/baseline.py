@@ -17,13 +17,18 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_monitor.errors import BaselineFileError, SignalShapeError
 from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.validation import require_finite, require_int, require_range
 
-from gear_monitor.errors import BaselineFileError, SignalShapeError
-from .indicators import (AMPLITUDE_INDICATORS, INDICATOR_NAMES, RegularComponents,
-                         difference_signal, indicator_array)
+from .indicators import (
+    AMPLITUDE_INDICATORS,
+    INDICATOR_NAMES,
+    RegularComponents,
+    difference_signal,
+    indicator_array,
+)
 from .resampling import RevolutionBatch, window_ends, window_means
 
 BASELINE_FORMAT = "gear_monitor.baseline"

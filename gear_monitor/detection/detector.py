@@ -16,13 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_monitor.errors import BaselineMismatchError
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.validation import require_int, require_range
 
 from .alarms import AlarmConfig, AlarmLevel, AlarmMonitor, AlarmTransition
 from .baseline import Baseline, BaselineBuilder, OperatingPoint, minimum_baseline_revolutions
-from gear_monitor.errors import BaselineMismatchError
 from .indicators import Indicators, RegularComponents
 from .resampling import RevolutionBatch, RevolutionResampler, SlidingSynchronousAverage, StreamEvent
 

@@ -26,10 +26,9 @@ from dataclasses import astuple, dataclass, fields
 
 import numpy as np
 
+from gear_monitor.errors import SignalShapeError
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.validation import require_int
-
-from gear_monitor.errors import SignalShapeError
 
 #: Indicator names, in the column order of :func:`indicator_array`.
 INDICATOR_NAMES: tuple[str, ...] = ("max_value", "min_value", "peak", "rms", "variance",

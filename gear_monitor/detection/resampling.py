@@ -30,9 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_vibration_sim.validation import require_int, require_range
-
 from gear_monitor.errors import SignalShapeError
+from gear_vibration_sim.validation import require_int, require_range
 
 TWO_PI = 2.0 * math.pi
 

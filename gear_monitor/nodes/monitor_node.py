@@ -25,28 +25,31 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
-from gear_vibration_sim.messages.block_msg import BlockFormatError, SampleBlock, msg_to_block
-from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
-from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.nodes.sim_node import (default_gearbox_name, publishing_until_shutdown,
-                                               spin_node)
-from gear_vibration_sim.messages.topics import (BLOCK_TOPIC, DIAGNOSTICS_TOPIC, diagnostic_name,
-                                                time_msg)
-
 from gear_monitor.detection.alarms import AlarmConfig, AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint, minimum_baseline_revolutions
-from gear_monitor.detection.detector import (CrackDetector, DetectorConfig, DetectorEvent, Event,
-                                             WindowResult, check_baseline)
+from gear_monitor.detection.detector import (
+    CrackDetector,
+    DetectorConfig,
+    DetectorEvent,
+    Event,
+    WindowResult,
+    check_baseline,
+)
 from gear_monitor.detection.indicators import INDICATOR_NAMES, RegularComponents
 from gear_monitor.detection.resampling import StreamEvent, StreamEventKind
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.messages.block_msg import BlockFormatError, SampleBlock, msg_to_block
+from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, diagnostic_name, time_msg
+from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
+from gear_vibration_sim.nodes.runner import default_gearbox_name, publishing_until_shutdown, spin_node
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.units import NS_PER_S
 
 NODE_NAME = "monitor"
@@ -338,19 +341,6 @@ def window_values(result: WindowResult) -> dict[str, Any]:
     return values
 
 
-def _descriptor(description: str, *, read_only: bool = False,
-                value_range: tuple[float, float] | None = None, integer: bool = False
-                ) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if value_range is not None and integer:
-        descriptor.integer_range = [IntegerRange(from_value=int(value_range[0]),
-                                                 to_value=int(value_range[1]))]
-    elif value_range is not None:
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(value_range[0]), to_value=float(value_range[1]))]
-    return descriptor
-
-
 class MonitorNode(Node):
     """Watch one gearbox's block stream for a crack (see ``docs/monitor.md``).
 
@@ -402,7 +392,7 @@ class MonitorNode(Node):
         self._state = ""
         self._alarm_state = ""
         self._bad_block_reported = False
-        self.add_pre_set_parameters_callback(self._accept_integers_for_doubles)
+        self.add_pre_set_parameters_callback(integers_as_doubles(_DOUBLE_PARAMETERS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = self.create_timer(_CHECK_PERIOD_S, self._check_stream)
         self._publish_alarm_state("monitor started")
@@ -424,76 +414,76 @@ class MonitorNode(Node):
         minimum_points = defaults.components.minimum_points()
         declarations = [
             ("gearbox_name", default_gearbox_name(self.get_namespace()),
-             _descriptor("The simulator's gearbox_name (its diagnostics hardware_id and blocks' "
+             descriptor("The simulator's gearbox_name (its diagnostics hardware_id and blocks' "
                          "frame_id); default: the namespace, or 'gearbox', as the simulator's."
                          + fixed, read_only=True)),
             ("baseline_file", "",
-             _descriptor("Baseline .npz to monitor against (gear-monitor baseline); empty = learn "
+             descriptor("Baseline .npz to monitor against (gear-monitor baseline); empty = learn "
                          "one from the first baseline_revolutions revolutions." + fixed,
                          read_only=True)),
             ("channel", defaults.channel,
-             _descriptor("Block channel monitored: " + ", ".join(CHANNEL_NAMES) + "." + fixed,
+             descriptor("Block channel monitored: " + ", ".join(CHANNEL_NAMES) + "." + fixed,
                          read_only=True)),
             ("points_per_revolution", defaults.points_per_revolution,
-             _descriptor("Angle points per resampled revolution." + fixed, read_only=True,
+             descriptor("Angle points per resampled revolution." + fixed, read_only=True,
                          value_range=(minimum_points, 1 << 16), integer=True)),
             ("window_revolutions", defaults.window_revolutions,
-             _descriptor("Revolutions per monitored window." + fixed, read_only=True,
+             descriptor("Revolutions per monitored window." + fixed, read_only=True,
                          value_range=(2, 100000), integer=True)),
             ("hop_revolutions", defaults.hop_revolutions,
-             _descriptor("Revolutions between window ends (a verdict every hop)." + fixed,
+             descriptor("Revolutions between window ends (a verdict every hop)." + fixed,
                          read_only=True, value_range=(1, 100000), integer=True)),
             ("baseline_revolutions", defaults.baseline_revolutions,
-             _descriptor("Healthy revolutions learned into the baseline, at least "
+             descriptor("Healthy revolutions learned into the baseline, at least "
                          "window + 9 hops." + fixed, read_only=True,
                          value_range=(minimum_baseline_revolutions(2, 1), 10**7), integer=True)),
             ("settle_revolutions", defaults.settle_revolutions,
-             _descriptor("Revolutions skipped after the start and after each stream "
+             descriptor("Revolutions skipped after the start and after each stream "
                          "discontinuity." + fixed, read_only=True, value_range=(0, 10**7),
                          integer=True)),
             ("queue_depth", 100,
-             _descriptor("History depth of the block subscription (100 = 5 s of 50 ms "
+             descriptor("History depth of the block subscription (100 = 5 s of 50 ms "
                          "blocks)." + fixed, read_only=True, value_range=(1, 100000),
                          integer=True)),
             ("speed_rpm", 0.0,
-             _descriptor("Pinion speed of the operating point, rpm; 0 = take speed and torque "
+             descriptor("Pinion speed of the operating point, rpm; 0 = take speed and torque "
                          "from the simulator's status on /diagnostics.",
                          value_range=(0.0, 20000.0))),
             ("torque_Nm", 0.0,
-             _descriptor("Torque of the operating point, N m (used when speed_rpm > 0).",
+             descriptor("Torque of the operating point, N m (used when speed_rpm > 0).",
                          value_range=(0.0, 1.0e4))),
             ("stale_timeout_s", 2.0,
-             _descriptor("Seconds without a block after which the status is STALE.",
+             descriptor("Seconds without a block after which the status is STALE.",
                          value_range=(0.1, 3600.0))),
             ("k_warn", alarm.k_warn,
-             _descriptor("WARN threshold, baseline spreads.", value_range=(1e-6, 1e6))),
+             descriptor("WARN threshold, baseline spreads.", value_range=(1e-6, 1e6))),
             ("k_error", alarm.k_error,
-             _descriptor("ERROR threshold, baseline spreads (> k_warn).",
+             descriptor("ERROR threshold, baseline spreads (> k_warn).",
                          value_range=(1e-6, 1e6))),
             ("k_immediate", alarm.k_immediate,
-             _descriptor("Score at which one window raises ERROR at once (>= k_error).",
+             descriptor("Score at which one window raises ERROR at once (>= k_error).",
                          value_range=(1e-6, 1e12))),
             ("clear_ratio", alarm.clear_ratio,
-             _descriptor("Clear thresholds as a fraction of the raise thresholds.",
+             descriptor("Clear thresholds as a fraction of the raise thresholds.",
                          value_range=(1e-6, 1.0))),
             ("raise_windows", alarm.raise_windows,
-             _descriptor("Consecutive windows over a threshold that raise its level.",
+             descriptor("Consecutive windows over a threshold that raise its level.",
                          value_range=(1, 10000), integer=True)),
             ("clear_windows", alarm.clear_windows,
-             _descriptor("Consecutive windows under a clear threshold that lower the level.",
+             descriptor("Consecutive windows under a clear threshold that lower the level.",
                          value_range=(1, 10000), integer=True)),
             ("speed_tolerance_fraction", alarm.speed_tolerance_fraction,
-             _descriptor("Relative speed difference from the baseline's beyond which it does "
+             descriptor("Relative speed difference from the baseline's beyond which it does "
                          "not apply.", value_range=(0.0, 1.0))),
             ("torque_tolerance_fraction", alarm.torque_tolerance_fraction,
-             _descriptor("Relative torque difference from the baseline's beyond which it does "
+             descriptor("Relative torque difference from the baseline's beyond which it does "
                          "not apply.", value_range=(0.0, 1.0))),
             ("indicators", list(alarm.indicators),
-             _descriptor("Indicators whose z-scores raise alarms, among "
+             descriptor("Indicators whose z-scores raise alarms, among "
                          + ", ".join(INDICATOR_NAMES) + ".")),
         ]
-        for name, default, descriptor in declarations:
-            self.declare_parameter(name, default, descriptor)
+        for name, default, parameter_descriptor in declarations:
+            self.declare_parameter(name, default, parameter_descriptor)
 
     def _value(self, name: str) -> Any:
         return self.get_parameter(name).value
@@ -526,13 +516,6 @@ class MonitorNode(Node):
         baseline = Baseline.load(path)
         check_baseline(baseline, config)
         return baseline
-
-    @staticmethod
-    def _accept_integers_for_doubles(parameters: list[Parameter]) -> list[Parameter]:
-        """``ros2 param set ... k_warn 6`` sends an integer; take it as the double it means."""
-        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-                if p.name in _DOUBLE_PARAMETERS and p.type_ == Parameter.Type.INTEGER else p
-                for p in parameters]
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate a change as a whole, then apply it; a rejected change changes nothing."""

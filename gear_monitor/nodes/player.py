@@ -37,12 +37,11 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
-from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.bag.errors import BagError, BagTruncatedError
+from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
 from gear_vibration_sim.bag.reader import BagMessage, BagReader
 from gear_vibration_sim.bag.schema import message_class
-from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
-
+from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.nodes.runner import stop_on_signals
 from gear_vibration_sim.units import NS_PER_S
 

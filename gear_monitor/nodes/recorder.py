@@ -45,12 +45,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from gear_vibration_sim.errors import GearSimError, ParameterError
-from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
 from gear_vibration_sim.bag.errors import BagExistsError, MessageTypeError
-from gear_vibration_sim.bag.writer import BagWriter
+from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
 from gear_vibration_sim.bag.schema import message_class
-
+from gear_vibration_sim.bag.writer import BagWriter
+from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.nodes.runner import stop_on_signals
 
 #: Topic recorded besides the namespace's topics when no list is given (aggregated diagnostics).

@@ -42,17 +42,16 @@ from mcap.summary import Summary
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import PointCloud2
 
-from gear_vibration_sim.messages.block_msg import BlockFormatError, SampleBlock, msg_to_block
-from gear_vibration_sim.bag.errors import BagFormatError, BagTruncatedError
-from gear_vibration_sim.bag.reader import BagReader
-from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, diagnostic_name
-
 from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint
 from gear_monitor.detection.detector import DetectorConfig, DetectorEvent, Event, WindowResult
+from gear_monitor.detection.resampling import StreamEvent
 from gear_monitor.errors import MonitorError
 from gear_monitor.nodes.monitor_node import MonitorUpdate, StreamMonitor
-from gear_monitor.detection.resampling import StreamEvent
+from gear_vibration_sim.bag.errors import BagFormatError, BagTruncatedError
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.messages.block_msg import BlockFormatError, SampleBlock, msg_to_block
+from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, diagnostic_name
 from gear_vibration_sim.units import NS_PER_S
 
 #: Samples fed to the detector per call (half a second at 20 kHz).

@@ -15,12 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.model.params import GearPair
-
 from gear_monitor.detection.indicators import compute_indicators
 from gear_monitor.detection.resampling import RevolutionResampler
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.model.params import GearPair
+from gear_vibration_sim.numerics.engine import StreamingEngine
 
 PAPER_INDICATORS = ("max_value", "min_value", "peak", "rms", "variance")
 DEPTH_SERIES_MM = (0.5, 1.0, 1.5, 2.0)      # at 50 deg

@@ -4,10 +4,7 @@
 
 from __future__ import annotations
 
-
-
 from gear_vibration_sim.errors import GearSimError
-
 
 
 class BagError(GearSimError):

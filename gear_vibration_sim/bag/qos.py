@@ -8,13 +8,11 @@ from typing import Any, Sequence
 
 import yaml
 from rclpy.duration import Duration
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
-from .errors import BagFormatError
 from gear_vibration_sim.units import NS_PER_S
 
-
+from .errors import BagFormatError
 
 # --- QoS ---------------------------------------------------------------------------------------
 

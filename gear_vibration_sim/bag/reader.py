@@ -34,7 +34,6 @@ from .format import MAX_TIME_NS, MCAP_MAGIC, MESSAGE_ENCODING, PROFILE, RECORD_H
 from .schema import TYPE_NAME_PATTERN, message_class
 
 
-
 class _DamagedRecord(Exception):
     """A record is complete but its content does not make sense (internal to the scan)."""
 

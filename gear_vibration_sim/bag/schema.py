@@ -16,7 +16,6 @@ import re
 import sys
 from pathlib import Path
 
-
 from .errors import MessageTypeError
 
 _DEFINITION_DELIMITER = "=" * 80 + "\n"

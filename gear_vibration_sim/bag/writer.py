@@ -33,18 +33,24 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from mcap.writer import CompressionType, Writer
-from rclpy.qos import (QoSProfile)
+from rclpy.qos import QoSProfile
 from rclpy.serialization import serialize_message
 
-from .. import __version__
-from .errors import BagExistsError, BagNotFoundError, BagWriteError
-from .format import DEFAULT_CHUNK_SIZE, MAX_TIME_NS, MESSAGE_ENCODING, MESSAGE_RECORD_OVERHEAD, PROFILE, SCHEMA_ENCODING
-from .qos import qos_profiles_to_yaml
-from .schema import message_class, message_type_name, ros2msg_schema, type_hash
+from gear_vibration_sim import __version__
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.units import NS_PER_S
 
-
+from .errors import BagExistsError, BagNotFoundError, BagWriteError
+from .format import (
+    DEFAULT_CHUNK_SIZE,
+    MAX_TIME_NS,
+    MESSAGE_ENCODING,
+    MESSAGE_RECORD_OVERHEAD,
+    PROFILE,
+    SCHEMA_ENCODING,
+)
+from .qos import qos_profiles_to_yaml
+from .schema import message_class, message_type_name, ros2msg_schema, type_hash
 
 # --- writing -----------------------------------------------------------------------------------
 

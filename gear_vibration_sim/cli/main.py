@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 from typing import Callable, Sequence
 
-from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import GearPair, load_gear_pair
 from gear_vibration_sim.model.stiffness import MeshStiffness, MeshStiffnessModel
 
@@ -207,8 +207,12 @@ def build_parser() -> argparse.ArgumentParser:
     tvms.add_argument("--plot", type=Path, metavar="FILE.png", help="draw TVMS and LSR")
     tvms.set_defaults(handler=cmd_tvms)
 
-    from gear_vibration_sim.numerics.engine import (DEFAULT_NOISE_STD, DEFAULT_SAMPLE_RATE_HZ,
-                                                    DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM)
+    from gear_vibration_sim.numerics.limits import (
+        DEFAULT_NOISE_STD,
+        DEFAULT_SAMPLE_RATE_HZ,
+        DEFAULT_SPEED_RPM,
+        DEFAULT_TORQUE_NM,
+    )
     sim = commands.add_parser("simulate", help="offline run of the 6-DOF dynamics",
                               description="Offline run of the 6-DOF model (paper section 4), faster than real time.")
     _add_config(sim)

@@ -25,8 +25,8 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
-from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.errors import GearSimError
+from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.units import NS_PER_S
 
 #: Bytes of one FLOAT64 value.

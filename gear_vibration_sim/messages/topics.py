@@ -61,11 +61,13 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import PointCloud2, TimeReference
 from std_msgs.msg import Header
 
-from .block_msg import block_to_msg
-from gear_vibration_sim.numerics.channels import CHANNEL_INDEX
-from gear_vibration_sim.numerics.engine import MAX_SPEED_RPM, SimulationBlock, StreamingEngine
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.numerics.channels import CHANNEL_INDEX
+from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
+from gear_vibration_sim.numerics.limits import MAX_SPEED_RPM
 from gear_vibration_sim.units import NS_PER_S
+
+from .block_msg import block_to_msg
 
 BLOCK_TOPIC = "vibration/block"
 PINION_ACCEL_TOPIC = "dashboard/pinion_accel"

@@ -32,8 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear_vibration_sim.errors import ParameterError
-from .geometry import ToothProfile
 from gear_vibration_sim.validation import require_int, require_range
+
+from .geometry import ToothProfile
 
 
 @dataclass(frozen=True)

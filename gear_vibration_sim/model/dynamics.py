@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear_vibration_sim.numerics import kernel
+
 from .stiffness import MeshStiffnessModel
 
 DOF = 6

@@ -16,9 +16,9 @@ from typing import Any, Mapping
 
 import yaml
 
-from ..errors import ConfigFileError, ParameterError
-from ..resources import config_path
-from ..validation import require_int, require_range
+from gear_vibration_sim.errors import ConfigFileError, ParameterError
+from gear_vibration_sim.resources import config_path
+from gear_vibration_sim.validation import require_int, require_range
 
 DEFAULT_GEAR_CONFIG = "paper_table2.yaml"
 

@@ -34,8 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from .crack import RootCrack
 from gear_vibration_sim.errors import ParameterError
+
+from .crack import RootCrack
 from .geometry import ToothProfile, tooth_profile
 from .params import GearPair, Wheel
 

@@ -1,15 +1,27 @@
-"""Clean shutdown of the tools that write or pace: SIGINT and SIGTERM only raise a flag.
+"""How the project's nodes run and stop.
 
-rclpy's own handlers (and Python's KeyboardInterrupt) would interrupt whatever runs, possibly in
-the middle of a write to a recording; with a flag the main loop stops between two iterations and
-closes everything in order.
+:func:`spin_node` runs a node until Ctrl-C or SIGTERM, the way every node of the project runs.
+:func:`stop_on_signals` serves the tools that write or pace (recorder, player, demo): SIGINT and
+SIGTERM only raise a flag. rclpy's own handlers (and Python's KeyboardInterrupt) would interrupt
+whatever runs, possibly in the middle of a write to a recording; with a flag the main loop stops
+between two iterations and closes everything in order.
 """
 
 from __future__ import annotations
 
 import contextlib
 import signal
-from typing import Iterator
+import sys
+from typing import Callable, Iterator, Sequence
+
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.context import Context
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from gear_vibration_sim.errors import GearSimError
 
 
 @contextlib.contextmanager
@@ -24,3 +36,51 @@ def stop_on_signals() -> Iterator[list[bool]]:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+@contextlib.contextmanager
+def publishing_until_shutdown(context: Context) -> Iterator[None]:
+    """Let a callback's publishing stop quietly once ``context`` is shut down.
+
+    rclpy's SIGINT/SIGTERM handler shuts the context down at once, even in the middle of a
+    callback, and the next ``publish`` then raises; the spin loop ends right after the callback.
+    """
+    try:
+        yield
+    except Exception:
+        if context.ok():
+            raise
+
+
+def default_gearbox_name(namespace: str) -> str:
+    """The namespace without its leading slash (``/plant/gb1`` -> ``plant/gb1``), or ``gearbox``."""
+    return namespace.strip("/") or "gearbox"
+
+
+def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
+    """Create a node and spin it until Ctrl-C or SIGTERM, the way every node of the project runs.
+
+    Returns 0, or 2 with one line on stderr when the node refuses its start-up parameters
+    (``GearSimError`` or rclpy's ``ParameterException``).
+    """
+    try:
+        rclpy.init(args=None if args is None else list(args))
+        try:
+            node = make_node()
+        except (GearSimError, ParameterException) as error:
+            print(f"{name}: error: {error}", file=sys.stderr)
+            return 2
+        try:
+            rclpy.spin(node)
+        except RCLError:
+            # SIGINT shuts the context down from the signal handler; if that lands while the
+            # executor builds its wait set, rclpy raises this instead of ExternalShutdownException.
+            if rclpy.ok():
+                raise
+        finally:
+            node.destroy_node()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        rclpy.try_shutdown()
+    return 0

@@ -23,46 +23,57 @@ always show the crack in force.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import secrets
 import sys
 import time
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Mapping
 
-import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
-from rclpy.context import Context
-from rclpy.exceptions import ParameterException
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.messages.topics import (
+    BLOCK_TOPIC,
+    BURST_S,
+    DEFAULT_DASHBOARD_RATE_HZ,
+    DIAGNOSTICS_TOPIC,
+    MessageBuilder,
+    dashboard_decimation,
+    diagnostics_message,
+    operating_point,
+    topic_layout,
+)
 from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import (DEFAULT_NOISE_STD, DEFAULT_SAMPLE_RATE_HZ,
-                                                DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, MAX_SPEED_RPM,
-                                                MAX_TORQUE_NM, SimulationBlock, StreamingEngine,
-                                                check_noise_std, check_speed_rpm, check_torque_nm)
-from gear_vibration_sim.errors import GearSimError, ParameterError
-from gear_vibration_sim.model.geometry import ToothProfile
 from gear_vibration_sim.model.params import load_gear_pair
-from gear_vibration_sim.messages.topics import (BLOCK_TOPIC, BURST_S, DEFAULT_DASHBOARD_RATE_HZ,
-                                                DIAGNOSTICS_TOPIC, MessageBuilder,
-                                                dashboard_decimation, diagnostics_message,
-                                                operating_point, topic_layout)
+from gear_vibration_sim.numerics.crack_schedule import CrackChange, crack_schedule, validated_crack
+from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_NOISE_STD,
+    DEFAULT_SAMPLE_RATE_HZ,
+    DEFAULT_SPEED_RPM,
+    DEFAULT_TORQUE_NM,
+    MAX_SAMPLE_RATE_HZ,
+    MAX_SPEED_RPM,
+    MAX_TORQUE_NM,
+    MIN_SAMPLE_RATE_HZ,
+    check_noise_std,
+    check_speed_rpm,
+    check_torque_nm,
+)
 from gear_vibration_sim.units import NS_PER_S
+
+from .parameters import descriptor, integers_as_doubles
+from .runner import default_gearbox_name, publishing_until_shutdown, spin_node
 
 NODE_NAME = "sim"
 DEFAULT_BLOCK_DURATION_S = 0.05
 DEFAULT_CRACK_ANGLE_DEG = 50.0
-MAX_SAMPLE_RATE_HZ = 100_000.0
 DIAGNOSTICS_PERIOD_S = 1.0
 
 _MAX_SEED = 2**63 - 1
@@ -78,17 +89,6 @@ _RUNTIME_PARAMETERS = ("speed_rpm", "torque_Nm", "noise_std", "crack_depth_mm", 
 
 
 @dataclass(frozen=True)
-class CrackChange:
-    """The crack becomes ``crack`` (``depth_mm``, ``angle_deg`` as given) just before sample
-    ``sample_index``."""
-
-    sample_index: int
-    depth_mm: float
-    angle_deg: float
-    crack: RootCrack
-
-
-@dataclass(frozen=True)
 class RuntimeSettings:
     """The operating point the parameters ask for (validated)."""
 
@@ -99,102 +99,11 @@ class RuntimeSettings:
     schedule: tuple[CrackChange, ...]
 
 
-def validated_crack(depth_mm: float, angle_deg: float, tooth: int, profile: ToothProfile) -> RootCrack:
-    """A crack that fits the pinion tooth, else :class:`ParameterError` in the parameters' units."""
-    crack = RootCrack.from_mm_deg(depth_mm, angle_deg, tooth)
-    crack.check_fits(profile)
-    return crack
-
-
-def crack_schedule(times_s: Sequence[float], depths_mm: Sequence[float],
-                   angles_deg: Sequence[float], *, default_angle_deg: float, tooth: int,
-                   sample_rate_hz: float, profile: ToothProfile) -> tuple[CrackChange, ...]:
-    """Validate the schedule parameters and turn them into crack changes at sample indices.
-
-    Parameters
-    ----------
-    times_s : sequence of float
-        Simulated times since the start of the run, non-decreasing, >= 0. The change happens at
-        the first sample at or after the time.
-    depths_mm : sequence of float
-        Crack depth from each time on, one per time.
-    angles_deg : sequence of float
-        Crack angle from each time on, one per time, or empty for ``default_angle_deg``.
-    default_angle_deg : float
-        ``crack_angle_deg``.
-    tooth : int
-        ``cracked_tooth``.
-    sample_rate_hz : float
-    profile : ToothProfile
-        Pinion tooth, to check that each crack fits.
-
-    Raises
-    ------
-    ParameterError
-        Naming the schedule parameter (and entry) at fault.
-    """
-    times, depths, angles = list(times_s), list(depths_mm), list(angles_deg)
-    if len(depths) != len(times):
-        raise ParameterError("crack_schedule_depths_mm", depths,
-                             f"{len(times)} value(s), one per crack_schedule_times_s entry "
-                             "(set the schedule parameters together, atomically)")
-    if angles and len(angles) != len(times):
-        raise ParameterError("crack_schedule_angles_deg", angles,
-                             f"{len(times)} value(s), one per crack_schedule_times_s entry, or "
-                             "none for crack_angle_deg")
-    previous = 0.0
-    for t in times:
-        if not (math.isfinite(t) and t >= previous):
-            raise ParameterError("crack_schedule_times_s", times,
-                                 "non-decreasing finite times >= 0 s since the start of the run")
-        previous = t
-    changes = []
-    for i, (t, depth) in enumerate(zip(times, depths)):
-        angle = angles[i] if angles else default_angle_deg
-        try:
-            crack = validated_crack(depth, angle, tooth, profile)
-        except ParameterError as error:
-            name = {"crack_depth_mm": "crack_schedule_depths_mm",
-                    "crack_angle_deg": "crack_schedule_angles_deg"}.get(error.name, error.name)
-            raise ParameterError(f"{name}[{i}]", error.value, error.allowed) from None
-        # round() absorbs float noise in t * rate (0.1 * 20000 is 2000.0000000000002).
-        changes.append(CrackChange(math.ceil(round(t * sample_rate_hz, 6)), depth, angle, crack))
-    return tuple(changes)
-
-
-def concatenate_blocks(parts: Sequence[SimulationBlock]) -> SimulationBlock:
-    """One block of consecutive parts."""
-    if len(parts) == 1:
-        return parts[0]
-    return SimulationBlock(parts[0].start_index, parts[0].sample_rate,
-                           np.concatenate([p.columns for p in parts]),
-                           np.concatenate([p.velocities for p in parts]))
-
-
 def blocks_due(elapsed_ns: int, sample_rate: Fraction, block_samples: int) -> int:
     """Whole blocks complete ``elapsed_ns`` after the start (exact; 0 before the start)."""
     if elapsed_ns <= 0:
         return 0
     return (elapsed_ns * sample_rate.numerator) // (sample_rate.denominator * NS_PER_S * block_samples)
-
-
-@contextlib.contextmanager
-def publishing_until_shutdown(context: Context) -> Iterator[None]:
-    """Let a callback's publishing stop quietly once ``context`` is shut down.
-
-    rclpy's SIGINT/SIGTERM handler shuts the context down at once, even in the middle of a
-    callback, and the next ``publish`` then raises; the spin loop ends right after the callback.
-    """
-    try:
-        yield
-    except Exception:
-        if context.ok():
-            raise
-
-
-def default_gearbox_name(namespace: str) -> str:
-    """The namespace without its leading slash (``/plant/gb1`` -> ``plant/gb1``), or ``gearbox``."""
-    return namespace.strip("/") or "gearbox"
 
 
 class SimNode(Node):
@@ -261,7 +170,7 @@ class SimNode(Node):
         self._overruns_reported = 0
         self._cpu_mark = (time.monotonic(), time.process_time())
 
-        self.add_pre_set_parameters_callback(self._accept_integers_for_doubles)
+        self.add_pre_set_parameters_callback(integers_as_doubles(_DOUBLE_PARAMETERS, _SCHEDULE_PARAMETERS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # The start is read before the timer exists, so tick k finds exactly k blocks due.
         now_ns = self.get_clock().now().nanoseconds
@@ -277,13 +186,9 @@ class SimNode(Node):
     # -- parameters -----------------------------------------------------------------------------
     def _declare(self, name: str, default: Any, description: str, *, read_only: bool = False,
                  value_range: tuple[float, float] | None = None) -> None:
-        descriptor = ParameterDescriptor(description=description, read_only=read_only)
-        if value_range is not None and isinstance(default, int):
-            descriptor.integer_range = [IntegerRange(from_value=value_range[0], to_value=value_range[1])]
-        elif value_range is not None:
-            descriptor.floating_point_range = [
-                FloatingPointRange(from_value=float(value_range[0]), to_value=float(value_range[1]))]
-        self.declare_parameter(name, default, descriptor)
+        self.declare_parameter(name, default, descriptor(
+            description, read_only=read_only, value_range=value_range,
+            integer=isinstance(default, int)))
 
     def _declare_parameters(self) -> None:
         """The structural parameters, read-only after start."""
@@ -296,7 +201,7 @@ class SimNode(Node):
         # Up to half the engine's default internal rate: at the internal rate itself the engine
         # has no decimation filter to design and fails.
         self._declare("sample_rate_hz", DEFAULT_SAMPLE_RATE_HZ, "Output sample rate, Hz." + fixed,
-                      read_only=True, value_range=(1000.0, MAX_SAMPLE_RATE_HZ))
+                      read_only=True, value_range=(MIN_SAMPLE_RATE_HZ, MAX_SAMPLE_RATE_HZ))
         self._declare("block_duration_s", DEFAULT_BLOCK_DURATION_S,
                       "Duration of one vibration/block message, s (rounded to whole samples)." + fixed,
                       read_only=True, value_range=(0.001, 1.0))
@@ -357,20 +262,6 @@ class SimNode(Node):
                 values["crack_schedule_angles_deg"] or (), default_angle_deg=values["crack_angle_deg"],
                 tooth=tooth, sample_rate_hz=self._engine.sample_rate, profile=self._profile))
 
-    @staticmethod
-    def _accept_integers_for_doubles(parameters: list[Parameter]) -> list[Parameter]:
-        """``ros2 param set ... speed_rpm 3000`` sends an integer; take it as the double it means."""
-        accepted = []
-        for parameter in parameters:
-            if parameter.name in _DOUBLE_PARAMETERS and parameter.type_ == Parameter.Type.INTEGER:
-                parameter = Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
-            elif (parameter.name in _SCHEDULE_PARAMETERS
-                  and parameter.type_ == Parameter.Type.INTEGER_ARRAY):
-                parameter = Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
-                                      [float(v) for v in parameter.value])
-            accepted.append(parameter)
-        return accepted
-
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate a change as a whole, then apply it to the engine before the next block."""
         try:
@@ -416,7 +307,7 @@ class SimNode(Node):
         parts.append(engine.advance(end - engine.samples_emitted))
         if applied is not None:
             self._show_crack_in_parameters(applied)
-        return concatenate_blocks(parts)
+        return SimulationBlock.concatenate(parts)
 
     def _show_crack_in_parameters(self, change: CrackChange) -> None:
         """Make crack_depth_mm / crack_angle_deg show the crack the schedule put in force (the
@@ -480,35 +371,6 @@ class SimNode(Node):
         with publishing_until_shutdown(self.context):
             self._topic_publishers[DIAGNOSTICS_TOPIC].publish(
                 diagnostics_message(now_ns, self.gearbox_name, level, message, values))
-
-
-def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
-    """Create a node and spin it until Ctrl-C or SIGTERM, the way every node of the project runs.
-
-    Returns 0, or 2 with one line on stderr when the node refuses its start-up parameters
-    (``GearSimError`` or rclpy's ``ParameterException``).
-    """
-    try:
-        rclpy.init(args=None if args is None else list(args))
-        try:
-            node = make_node()
-        except (GearSimError, ParameterException) as error:
-            print(f"{name}: error: {error}", file=sys.stderr)
-            return 2
-        try:
-            rclpy.spin(node)
-        except RCLError:
-            # SIGINT shuts the context down from the signal handler; if that lands while the
-            # executor builds its wait set, rclpy raises this instead of ExternalShutdownException.
-            if rclpy.ok():
-                raise
-        finally:
-            node.destroy_node()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
-    return 0
 
 
 def main(args: list[str] | None = None) -> int:

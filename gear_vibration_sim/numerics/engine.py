@@ -24,35 +24,36 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 from scipy import signal
 
-from . import kernel
-from .channels import CHANNEL_INDEX, CHANNEL_NAMES
+from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.dynamics import DOF, GearDynamics, MeshTables
-from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.model.params import GearPair
-from gear_vibration_sim.validation import require_int, require_range
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
+from gear_vibration_sim.validation import require_int, require_range
 
-DEFAULT_SPEED_RPM = 2400.0
-#: Pinion torque that gives the paper's healthy peak delta of about 1.25e-7 m at 2400 rpm
-#: (section 4.2; the paper does not state its torque). See README, "Dynamics".
-DEFAULT_TORQUE_NM = 0.68
-DEFAULT_SAMPLE_RATE_HZ = 20_000.0
-DEFAULT_INTERNAL_RATE_HZ = 200_000.0
-DEFAULT_NOISE_STD = 0.05
-DEFAULT_TORQUE_RAMP_S = 0.02
+from . import kernel
+from .channels import CHANNEL_INDEX, CHANNEL_NAMES
+from .limits import (
+    DEFAULT_INTERNAL_RATE_HZ,
+    DEFAULT_NOISE_STD,
+    DEFAULT_SAMPLE_RATE_HZ,
+    DEFAULT_SPEED_RPM,
+    DEFAULT_TORQUE_NM,
+    DEFAULT_TORQUE_RAMP_S,
+    check_noise_std,
+    check_speed_rpm,
+    check_torque_nm,
+)
 
 #: Anti-aliasing filter: pass band edge and stop band edge as fractions of the output rate.
 PASS_EDGE = 0.4
 STOP_EDGE = 0.6
 STOP_ATTENUATION_DB = 40.0
-
-MAX_SPEED_RPM = 20_000.0
-MAX_TORQUE_NM = 1.0e4
 
 # The measured channels, in the order of kernel.MEASURED; the velocities follow them.
 _MEASURED_CHANNELS = ("pinion_x_m", "pinion_y_m", "pinion_theta_rad", "gear_x_m", "gear_y_m", "gear_theta_rad",
@@ -70,21 +71,6 @@ assert _NOISY == len(kernel.MEASURED)
 _RECORD_COLUMNS = np.array([CHANNEL_INDEX[name] for name in _MEASURED_CHANNELS]
                            + [len(CHANNEL_NAMES) + i for i in range(len(VELOCITY_NAMES))]
                            + [CHANNEL_INDEX["mesh_stiffness_N_m"], CHANNEL_INDEX["pinion_angle_rad"]])
-
-
-def check_speed_rpm(value: float) -> float:
-    """Validate a pinion speed in rpm."""
-    return require_range("speed_rpm", value, 0.0, MAX_SPEED_RPM, low_open=True, unit="rpm")
-
-
-def check_torque_nm(value: float) -> float:
-    """Validate a pinion torque in N m (the model has one loaded flank, so no reversal)."""
-    return require_range("torque_Nm", value, 0.0, MAX_TORQUE_NM, unit="N m")
-
-
-def check_noise_std(value: float) -> float:
-    """Validate a relative noise level."""
-    return require_range("noise_std", value, 0.0, 1.0, unit="(fraction of the healthy RMS)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +104,15 @@ class SimulationBlock:
         if name in VELOCITY_NAMES:
             return self.velocities[:, VELOCITY_NAMES.index(name)]
         raise KeyError(f"unknown channel {name!r}; known: {', '.join(CHANNEL_NAMES + VELOCITY_NAMES)}")
+
+    @staticmethod
+    def concatenate(parts: Sequence[SimulationBlock]) -> SimulationBlock:
+        """One block of consecutive parts."""
+        if len(parts) == 1:
+            return parts[0]
+        return SimulationBlock(parts[0].start_index, parts[0].sample_rate,
+                               np.concatenate([p.columns for p in parts]),
+                               np.concatenate([p.velocities for p in parts]))
 
 
 def anti_alias_taps(internal_rate: float, sample_rate: float) -> np.ndarray:

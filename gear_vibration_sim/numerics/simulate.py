@@ -13,10 +13,11 @@ from typing import Callable
 
 import numpy as np
 
-from .channels import CHANNEL_INDEX
 from gear_vibration_sim.model.crack import RootCrack
-from .engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.validation import require_range
+
+from .channels import CHANNEL_INDEX
+from .engine import SimulationBlock, StreamingEngine
 
 #: Start-up transient excluded from the peak figures (the run starts at static equilibrium and
 #: the mesh modes decay within about a millisecond at xi = 0.07).
