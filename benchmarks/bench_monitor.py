@@ -36,8 +36,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from gear_monitor.offline.analysis import analyze_recording, decode_block, recorded_messages
+from gear_monitor.offline.analysis import analyze_recording
+from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.run_writer import write_mcap
 from gear_vibration_sim.model.params import load_gear_pair

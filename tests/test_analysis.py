@@ -21,19 +21,16 @@ from gear_monitor.cli.main import main
 from gear_monitor.detection.alarms import AlarmLevel
 from gear_monitor.detection.baseline import Baseline
 from gear_monitor.detection.detector import DetectorConfig
-from gear_monitor.nodes.monitor_node import StreamMonitor
-from gear_monitor.offline.analysis import (
-    RecordingError,
-    analyze_recording,
-    decode_block,
-    learn_baseline,
-    recorded_messages,
-)
+from gear_monitor.detection.pipeline import StreamMonitor
+from gear_monitor.messages.status import reported_operating_point
+from gear_monitor.offline.analysis import RecordingError, analyze_recording, learn_baseline
+from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.bag.writer import BagWriter
+from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
+from gear_vibration_sim.messages.diagnostics import diagnostics_message
 from gear_vibration_sim.messages.run_writer import McapRunWriter, write_mcap
-from gear_vibration_sim.messages.topics import diagnostics_message
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
@@ -124,12 +121,16 @@ def test_offline_batches_give_the_verdicts_of_the_live_block_by_block_stream(fil
     """analyze feeds half-second batches; the node feeds each block as it arrives."""
     baseline = Baseline.load(files["baseline"])
     offline = analyze_recording(files["cracked"], CONFIG, baseline=baseline)
-    live = StreamMonitor(CONFIG, baseline, gearbox="gb_offline")
+    live = StreamMonitor(CONFIG, baseline)
     results = []
     for topic, payload in recorded_messages(files["cracked"], [BLOCKS, "/diagnostics"]):
-        update = (live.on_block(decode_block(payload)) if topic == BLOCKS
-                  else live.on_status(deserialize_message(payload, DiagnosticArray)))
-        results += update.results
+        if topic == BLOCKS:
+            results += live.on_block(decode_block(payload)).results
+            continue
+        reported = reported_operating_point(deserialize_message(payload, DiagnosticArray),
+                                            "gb_offline")
+        if reported is not None:
+            results += live.on_reported_operating_point(reported).results
     assert [r.end_time_s for r in results] == [w.end_time_s for w in offline.windows]
     assert np.allclose([r.score for r in results], [w.score for w in offline.windows],
                        rtol=1e-9)

@@ -11,8 +11,9 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2, PointField
 
 from gear_vibration_sim.errors import GearSimError
-from gear_vibration_sim.messages.block_msg import BlockFormatError, SampleBlock, block_to_msg, msg_to_block
+from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlock
 
 STAMP_NS = 1_234_567_890_123
 

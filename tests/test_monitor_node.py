@@ -28,13 +28,16 @@ from ros_harness import ParameterClient, RosProcess, TopicRecorder
 from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.detection.detector import DetectorConfig
+from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor
 from gear_monitor.detection.resampling import StreamEvent, StreamEventKind
-from gear_monitor.nodes.monitor_node import StreamMonitor, reported_operating_point, status_name
-from gear_monitor.offline.analysis import decode_block, learn_baseline
+from gear_monitor.messages.status import reported_operating_point, status_name
+from gear_monitor.offline.analysis import learn_baseline
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.block_msg import msg_to_block
+from gear_vibration_sim.messages.diagnostics import diagnostics_message, operating_point
 from gear_vibration_sim.messages.run_writer import write_mcap
-from gear_vibration_sim.messages.topics import MessageBuilder, diagnostics_message, operating_point
+from gear_vibration_sim.messages.topics import MessageBuilder
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
@@ -301,6 +304,12 @@ def _status(engine: StreamingEngine, gearbox: str, stamp_ns: int = 0) -> Diagnos
                                operating_point(engine))
 
 
+def _report(monitor: StreamMonitor, msg: DiagnosticArray, gearbox: str = "gb") -> MonitorUpdate:
+    """What the node does with a status: the operating point it reports for ``gearbox``, if any."""
+    reported = reported_operating_point(msg, gearbox)
+    return MonitorUpdate() if reported is None else monitor.on_reported_operating_point(reported)
+
+
 def _blocks(engine: StreamingEngine, seconds: float, gearbox: str, start_ns: int = 0):
     builder = MessageBuilder.for_engine(engine, gearbox, 1000.0, start_ns)
     for _ in range(round(seconds * 20)):
@@ -311,13 +320,13 @@ def _blocks(engine: StreamingEngine, seconds: float, gearbox: str, start_ns: int
 def test_blocks_before_the_first_status_are_held_and_then_judged(baseline_file):
     from gear_monitor.detection.baseline import Baseline
     engine = StreamingEngine(_pair(), seed=5)
-    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb")
+    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file))
     updates = [monitor.on_block(block) for _, block in _blocks(engine, 1.0, "gb")]
     assert monitor.operating_point is None and monitor.blocks_held == 20
     assert not any(update.results for update in updates)
-    other = monitor.on_status(_status(engine, "another_gearbox"))
+    other = _report(monitor, _status(engine, "another_gearbox"))
     assert not other.results and monitor.blocks_held == 20
-    released = monitor.on_status(_status(engine, "gb"))
+    released = _report(monitor, _status(engine, "gb"))
     assert monitor.blocks_held == 0
     assert monitor.operating_point == OperatingPoint(DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM)
     # 40 revolutions in 1 s: 10 settle, then windows of 10 ending every 5 revolutions.
@@ -329,9 +338,9 @@ def test_gap_restart_and_looped_time_reset_the_windows_without_an_alarm(baseline
     """Blocks lost, the simulator restarted (sample 0 again, a new status needed) and a replay
     looping back to its start: each is one stream event, and healthy data raises no alarm."""
     from gear_monitor.detection.baseline import Baseline
-    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb")
+    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file))
     engine = StreamingEngine(_pair(), seed=6)
-    monitor.on_status(_status(engine, "gb"))
+    _report(monitor, _status(engine, "gb"))
     results, events = [], []
     blocks = list(_blocks(engine, 3.0, "gb"))
     for i, (_, block) in enumerate(blocks):
@@ -344,7 +353,7 @@ def test_gap_restart_and_looped_time_reset_the_windows_without_an_alarm(baseline
     for i, (_, block) in enumerate(_blocks(restarted, 2.0, "gb")):
         if i == 2:
             assert monitor.operating_point is None      # held until the new run's status
-            update = monitor.on_status(_status(restarted, "gb"))
+            update = _report(monitor, _status(restarted, "gb"))
             results += update.results
             events += update.events
         update = monitor.on_block(block)
@@ -375,8 +384,8 @@ def test_the_simulators_status_gives_the_operating_point_and_bad_values_are_repo
 def test_a_crack_raises_error_offline_in_the_same_stream_logic(baseline_file):
     from gear_monitor.detection.baseline import Baseline
     engine = StreamingEngine(_pair(), seed=8)
-    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb")
-    monitor.on_status(_status(engine, "gb"))
+    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file))
+    _report(monitor, _status(engine, "gb"))
     transitions = []
     for i in range(60):
         if i == 40:
@@ -395,10 +404,10 @@ def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_f
     judged under its own status (not applicable), never under the old run's (as the node feeds
     blocks one by one, and as analyze feeds them in batches)."""
     from gear_monitor.detection.baseline import Baseline
-    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), gearbox="gb",
+    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file),
                             batch_samples=batch_samples)
     first = StreamingEngine(_pair(), seed=9)
-    monitor.on_status(_status(first, "gb"))
+    _report(monitor, _status(first, "gb"))
     before = []
     for _, block in _blocks(first, 2.0, "gb"):
         before += monitor.on_block(block).results
@@ -406,7 +415,7 @@ def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_f
     after, events = [], []
     for i, (_, block) in enumerate(_blocks(second, 2.0, "gb", start_ns=3_000_000_000)):
         if i == 20:                                   # its first status, 1 s into the run
-            update = monitor.on_status(_status(second, "gb", 4_000_000_000))
+            update = _report(monitor, _status(second, "gb", 4_000_000_000))
             after += update.results
             events += update.events
         update = monitor.on_block(block)

@@ -20,11 +20,9 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping, Sequence
 
-import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -34,37 +32,30 @@ from std_msgs.msg import Header
 
 from gear_monitor.detection.alarms import AlarmConfig, AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint, minimum_baseline_revolutions
-from gear_monitor.detection.detector import (
-    CrackDetector,
-    DetectorConfig,
-    DetectorEvent,
-    Event,
-    WindowResult,
-    check_baseline,
-)
+from gear_monitor.detection.detector import DetectorConfig, DetectorEvent, Event, WindowResult, check_baseline
 from gear_monitor.detection.indicators import INDICATOR_NAMES, RegularComponents
-from gear_monitor.detection.resampling import StreamEvent, StreamEventKind
+from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor, monitor_state, window_values
+from gear_monitor.detection.resampling import StreamEvent
+from gear_monitor.messages.status import reported_operating_point, status_name
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.messages.block_msg import BlockFormatError, SampleBlock, msg_to_block
-from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, diagnostic_name, time_msg
+from gear_vibration_sim.messages.block_msg import msg_to_block
+from gear_vibration_sim.messages.diagnostics import LEVELS, diagnostic_name, key_values
+from gear_vibration_sim.messages.stamps import time_msg
+from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
 from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
 from gear_vibration_sim.nodes.runner import default_gearbox_name, publishing_until_shutdown, spin_node
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.numerics.sample_block import BlockFormatError
 from gear_vibration_sim.units import NS_PER_S
 
 NODE_NAME = "monitor"
 INDICATORS_TOPIC = "monitor/indicators"
 ALARM_TOPIC = "monitor/alarm"
 
-#: Longest stretch of samples held while no operating point is known, s; older blocks are dropped.
-MAX_HELD_S = 5.0
 #: A status on ``/diagnostics`` at least this often even when no window completes, s.
 HEARTBEAT_PERIOD_S = 1.0
 #: How often the staleness of the stream is checked, s.
 _CHECK_PERIOD_S = 0.25
-
-_LEVEL_BYTES = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR,
-                3: DiagnosticStatus.STALE}
 
 #: Parameters of :class:`AlarmConfig` exposed by the node; changeable at run time.
 _ALARM_PARAMETERS = ("k_warn", "k_error", "k_immediate", "clear_ratio", "raise_windows",
@@ -73,272 +64,6 @@ _ALARM_PARAMETERS = ("k_warn", "k_error", "k_immediate", "clear_ratio", "raise_w
 _DOUBLE_PARAMETERS = ("speed_rpm", "torque_Nm", "stale_timeout_s", "k_warn", "k_error",
                       "k_immediate", "clear_ratio", "speed_tolerance_fraction",
                       "torque_tolerance_fraction")
-
-
-def status_name(gearbox: str) -> str:
-    """``DiagnosticStatus.name`` of the monitor of ``gearbox``."""
-    return f"gear_monitor: {gearbox}"
-
-
-def reported_operating_point(msg: DiagnosticArray, gearbox: str) -> OperatingPoint | None:
-    """The operating point in the simulator's status for ``gearbox``, if ``msg`` holds one.
-
-    The simulator's status is the one named :func:`gear_vibration_sim.topics.diagnostic_name`
-    with ``hardware_id`` = the gearbox, with KeyValues ``speed_rpm`` and ``torque_Nm``; the
-    monitor's own status (same ``hardware_id``) is not it.
-
-    Raises
-    ------
-    ParameterError
-        If the status has the keys but their values are not a valid operating point.
-    """
-    wanted = diagnostic_name(gearbox)
-    for status in msg.status:
-        if status.name != wanted or status.hardware_id != gearbox:
-            continue
-        values = {kv.key: kv.value for kv in status.values}
-        if "speed_rpm" not in values or "torque_Nm" not in values:
-            continue
-        try:
-            speed, torque = float(values["speed_rpm"]), float(values["torque_Nm"])
-        except ValueError:
-            raise ParameterError("speed_rpm/torque_Nm", (values["speed_rpm"], values["torque_Nm"]),
-                                 f"numbers in the status {wanted!r}") from None
-        return OperatingPoint(speed, torque)
-    return None
-
-
-@dataclass(frozen=True)
-class MonitorUpdate:
-    """What one message produced: window verdicts and events, in time order within each list."""
-
-    results: list[WindowResult] = field(default_factory=list)
-    events: list[Event] = field(default_factory=list)
-
-    def extend(self, other: MonitorUpdate) -> None:
-        """Append ``other``'s results and events."""
-        self.results.extend(other.results)
-        self.events.extend(other.events)
-
-
-@dataclass(frozen=True)
-class _Columns:
-    """The four columns the detector needs from one or more consecutive blocks."""
-
-    sample_index: np.ndarray
-    time_s: np.ndarray
-    angle_rad: np.ndarray
-    values: np.ndarray
-
-    @property
-    def duration_s(self) -> float:
-        """Samples times their step (0 for fewer than two samples)."""
-        n = self.time_s.size
-        return 0.0 if n < 2 else n * abs(float(self.time_s[1] - self.time_s[0]))
-
-    def followed_by(self, other: _Columns) -> bool:
-        """Whether ``other`` continues these samples (next index, later time)."""
-        return (not self.time_s.size or not other.time_s.size
-                or (other.sample_index[0] == self.sample_index[-1] + 1
-                    and other.time_s[0] > self.time_s[-1]))
-
-
-class StreamMonitor:
-    """Decoded blocks and simulator statuses in, crack-detector verdicts out (no node).
-
-    Blocks received while no operating point is known (at the start, before the simulator's
-    first 1 Hz status, and after a simulator restart, when its settings may have changed) are
-    held, up to :data:`MAX_HELD_S` of samples, and judged once a status arrives; older ones are
-    dropped. An operating point given by the caller is used throughout instead.
-
-    Parameters
-    ----------
-    config : DetectorConfig
-        Detector parameters.
-    baseline : Baseline, optional
-        Monitor against this baseline from the start instead of learning one.
-    gearbox : str
-        Gearbox whose simulator status gives the operating point.
-    operating_point : OperatingPoint, optional
-        Fixed operating point (statuses are then ignored).
-    batch_samples : int
-        Feed the detector once at least this many samples are collected (offline, where one call
-        per ten blocks costs half as much as one per block); 0 feeds every block at once.
-
-    Raises
-    ------
-    BaselineMismatchError
-        If ``baseline`` was not learned with ``config``'s channel, points and window.
-    """
-
-    def __init__(self, config: DetectorConfig, baseline: Baseline | None = None, *, gearbox: str,
-                 operating_point: OperatingPoint | None = None, batch_samples: int = 0):
-        self._detector = CrackDetector(config, baseline)
-        self.gearbox = gearbox
-        self._fixed = operating_point
-        self._reported: OperatingPoint | None = None
-        self._held: list[_Columns] = []
-        self._batch: list[_Columns] = []
-        self._batch_samples = batch_samples
-        #: The last block fed, to find discontinuities before they share a batch.
-        self._previous: _Columns | None = None
-        self.blocks_dropped = 0
-
-    @property
-    def detector(self) -> CrackDetector:
-        """The detector (replaced by :meth:`reconfigure`)."""
-        return self._detector
-
-    @property
-    def operating_point(self) -> OperatingPoint | None:
-        """The operating point blocks are judged under now (``None``: blocks are held)."""
-        return self._fixed if self._fixed is not None else self._reported
-
-    @property
-    def blocks_held(self) -> int:
-        """Blocks waiting for an operating point."""
-        return len(self._held)
-
-    def set_operating_point(self, operating_point: OperatingPoint | None) -> MonitorUpdate:
-        """Use a fixed operating point, or (``None``) the simulator's statuses again."""
-        update = self._flush()
-        self._fixed = operating_point
-        update.extend(self._release())
-        return update
-
-    def reconfigure(self, config: DetectorConfig) -> bool:
-        """Use new detector parameters with the baseline in use; the windows start again.
-
-        Returns
-        -------
-        bool
-            True if baseline revolutions being learned were dropped (no baseline yet).
-        """
-        baseline = self._detector.baseline
-        dropped = baseline is None and self._detector.learning_progress[0] > 0
-        self._detector = CrackDetector(config, baseline)
-        return dropped
-
-    def on_status(self, msg: DiagnosticArray) -> MonitorUpdate:
-        """Take the operating point from the simulator's status for this gearbox, if any.
-
-        Raises
-        ------
-        ParameterError
-            If the status holds an invalid operating point.
-        """
-        operating_point = reported_operating_point(msg, self.gearbox)
-        if operating_point is None or self._fixed is not None:
-            return MonitorUpdate()
-        update = self._flush() if operating_point != self._reported else MonitorUpdate()
-        self._reported = operating_point
-        update.extend(self._release())
-        return update
-
-    def on_block(self, block: SampleBlock) -> MonitorUpdate:
-        """Judge one block (or hold it while no operating point is known).
-
-        Raises
-        ------
-        BlockFormatError
-            If the block lacks a column the detector needs.
-        """
-        columns = self._columns(block)
-        if self.operating_point is None:
-            self._hold(columns)
-            return MonitorUpdate()
-        last = self._batch[-1] if self._batch else self._previous
-        if last is not None and not last.followed_by(columns):
-            # A discontinuity is fed on its own, as live: after a restart the blocks that
-            # follow wait for the new run's status instead of sharing a batch with it.
-            update = self._flush()
-            self._batch.append(columns)
-            update.extend(self._flush())
-            return update
-        self._batch.append(columns)
-        if sum(c.time_s.size for c in self._batch) < self._batch_samples:
-            return MonitorUpdate()
-        return self._flush()
-
-    def finish(self) -> MonitorUpdate:
-        """Feed the samples still batched (end of a recording)."""
-        return self._flush()
-
-    def _columns(self, block: SampleBlock) -> _Columns:
-        channel = self._detector.config.channel
-        try:
-            index, times, angle, values = (block.column(name) for name in (
-                "sample_index", "time_s", "pinion_angle_rad", channel))
-        except KeyError as error:
-            raise BlockFormatError(error.args[0]) from None
-        start_s = block.stamp_ns / NS_PER_S
-        return _Columns(index, start_s + (times - times[0]) if times.size else times, angle, values)
-
-    def _hold(self, columns: _Columns) -> None:
-        self._held.append(columns)
-        while sum(c.duration_s for c in self._held) > MAX_HELD_S:
-            self._held.pop(0)
-            self.blocks_dropped += 1
-
-    def _release(self) -> MonitorUpdate:
-        """Judge the held blocks once an operating point is known."""
-        update = MonitorUpdate()
-        while self._held and self.operating_point is not None:
-            self._batch.append(self._held.pop(0))
-            update.extend(self._flush())
-        return update
-
-    def _flush(self) -> MonitorUpdate:
-        if not self._batch:
-            return MonitorUpdate()
-        parts, self._batch = self._batch, []
-        self._previous = parts[-1]
-        if len(parts) == 1:
-            columns = parts[0]
-        else:
-            columns = _Columns(*(np.concatenate([getattr(p, name) for p in parts])
-                                 for name in ("sample_index", "time_s", "angle_rad", "values")))
-        output = self._detector.feed(columns.time_s, columns.angle_rad, columns.values,
-                                     operating_point=self.operating_point,
-                                     sample_index=columns.sample_index)
-        restarted = any(isinstance(e, StreamEvent) and e.kind is StreamEventKind.RESTART
-                        for e in output.events)
-        if restarted and self._fixed is None:
-            # A restarted simulator may run at other settings: wait for its next status.
-            self._reported = None
-        return MonitorUpdate(list(output.results), list(output.events))
-
-
-def monitor_state(detector: CrackDetector) -> str:
-    """``learning`` before a baseline exists, else the alarm level's name (``ok``, ``warn``...)."""
-    level = detector.level
-    return "learning" if level is None else level.value
-
-
-def diagnostic_values(values: Mapping[str, Any]) -> list[KeyValue]:
-    """KeyValues with numbers as text that plotting tools read as numbers (6 significant digits;
-    integers in full; NaN as ``nan``)."""
-    def text(value: Any) -> str:
-        if isinstance(value, (bool, np.bool_)):
-            return str(int(value))
-        if isinstance(value, (int, np.integer)):
-            return str(int(value))
-        if isinstance(value, (float, np.floating)):
-            return f"{float(value):.6g}"
-        return str(value)
-    return [KeyValue(key=key, value=text(value)) for key, value in values.items()]
-
-
-def window_values(result: WindowResult) -> dict[str, Any]:
-    """The KeyValues of one window: each indicator and its z-score, score, severity, fired."""
-    values: dict[str, Any] = {}
-    for name, value in result.indicators.as_dict().items():
-        values[name] = value
-    for name, value in result.z_scores.as_dict().items():
-        values[f"{name}_z"] = value
-    values.update(score=result.score, severity=result.severity, fired=",".join(result.fired),
-                  fired_count=len(result.fired), speed_rpm_measured=result.speed_rpm)
-    return values
 
 
 class MonitorNode(Node):
@@ -365,7 +90,7 @@ class MonitorNode(Node):
         self.gearbox_name = self._value("gearbox_name")
         config = self._detector_config({})
         baseline = self._load_baseline(config)
-        self._monitor = StreamMonitor(config, baseline, gearbox=self.gearbox_name,
+        self._monitor = StreamMonitor(config, baseline,
                                       operating_point=self._parameter_operating_point({}))
         self._stale_timeout_s = self._value("stale_timeout_s")
 
@@ -538,12 +263,13 @@ class MonitorNode(Node):
     # -- callbacks ------------------------------------------------------------------------------
     def _on_status(self, msg: DiagnosticArray) -> None:
         try:
-            update = self._monitor.on_status(msg)
+            operating_point = reported_operating_point(msg, self.gearbox_name)
         except ParameterError as error:
             self.get_logger().warning(f"ignoring the simulator's status: {error}",
                                       throttle_duration_sec=10.0)
             return
-        self._publish_update(update)
+        if operating_point is not None:
+            self._publish_update(self._monitor.on_reported_operating_point(operating_point))
 
     def _on_block(self, msg: PointCloud2) -> None:
         try:
@@ -640,7 +366,7 @@ class MonitorNode(Node):
 
     @staticmethod
     def _level_of(level: AlarmLevel | None) -> bytes:
-        return DiagnosticStatus.STALE if level is None else _LEVEL_BYTES[level.diagnostic_level]
+        return DiagnosticStatus.STALE if level is None else LEVELS[level.diagnostic_level]
 
     @staticmethod
     def _window_message(result: WindowResult) -> str:
@@ -652,7 +378,7 @@ class MonitorNode(Node):
 
     def _status(self, level: bytes, message: str, values: Mapping[str, Any]) -> DiagnosticStatus:
         return DiagnosticStatus(level=level, name=status_name(self.gearbox_name), message=message,
-                                hardware_id=self.gearbox_name, values=diagnostic_values(values))
+                                hardware_id=self.gearbox_name, values=key_values(values))
 
     def _publish_status(self, status: DiagnosticStatus) -> None:
         self._last_status_s = time.monotonic()

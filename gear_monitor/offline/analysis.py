@@ -1,73 +1,47 @@
 """Offline crack analysis of MCAP recordings, and baselines learned from healthy recordings.
 
-The recording is judged by the node's own code (:class:`gear_monitor.monitor_node.StreamMonitor`
-around :class:`~gear_monitor.detector.CrackDetector`): the blocks of the ``vibration/block``
+The recording is judged by the node's own code (:class:`gear_monitor.detection.pipeline.StreamMonitor`
+around :class:`~gear_monitor.detection.detector.CrackDetector`): the blocks of the ``vibration/block``
 topic in recorded order, under the operating point of the simulator's statuses recorded on
 ``/diagnostics`` (or one given by the caller). The differences from a live run: samples are fed
 to the detector half a second at a time (same verdicts, half the cost) and nothing is lost in
 transport.
 
-Reading. A recording of the simulator holds five 1 kHz dashboard messages for every 20 block
-samples, about 300,000 messages a minute; parsing every record, as a plain MCAP reader does,
-costs more than the analysis itself. The blocks and statuses are therefore located through the
-file's message indexes and cut out of their chunks without touching the other records, and each
-chunk is decompressed and CRC-checked in a worker thread while the previous one is analysed (zstd
-and zlib release the GIL). A file without usable indexes (a recording whose recorder was killed,
-read with ``recover=True``) is read record by record with
-:class:`~gear_vibration_sim.mcap_io.BagReader` instead.
+Reading: the blocks and statuses are cut out of their chunks through the message indexes
+(:func:`gear_vibration_sim.bag.indexed.recorded_messages`) and decoded straight from their CDR
+bytes (:func:`gear_vibration_sim.messages.block_cdr.decode_block`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import io
 import math
 import os
-import struct
 import time
-import zlib
-from collections import deque
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, NamedTuple, Sequence
+from typing import Any
 
-import zstandard
 from diagnostic_msgs.msg import DiagnosticArray
-from mcap.data_stream import ReadDataStream
-from mcap.opcode import Opcode
-from mcap.reader import SeekingReader
-from mcap.records import Chunk, ChunkIndex, MessageIndex
-from mcap.summary import Summary
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import PointCloud2
 
 from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint
 from gear_monitor.detection.detector import DetectorConfig, DetectorEvent, Event, WindowResult
+from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor
 from gear_monitor.detection.resampling import StreamEvent
 from gear_monitor.errors import MonitorError
-from gear_monitor.nodes.monitor_node import MonitorUpdate, StreamMonitor
-from gear_vibration_sim.bag.errors import BagFormatError, BagTruncatedError
+from gear_monitor.messages.status import reported_operating_point
+from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
-from gear_vibration_sim.messages.block_msg import BlockFormatError, SampleBlock, msg_to_block
-from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, diagnostic_name
+from gear_vibration_sim.messages.block_cdr import decode_block
+from gear_vibration_sim.messages.diagnostics import diagnostic_name
+from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
 from gear_vibration_sim.units import NS_PER_S
 
 #: Samples fed to the detector per call (half a second at 20 kHz).
 BATCH_SAMPLES = 10_000
-#: Chunks decompressed ahead of the one being analysed.
-_PREFETCH_CHUNKS = 2
 _BLOCK_TYPE = "sensor_msgs/msg/PointCloud2"
-_RECORD_HEADER = struct.Struct("<BQ")
-#: Message record: channel id, sequence, log time and publish time before the payload.
-_MESSAGE_PREFIX = struct.Struct("<HIQQ")
-_UINT32 = struct.Struct("<I")
-_INT32 = struct.Struct("<i")
-#: CDR encapsulation header of a little-endian plain CDR payload (rclpy's).
-_CDR_LITTLE_ENDIAN = b"\x00\x01"
-
-
 class RecordingError(MonitorError):
     """A recording cannot be analysed: no block topic, no operating point, too short..."""
 
@@ -99,208 +73,6 @@ def find_block_topic(reader: BagReader, topic: str | None = None) -> str:
     if topics[topic].message_count == 0:
         raise RecordingError(f"{topic} in {reader.path} holds no messages")
     return topic
-
-
-def recorded_messages(path: str | os.PathLike, topics: Sequence[str], *,
-                      recover: bool = False) -> Iterator[tuple[str, bytes]]:
-    """``(topic, CDR payload)`` of ``topics``, chunks by start time, log-time order within each.
-
-    Uses the message indexes (see the module docstring); a file without them is read with
-    :class:`BagReader` (``recover`` as there).
-
-    Raises
-    ------
-    BagError
-        From :class:`BagReader` (missing, not MCAP, truncated without ``recover``...);
-        :class:`BagTruncatedError` for a damaged chunk.
-    """
-    with BagReader(path, recover=recover) as reader, open(path, "rb") as stream:
-        summary = _indexed_summary(stream)
-        if summary is None:
-            for message in reader.messages(topics, deserialize=False):
-                yield message.topic, message.message
-            return
-        wanted = {channel_id: channel.topic for channel_id, channel in summary.channels.items()
-                  if channel.topic in topics}
-        chunks = sorted((index for index in summary.chunk_indexes
-                         if wanted.keys() & index.message_index_offsets.keys()),
-                        key=lambda index: (index.message_start_time, index.chunk_start_offset))
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            # From here on the worker alone uses ``stream``; the generator waits only when the
-            # analysis is faster than the decompression.
-            pending: deque[Future] = deque()
-            for index in chunks:
-                pending.append(pool.submit(_load_chunk, stream, index, wanted, path))
-                if len(pending) > _PREFETCH_CHUNKS:
-                    yield from _cut(*pending.popleft().result(), path)
-            while pending:
-                yield from _cut(*pending.popleft().result(), path)
-
-
-def _indexed_summary(stream: io.BufferedReader) -> Summary | None:
-    """The summary if every chunk has message indexes, else None (read without indexes)."""
-    try:
-        summary = SeekingReader(stream).get_summary()
-    except Exception:  # noqa: BLE001 - any unreadable footer or summary: BagReader reports it
-        return None
-    if summary is None or not summary.chunk_indexes or any(
-            not index.message_index_offsets for index in summary.chunk_indexes):
-        return None
-    return summary
-
-
-def _record(stream: io.BufferedReader, offset: int, opcode: int, path: Any) -> bytes:
-    """Content of the record at ``offset``, which must have ``opcode``."""
-    stream.seek(offset)
-    header = stream.read(_RECORD_HEADER.size)
-    if len(header) == _RECORD_HEADER.size:
-        found, length = _RECORD_HEADER.unpack(header)
-        content = stream.read(length)
-        if found == opcode and len(content) == length:
-            return content
-    raise BagTruncatedError(f"{path}: no {Opcode(opcode).name} record at byte {offset}, where "
-                            f"its index points", readable_bytes=None)
-
-
-def _load_chunk(stream: io.BufferedReader, index: ChunkIndex, wanted: dict[int, str], path: Any
-                ) -> tuple[bytes, list[tuple[int, int, str]]]:
-    """A chunk's records, decompressed and CRC-checked, and its index entries of the wanted
-    channels as ``(log time, offset, topic)`` in log-time order (runs in the worker thread)."""
-    chunk = Chunk.read(ReadDataStream(io.BytesIO(
-        _record(stream, index.chunk_start_offset, Opcode.CHUNK, path))))
-    entries = sorted(
-        (log_time, offset, wanted[channel_id])
-        for channel_id in wanted.keys() & index.message_index_offsets.keys()
-        for log_time, offset in MessageIndex.read(ReadDataStream(io.BytesIO(_record(
-            stream, index.message_index_offsets[channel_id], Opcode.MESSAGE_INDEX,
-            path)))).records)
-    if chunk.compression not in ("zstd", "lz4", ""):
-        raise BagFormatError(f"{path}: chunk compression {chunk.compression!r} is not supported")
-    try:
-        if chunk.compression == "zstd":
-            data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
-        elif chunk.compression == "lz4":
-            import lz4.frame  # optional: only lz4-compressed recordings need it
-            data = lz4.frame.decompress(chunk.data)
-        else:
-            data = chunk.data
-    except Exception as error:  # noqa: BLE001 - every decoder failure is a damaged chunk
-        raise BagTruncatedError(f"{path} has a damaged chunk: {error}",
-                                readable_bytes=None) from None
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise BagTruncatedError(f"{path} has a damaged chunk (CRC mismatch at "
-                                f"{chunk.message_start_time} ns)", readable_bytes=None)
-    return data, entries
-
-
-def _cut(records: bytes, entries: list[tuple[int, int, str]], path: Any
-         ) -> Iterator[tuple[str, bytes]]:
-    for _, offset, topic in entries:
-        opcode, length = _RECORD_HEADER.unpack_from(records, offset)
-        start = offset + _RECORD_HEADER.size + _MESSAGE_PREFIX.size
-        end = offset + _RECORD_HEADER.size + length
-        if opcode != Opcode.MESSAGE or end > len(records):
-            raise BagTruncatedError(f"{path}: message index of {topic} points outside its chunk",
-                                    readable_bytes=None)
-        yield topic, records[start:end]
-
-
-class _Stamp(NamedTuple):
-    sec: int
-    nanosec: int
-
-
-class _Header(NamedTuple):
-    stamp: _Stamp
-    frame_id: str
-
-
-class _PointField(NamedTuple):
-    name: str
-    offset: int
-    datatype: int
-    count: int
-
-
-class _PointCloud2(NamedTuple):
-    """The attributes of ``sensor_msgs/PointCloud2`` that :func:`msg_to_block` reads."""
-
-    header: _Header
-    height: int
-    width: int
-    fields: tuple[_PointField, ...]
-    is_bigendian: bool
-    point_step: int
-    row_step: int
-    data: memoryview
-    is_dense: bool
-
-
-class _CdrCursor:
-    """Little-endian CDR (XCDR1) reader; alignment counts from the end of the 4-byte
-    encapsulation header."""
-
-    def __init__(self, payload: bytes):
-        self._buffer = memoryview(payload)[4:]
-        self.position = 0
-
-    def uint8(self) -> int:
-        value = self._buffer[self.position]
-        self.position += 1
-        return value
-
-    def uint32(self, layout: struct.Struct = _UINT32) -> int:
-        self.position = (self.position + 3) & ~3
-        (value,) = layout.unpack_from(self._buffer, self.position)
-        self.position += 4
-        return value
-
-    def string(self) -> str:
-        length = self.uint32()  # includes the terminating NUL
-        end = self.position + length
-        text = bytes(self._buffer[self.position:end - 1]).decode()
-        self.position = end
-        return text
-
-    def octets(self) -> memoryview:
-        length = self.uint32()
-        end = self.position + length
-        if end > len(self._buffer):
-            raise ValueError("sequence runs past the end of the message")
-        data = self._buffer[self.position:end]
-        self.position = end
-        return data
-
-
-def decode_block(payload: bytes) -> SampleBlock:
-    """A recorded ``PointCloud2`` payload as a :class:`SampleBlock` (data not copied).
-
-    A little-endian payload is read straight from its CDR bytes, about four times faster than
-    rclpy's deserializer, which builds a message object per field; any other is deserialized by
-    rclpy. Both end in :func:`msg_to_block`, which checks the table.
-
-    Raises
-    ------
-    BlockFormatError
-        If the message is not a sample table.
-    """
-    if payload[:2] != _CDR_LITTLE_ENDIAN:
-        return msg_to_block(deserialize_message(payload, PointCloud2))
-    cursor = _CdrCursor(payload)
-    try:
-        stamp = _Stamp(cursor.uint32(_INT32), cursor.uint32())
-        header = _Header(stamp, cursor.string())
-        height, width = cursor.uint32(), cursor.uint32()
-        fields = tuple(_PointField(cursor.string(), cursor.uint32(), cursor.uint8(),
-                                   cursor.uint32()) for _ in range(cursor.uint32()))
-        is_bigendian = bool(cursor.uint8())
-        point_step, row_step = cursor.uint32(), cursor.uint32()
-        data = cursor.octets()
-        is_dense = bool(cursor.uint8())
-    except (struct.error, IndexError, ValueError, UnicodeDecodeError) as error:
-        raise BlockFormatError(f"PointCloud2 message is not valid CDR: {error}") from None
-    return msg_to_block(_PointCloud2(header, height, width, fields, is_bigendian, point_step,
-                                     row_step, data, is_dense))
 
 
 @dataclass(frozen=True)
@@ -504,22 +276,27 @@ def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = N
         windows.extend(update.results)
         events.extend(update.events)
 
+    def report(status: DiagnosticArray) -> None:
+        reported = reported_operating_point(status, gearbox)
+        if reported is not None:
+            collect(monitor.on_reported_operating_point(reported))
+
     for name, payload in recorded_messages(path, wanted, recover=recover):
         if name == DIAGNOSTICS_TOPIC:
             status = deserialize_message(payload, DiagnosticArray)
             if monitor is None:
                 early_statuses.append(status)
             else:
-                collect(monitor.on_status(status))
+                report(status)
             continue
         block = decode_block(payload)
         if monitor is None:
             gearbox = gearbox or block.frame_id
-            monitor = StreamMonitor(config, baseline, gearbox=gearbox,
+            monitor = StreamMonitor(config, baseline,
                                     operating_point=operating_point, batch_samples=BATCH_SAMPLES)
             start_stamp_ns = block.stamp_ns
             for status in early_statuses:
-                collect(monitor.on_status(status))
+                report(status)
         collect(monitor.on_block(block))
         blocks += 1
         samples += block.n_samples

@@ -17,7 +17,6 @@ reader needs neither our channel catalogue nor our column order.
 from __future__ import annotations
 
 import array
-from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -25,8 +24,8 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
-from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlock
 from gear_vibration_sim.units import NS_PER_S
 
 #: Bytes of one FLOAT64 value.
@@ -43,64 +42,6 @@ _POINT_FIELD_TYPE_NAMES = {
     PointField.UINT16: "UINT16", PointField.INT32: "INT32", PointField.UINT32: "UINT32",
     PointField.FLOAT32: "FLOAT32", PointField.FLOAT64: "FLOAT64",
 }
-
-
-class BlockFormatError(GearSimError, ValueError):
-    """A PointCloud2 is not a sample table, or the data given cannot be made into one."""
-
-
-@dataclass(frozen=True, eq=False)
-class SampleBlock:
-    """A decoded sample block.
-
-    Parameters
-    ----------
-    channel_names : tuple of str
-        Field names in column order (unit suffix included).
-    samples : numpy.ndarray
-        ``(n_samples, n_channels)`` float64 table. When decoded from a message it is a read-only
-        view of the message's ``data`` (no copy), so it stays valid as long as the block lives.
-    stamp_ns : int
-        Acquisition time of the first sample, nanoseconds (``header.stamp``).
-    frame_id : str
-        Frame / gearbox name (``header.frame_id``).
-    """
-
-    channel_names: tuple[str, ...]
-    samples: np.ndarray
-    stamp_ns: int
-    frame_id: str
-
-    def __post_init__(self) -> None:
-        if self.samples.ndim != 2 or self.samples.shape[1] != len(self.channel_names):
-            raise BlockFormatError(
-                f"samples of shape {self.samples.shape} do not match "
-                f"{len(self.channel_names)} channel names")
-
-    @property
-    def n_samples(self) -> int:
-        """Number of samples (rows)."""
-        return self.samples.shape[0]
-
-    def column(self, name: str) -> np.ndarray:
-        """One channel's samples as a 1-D view.
-
-        Parameters
-        ----------
-        name : str
-            Channel (field) name, e.g. ``"mesh_force_N"``.
-
-        Raises
-        ------
-        KeyError
-            If the block has no such channel; the message lists the channels it has.
-        """
-        try:
-            index = self.channel_names.index(name)
-        except ValueError:
-            raise KeyError(f"block has no channel {name!r}; it has: "
-                           f"{', '.join(self.channel_names)}") from None
-        return self.samples[:, index]
 
 
 def block_to_msg(columns: np.ndarray | Mapping[str, Any], stamp_ns: int, frame_id: str, *,

@@ -21,14 +21,8 @@ from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.units import NS_PER_S
 from gear_vibration_sim.validation import require_int
 
-from .topics import (
-    DEFAULT_DASHBOARD_RATE_HZ,
-    DIAGNOSTICS_TOPIC,
-    MessageBuilder,
-    diagnostics_message,
-    operating_point,
-    topic_layout,
-)
+from .diagnostics import diagnostics_message, operating_point
+from .topics import DEFAULT_DASHBOARD_RATE_HZ, DIAGNOSTICS_TOPIC, MessageBuilder, topic_layout
 
 
 def absolute_topic(namespace: str, name: str) -> str:

@@ -50,11 +50,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Mapping
 
 import numpy as np
-from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -68,6 +66,7 @@ from gear_vibration_sim.numerics.limits import MAX_SPEED_RPM
 from gear_vibration_sim.units import NS_PER_S
 
 from .block_msg import block_to_msg
+from .stamps import time_msg
 
 BLOCK_TOPIC = "vibration/block"
 PINION_ACCEL_TOPIC = "dashboard/pinion_accel"
@@ -163,12 +162,6 @@ def dashboard_decimation(sample_rate_hz: float, dashboard_rate_hz: float) -> int
                              f"sample_rate_hz / n for a whole n ({sample_rate_hz:g} Hz / "
                              f"{decimation} = {sample_rate_hz / decimation:g} Hz)")
     return decimation
-
-
-def time_msg(stamp_ns: int) -> Time:
-    """``builtin_interfaces/Time`` of a non-negative nanosecond count."""
-    seconds, nanoseconds = divmod(stamp_ns, NS_PER_S)
-    return Time(sec=seconds, nanosec=nanoseconds)
 
 
 class StampedVectorsCdr:
@@ -376,57 +369,3 @@ class MessageBuilder:
         return [(TACH_TOPIC, serialize_message(TimeReference(
             header=Header(stamp=time_msg(publish_ns), frame_id=self.frame_id),
             time_ref=time_msg(instant_ns), source=TACH_SOURCE)), publish_ns) for instant_ns in pulse_ns]
-
-
-# --- diagnostics -------------------------------------------------------------------------------
-
-def diagnostic_name(gearbox_name: str) -> str:
-    """``DiagnosticStatus.name`` of a simulated gearbox."""
-    return f"gear_vibration_sim: {gearbox_name}"
-
-
-def operating_point(engine: StreamingEngine) -> dict[str, float | int]:
-    """The engine's current settings as diagnostic values (crack angle 0 and tooth -1 when
-    healthy: there is no crack to describe)."""
-    crack = engine.crack
-    return {
-        "sample_rate_hz": engine.sample_rate,
-        "speed_rpm": engine.speed_rpm,
-        "torque_Nm": engine.torque_Nm,
-        "crack_depth_mm": 0.0 if crack is None else crack.depth_mm,
-        "crack_angle_deg": 0.0 if crack is None else crack.angle_deg,
-        "cracked_tooth": -1 if crack is None else crack.tooth,
-        "noise_std": engine.noise_std,
-    }
-
-
-def diagnostics_message(stamp_ns: int, gearbox_name: str, level: bytes, message: str,
-                        values: Mapping[str, float | int | str]) -> DiagnosticArray:
-    """A ``DiagnosticArray`` with the one status of a simulated gearbox.
-
-    Parameters
-    ----------
-    stamp_ns : int
-        Header stamp, ns.
-    gearbox_name : str
-        ``hardware_id`` and part of the status name.
-    level : bytes
-        ``DiagnosticStatus.OK``, ``WARN``...
-    message : str
-        One-line summary.
-    values : mapping
-        Key-value pairs; numbers are written with 6 significant digits (integers in full).
-    """
-    status = DiagnosticStatus(
-        level=level, name=diagnostic_name(gearbox_name), message=message,
-        hardware_id=gearbox_name,
-        values=[KeyValue(key=key, value=_diagnostic_text(value)) for key, value in values.items()])
-    return DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)), status=[status])
-
-
-def _diagnostic_text(value: float | int | str) -> str:
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, float):
-        return f"{value:.6g}"
-    return str(value)

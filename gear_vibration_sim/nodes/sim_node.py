@@ -38,6 +38,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.messages.diagnostics import diagnostics_message, operating_point
 from gear_vibration_sim.messages.topics import (
     BLOCK_TOPIC,
     BURST_S,
@@ -45,8 +46,6 @@ from gear_vibration_sim.messages.topics import (
     DIAGNOSTICS_TOPIC,
     MessageBuilder,
     dashboard_decimation,
-    diagnostics_message,
-    operating_point,
     topic_layout,
 )
 from gear_vibration_sim.model.crack import RootCrack
