@@ -9,7 +9,8 @@ import pytest
 from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint, build_baseline
 from gear_monitor.detection.detector import CrackDetector, DetectorConfig, DetectorEvent, DetectorEventKind
-from gear_monitor.detection.resampling import StreamEvent, StreamEventKind, resample_revolutions
+from gear_monitor.detection.resampling import resample_revolutions
+from gear_monitor.detection.stream_events import StreamEvent, StreamEventKind
 from gear_monitor.errors import BaselineFileError, BaselineMismatchError
 from gear_vibration_sim.errors import ParameterError
 

@@ -29,7 +29,7 @@ from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.detection.detector import DetectorConfig
 from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor
-from gear_monitor.detection.resampling import StreamEvent, StreamEventKind
+from gear_monitor.detection.stream_events import StreamEvent, StreamEventKind
 from gear_monitor.messages.status import reported_operating_point, status_name
 from gear_monitor.offline.analysis import learn_baseline
 from gear_vibration_sim.errors import ParameterError

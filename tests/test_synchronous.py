@@ -8,12 +8,11 @@ import pytest
 from gear_monitor.detection.resampling import (
     RevolutionBatch,
     RevolutionResampler,
-    SlidingSynchronousAverage,
-    StreamEventKind,
     angle_from_tach_pulses,
     resample_revolutions,
-    window_means,
 )
+from gear_monitor.detection.stream_events import StreamEventKind
+from gear_monitor.detection.synchronous_average import SlidingSynchronousAverage, window_means
 from gear_monitor.errors import SignalShapeError
 
 SAMPLE_RATE_HZ = 20_000.0

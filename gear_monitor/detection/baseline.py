@@ -29,7 +29,8 @@ from .indicators import (
     difference_signal,
     indicator_array,
 )
-from .resampling import RevolutionBatch, window_ends, window_means
+from .resampling import RevolutionBatch
+from .synchronous_average import window_ends, window_means
 
 BASELINE_FORMAT = "gear_monitor.baseline"
 BASELINE_FORMAT_VERSION = 1

@@ -24,7 +24,9 @@ from gear_vibration_sim.validation import require_int, require_range
 from .alarms import AlarmConfig, AlarmLevel, AlarmMonitor, AlarmTransition
 from .baseline import Baseline, BaselineBuilder, OperatingPoint, minimum_baseline_revolutions
 from .indicators import Indicators, RegularComponents
-from .resampling import RevolutionBatch, RevolutionResampler, SlidingSynchronousAverage, StreamEvent
+from .resampling import RevolutionBatch, RevolutionResampler
+from .stream_events import StreamEvent
+from .synchronous_average import SlidingSynchronousAverage
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from gear_vibration_sim.units import NS_PER_S
 
 from .baseline import Baseline, OperatingPoint
 from .detector import CrackDetector, DetectorConfig, Event, WindowResult
-from .resampling import StreamEvent, StreamEventKind
+from .stream_events import StreamEvent, StreamEventKind
 
 #: Longest stretch of samples held while no operating point is known, s; older blocks are dropped.
 MAX_HELD_S = 5.0

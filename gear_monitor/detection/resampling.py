@@ -24,7 +24,6 @@ samples before it, and a revolution is complete once ``SINC_HALF_WIDTH`` samples
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass
 
@@ -33,72 +32,14 @@ import numpy as np
 from gear_monitor.errors import SignalShapeError
 from gear_vibration_sim.validation import require_int, require_range
 
+from .interpolation import SINC_HALF_WIDTH, band_limited_interpolation
+from .stream_events import EVENT_CODES, KIND_CODES, StreamEvent, StreamEventKind
+
 TWO_PI = 2.0 * math.pi
 
 #: A valid step of the wrapped angle advances by more than 0 and less than this (rad); anything
 #: else (standstill, reversal, a jump) breaks the revolution being collected.
 MAX_ANGLE_STEP_RAD = math.pi
-
-
-class StreamEventKind(enum.Enum):
-    """Why a stream was cut; listed in order of precedence when several apply to one step."""
-
-    #: ``sample_index`` did not increase: the simulator restarted or a replay looped.
-    RESTART = "restart"
-    #: Time did not increase although ``sample_index`` did (or is absent): a looped replay or a
-    #: clock reset.
-    TIME_BACKWARDS = "time_backwards"
-    #: Non-finite time, angle, value or index samples were dropped.
-    INVALID_SAMPLES = "invalid_samples"
-    #: ``sample_index`` jumped by more than one, or time by more than the tolerance.
-    GAP = "gap"
-    #: The wrapped angle did not advance by a step in ``(0, MAX_ANGLE_STEP_RAD)``.
-    ANGLE_DISCONTINUITY = "angle_discontinuity"
-
-
-_EVENT_CODES = (None,) + tuple(StreamEventKind)  # code 0 = contiguous step
-_KIND_CODES = {kind: code for code, kind in enumerate(_EVENT_CODES) if kind is not None}
-
-
-@dataclass(frozen=True)
-class StreamEvent:
-    """A discontinuity of the stream; the unfinished revolution is dropped and a new segment starts.
-
-    Consecutive discontinuous samples inside one block are reported as one event (a standstill or
-    a burst of invalid samples gives one event per block, not one per sample).
-
-    Attributes
-    ----------
-    kind : StreamEventKind
-        What was detected (the first of a run of discontinuities).
-    time_s : float
-        Time of the first sample after the discontinuity.
-    previous_time_s : float
-        Time of the last sample before it.
-    sample_index, previous_sample_index : int or None
-        The corresponding sample indices, when the stream carries them.
-    discarded_samples : int
-        Samples of the unfinished revolution and of the discontinuity itself that were dropped.
-    segment : int
-        Number of the segment that starts here (the first segment of a resampler is 0).
-    """
-
-    kind: StreamEventKind
-    time_s: float
-    previous_time_s: float
-    sample_index: int | None
-    previous_sample_index: int | None
-    discarded_samples: int
-    segment: int
-
-    @property
-    def message(self) -> str:
-        """One-line human-readable description, for logs and diagnostics."""
-        where = f"t = {self.previous_time_s:.6f} s -> {self.time_s:.6f} s"
-        if self.sample_index is not None and self.previous_sample_index is not None:
-            where += f", sample {self.previous_sample_index} -> {self.sample_index}"
-        return (f"stream {self.kind.value} at {where}; dropped {self.discarded_samples} samples, "
-                f"segment {self.segment} starts")
 
 
 @dataclass(frozen=True)
@@ -179,7 +120,7 @@ class ResampleResult:
     events: tuple[StreamEvent, ...]
 
 
-def _as_1d(name: str, array: object) -> np.ndarray:
+def as_1d(name: str, array: object) -> np.ndarray:
     values = np.asarray(array, dtype=np.float64)
     if values.ndim != 1:
         raise SignalShapeError(f"{name} must be one-dimensional, got shape {values.shape}")
@@ -276,10 +217,10 @@ class RevolutionResampler:
         SignalShapeError
             If the arrays are not one-dimensional and of equal length.
         """
-        time_s = _as_1d("time_s", time_s)
-        angle_rad = _as_1d("angle_rad", angle_rad)
-        values = _as_1d("values", values)
-        index = None if sample_index is None else _as_1d("sample_index", sample_index)
+        time_s = as_1d("time_s", time_s)
+        angle_rad = as_1d("angle_rad", angle_rad)
+        values = as_1d("values", values)
+        index = None if sample_index is None else as_1d("sample_index", sample_index)
         n = time_s.size
         if angle_rad.size != n or values.size != n or (index is not None and index.size != n):
             raise SignalShapeError(
@@ -334,18 +275,18 @@ class RevolutionResampler:
         codes = np.zeros(time_s.size, dtype=np.int8)
         # Assigned from the lowest precedence up, so the highest one wins on a shared step.
         codes[(angle_step <= 0.0) | (angle_step >= MAX_ANGLE_STEP_RAD)] = \
-            _KIND_CODES[StreamEventKind.ANGLE_DISCONTINUITY]
+            KIND_CODES[StreamEventKind.ANGLE_DISCONTINUITY]
         gap = np.zeros(time_s.size, dtype=bool)
         if self._sample_period_s is not None:
             gap |= dt > (1.0 + self._gap_tolerance) * self._sample_period_s
         if index_step is not None:
             gap |= index_step > 1.5
-        codes[gap] = _KIND_CODES[StreamEventKind.GAP]
+        codes[gap] = KIND_CODES[StreamEventKind.GAP]
         if invalid_before is not None:
-            codes[invalid_before > 0] = _KIND_CODES[StreamEventKind.INVALID_SAMPLES]
-        codes[dt <= 0.0] = _KIND_CODES[StreamEventKind.TIME_BACKWARDS]
+            codes[invalid_before > 0] = KIND_CODES[StreamEventKind.INVALID_SAMPLES]
+        codes[dt <= 0.0] = KIND_CODES[StreamEventKind.TIME_BACKWARDS]
         if index_step is not None:
-            codes[index_step < 0.5] = _KIND_CODES[StreamEventKind.RESTART]
+            codes[index_step < 0.5] = KIND_CODES[StreamEventKind.RESTART]
         if not has_previous:
             codes[0] = 0  # the first sample of a stream or after reset() starts without an event
         return codes
@@ -371,7 +312,7 @@ class RevolutionResampler:
                     previous_index = (math.nan if index is None else
                                       float(index[lo - 1]) if lo > 0 else remembered_index)
                     events.append(dict(
-                        kind=_EVENT_CODES[codes[lo]],
+                        kind=EVENT_CODES[codes[lo]],
                         time_s=float(time_s[lo]),
                         previous_time_s=float(time_s[lo - 1]) if lo > 0 else remembered_time,
                         sample_index=None if index is None else int(index[lo]),
@@ -418,7 +359,7 @@ class RevolutionResampler:
             turns_grid = (first_boundary + np.arange(count)[:, None]) + self._angle_fractions
             positions = np.interp(TWO_PI * turns_grid.ravel(), unwrapped,
                                   np.arange(unwrapped.size, dtype=np.float64))
-            samples = _band_limited_interpolation(values, positions)
+            samples = band_limited_interpolation(values, positions)
             boundaries = np.interp(TWO_PI * (first_boundary + np.arange(count + 1.0)),
                                    unwrapped, time_s)
             in_segment = self._revolutions_in_segment + np.arange(count, dtype=np.int64)
@@ -436,56 +377,6 @@ class RevolutionResampler:
                         unwrapped[keep_from:] - TWO_PI * next_boundary,
                         values[keep_from:].copy())
         return batch
-
-
-def _interpolation_table(half_width: int, phases: int, beta: float,
-                         cutoff: float) -> np.ndarray:
-    """Kaiser-windowed sinc weights, row ``p`` for the fractional position ``p / phases``.
-
-    ``cutoff`` is the low-pass edge in cycles per sample. Columns are the samples
-    ``floor(u) - W + 1 .. floor(u) + W``; rows are normalised to a sum of one so that a constant
-    is interpolated exactly. The Kaiser window is shifted to reach zero at ``|d| = W``, so that
-    the row for a fraction of 1 equals the row for 0 one sample on (no jump as ``u`` crosses a
-    sample).
-    """
-    offsets = np.arange(-half_width + 1, half_width + 1)
-    distance = np.arange(phases + 1)[:, None] / phases - offsets[None, :]
-    kaiser = np.i0(beta * np.sqrt(np.clip(1.0 - (distance / half_width) ** 2, 0.0, None)))
-    window = (kaiser - 1.0) / (np.i0(beta) - 1.0)
-    weights = 2.0 * cutoff * np.sinc(2.0 * cutoff * distance) * window
-    return weights / weights.sum(axis=1, keepdims=True)
-
-
-#: Half-width W (samples) of the band-limited interpolation kernel (2 W taps).
-SINC_HALF_WIDTH = 16
-#: Kaiser window parameter and low-pass edge (cycles per sample) of the kernel: flat (0.1 dB) to
-#: 0.40 fs, -4 dB at 0.45 fs, -24 dB at 0.5 fs, below -70 dB from 0.55 fs. Content between 0.45
-#: and 0.55 fs is ambiguous after sampling at fs; attenuating it keeps its images out of the grid.
-SINC_KAISER_BETA = 7.2
-SINC_CUTOFF = 0.46
-#: Fractional positions are rounded to 1/SINC_PHASES of a sample: a timing error below 2.5e-4
-#: sample, -64 dB at 0.4 fs; a table of 0.5 MB still fits the cache (4096 phases are 2x slower).
-SINC_PHASES = 2048
-_SINC_TABLE = _interpolation_table(SINC_HALF_WIDTH, SINC_PHASES, SINC_KAISER_BETA, SINC_CUTOFF)
-#: Grid points interpolated per vectorised step: 2 x 1 MB of temporaries stay in the cache.
-_INTERPOLATION_CHUNK = 4096
-
-
-def _band_limited_interpolation(values: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """``values`` (uniformly sampled) at fractional sample ``positions``, windowed-sinc kernel.
-
-    Every position needs ``SINC_HALF_WIDTH`` samples on each side (checked by the caller).
-    """
-    # Rows of a sliding-window view are gathered as whole rows, faster than element indexing.
-    neighbourhoods = np.lib.stride_tricks.sliding_window_view(values, 2 * SINC_HALF_WIDTH)
-    result = np.empty(positions.size)
-    for start in range(0, positions.size, _INTERPOLATION_CHUNK):
-        chunk = positions[start:start + _INTERPOLATION_CHUNK]
-        base = chunk.astype(np.int64)  # floor, positions are >= 0
-        phase = np.rint((chunk - base) * SINC_PHASES).astype(np.int64)
-        result[start:start + chunk.size] = np.einsum(
-            "ij,ij->i", _SINC_TABLE[phase], neighbourhoods[base - (SINC_HALF_WIDTH - 1)])
-    return result
 
 
 def resample_revolutions(time_s: np.ndarray, angle_rad: np.ndarray, values: np.ndarray,
@@ -520,130 +411,10 @@ def angle_from_tach_pulses(time_s: np.ndarray, pulse_times_s: np.ndarray) -> np.
     ndarray, shape (n,)
         Angle in [0, 2 pi) rad, NaN outside the pulses.
     """
-    time_s = _as_1d("time_s", time_s)
-    pulses = _as_1d("pulse_times_s", pulse_times_s)
+    time_s = as_1d("time_s", time_s)
+    pulses = as_1d("pulse_times_s", pulse_times_s)
     if pulses.size < 2 or not np.all(np.diff(pulses) > 0.0):
         raise SignalShapeError("pulse_times_s must hold at least two strictly increasing times")
     turns = np.interp(time_s, pulses, np.arange(pulses.size, dtype=np.float64),
                       left=np.nan, right=np.nan)
     return TWO_PI * np.mod(turns, 1.0)
-
-
-@dataclass(frozen=True)
-class WindowBatch:
-    """Synchronous averages of sliding windows of ``N`` consecutive revolutions.
-
-    Attributes
-    ----------
-    averages : ndarray, shape (W, P)
-        Mean of the window's resampled revolutions (its TSA).
-    start_time_s, end_time_s : ndarray, shape (W,)
-        Start of the window's first and end of its last revolution.
-    speed_rad_s : ndarray, shape (W,)
-        Mean pinion speed over the window, ``2 pi N / (end - start)``.
-    last_revolution_index : ndarray of int64, shape (W,)
-        :attr:`RevolutionBatch.index` of the window's last revolution.
-    """
-
-    averages: np.ndarray
-    start_time_s: np.ndarray
-    end_time_s: np.ndarray
-    speed_rad_s: np.ndarray
-    last_revolution_index: np.ndarray
-
-    def __len__(self) -> int:
-        return self.averages.shape[0]
-
-    @property
-    def speed_rpm(self) -> np.ndarray:
-        """Mean pinion speed over each window in rev/min."""
-        return self.speed_rad_s * (60.0 / TWO_PI)
-
-
-def window_ends(count_before: int, count_after: int, window_revolutions: int,
-                hop_revolutions: int) -> np.ndarray:
-    """Revolution counts at which a window ends, among ``count_before + 1 .. count_after``.
-
-    Windows end after ``N, N + H, N + 2H, ...`` revolutions of a contiguous run.
-    """
-    first_hop = max(0, -(-(count_before + 1 - window_revolutions) // hop_revolutions))
-    first = window_revolutions + first_hop * hop_revolutions
-    return np.arange(first, count_after + 1, hop_revolutions, dtype=np.int64)
-
-
-def window_means(samples: np.ndarray, ends: np.ndarray, window_revolutions: int) -> np.ndarray:
-    """Means of ``samples[e - N : e]`` for every ``e`` in ``ends`` (rows = revolutions).
-
-    A cumulative sum makes the cost independent of ``N`` and of the overlap of the windows.
-    """
-    cumulative = np.empty((samples.shape[0] + 1, samples.shape[1]))
-    cumulative[0] = 0.0
-    np.cumsum(samples, axis=0, out=cumulative[1:])
-    return (cumulative[ends] - cumulative[ends - window_revolutions]) / window_revolutions
-
-
-class SlidingSynchronousAverage:
-    """Stream of synchronous averages over ``N`` revolutions, one every ``H`` revolutions.
-
-    A window never spans two segments of the stream: a discontinuity restarts the count, so the
-    first window of a segment ends after its ``N``-th revolution.
-
-    Parameters
-    ----------
-    window_revolutions : int
-        Revolutions ``N`` averaged per window (>= 1).
-    hop_revolutions : int
-        Revolutions ``H`` between the ends of consecutive windows (>= 1).
-    """
-
-    def __init__(self, window_revolutions: int, hop_revolutions: int):
-        self._window = require_int("window_revolutions", window_revolutions, 1)
-        self._hop = require_int("hop_revolutions", hop_revolutions, 1)
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the revolutions collected; the next one starts a new count."""
-        self._tail: RevolutionBatch | None = None
-        self._tail_segment: int | None = None
-        self._count = 0
-
-    def push(self, revolutions: RevolutionBatch) -> WindowBatch:
-        """Add revolutions (in stream order); return the windows they complete."""
-        if len(revolutions) == 0:
-            return _empty_windows(revolutions.points_per_revolution)
-        segment = revolutions.segment
-        starts = np.flatnonzero(np.diff(segment, prepend=segment[0] - 1))
-        pieces = []
-        for lo, hi in zip(starts, np.append(starts[1:], len(revolutions))):
-            pieces.append(self._push_run(revolutions.select(slice(int(lo), int(hi)))))
-        if len(pieces) == 1:
-            return pieces[0]
-        return WindowBatch(*(np.concatenate([getattr(p, name) for p in pieces])
-                             for name in ("averages", "start_time_s", "end_time_s",
-                                          "speed_rad_s", "last_revolution_index")))
-
-    def _push_run(self, run: RevolutionBatch) -> WindowBatch:
-        """Add revolutions of one segment."""
-        if self._tail_segment is not None and self._tail_segment != run.segment[0]:
-            self.reset()
-        self._tail_segment = int(run.segment[0])
-        combined = run if self._tail is None else RevolutionBatch.concatenate(
-            [self._tail, run], run.points_per_revolution)
-        offset = self._count - (0 if self._tail is None else len(self._tail))
-        ends = window_ends(self._count, self._count + len(run), self._window, self._hop) - offset
-        self._count += len(run)
-        keep = min(self._window - 1, len(combined))
-        self._tail = combined.select(slice(len(combined) - keep, None)) if keep else None
-        if ends.size == 0:
-            return _empty_windows(run.points_per_revolution)
-        starts = ends - self._window
-        start_time = combined.start_time_s[starts]
-        end_time = combined.end_time_s[ends - 1]
-        return WindowBatch(window_means(combined.samples, ends, self._window), start_time,
-                           end_time, TWO_PI * self._window / (end_time - start_time),
-                           combined.index[ends - 1])
-
-
-def _empty_windows(points_per_revolution: int) -> WindowBatch:
-    return WindowBatch(np.empty((0, points_per_revolution)), np.empty(0), np.empty(0),
-                       np.empty(0), np.empty(0, dtype=np.int64))

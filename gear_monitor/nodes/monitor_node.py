@@ -35,7 +35,7 @@ from gear_monitor.detection.baseline import Baseline, OperatingPoint, minimum_ba
 from gear_monitor.detection.detector import DetectorConfig, DetectorEvent, Event, WindowResult, check_baseline
 from gear_monitor.detection.indicators import INDICATOR_NAMES, RegularComponents
 from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor, monitor_state, window_values
-from gear_monitor.detection.resampling import StreamEvent
+from gear_monitor.detection.stream_events import StreamEvent
 from gear_monitor.messages.status import reported_operating_point, status_name
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.block_msg import msg_to_block

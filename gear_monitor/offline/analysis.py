@@ -29,7 +29,7 @@ from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint
 from gear_monitor.detection.detector import DetectorConfig, DetectorEvent, Event, WindowResult
 from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor
-from gear_monitor.detection.resampling import StreamEvent
+from gear_monitor.detection.stream_events import StreamEvent
 from gear_monitor.errors import MonitorError
 from gear_monitor.messages.status import reported_operating_point
 from gear_vibration_sim.bag.indexed import recorded_messages

@@ -1,0 +1,61 @@
+"""Band-limited interpolation of a uniformly sampled signal at fractional sample positions.
+
+A Kaiser-windowed sinc kernel of ``2 SINC_HALF_WIDTH`` taps, tabulated at ``SINC_PHASES``
+fractional positions (see :mod:`gear_monitor.detection.resampling` for why not linear
+interpolation).
+"""
+
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _interpolation_table(half_width: int, phases: int, beta: float,
+                         cutoff: float) -> np.ndarray:
+    """Kaiser-windowed sinc weights, row ``p`` for the fractional position ``p / phases``.
+
+    ``cutoff`` is the low-pass edge in cycles per sample. Columns are the samples
+    ``floor(u) - W + 1 .. floor(u) + W``; rows are normalised to a sum of one so that a constant
+    is interpolated exactly. The Kaiser window is shifted to reach zero at ``|d| = W``, so that
+    the row for a fraction of 1 equals the row for 0 one sample on (no jump as ``u`` crosses a
+    sample).
+    """
+    offsets = np.arange(-half_width + 1, half_width + 1)
+    distance = np.arange(phases + 1)[:, None] / phases - offsets[None, :]
+    kaiser = np.i0(beta * np.sqrt(np.clip(1.0 - (distance / half_width) ** 2, 0.0, None)))
+    window = (kaiser - 1.0) / (np.i0(beta) - 1.0)
+    weights = 2.0 * cutoff * np.sinc(2.0 * cutoff * distance) * window
+    return weights / weights.sum(axis=1, keepdims=True)
+
+
+#: Half-width W (samples) of the band-limited interpolation kernel (2 W taps).
+SINC_HALF_WIDTH = 16
+#: Kaiser window parameter and low-pass edge (cycles per sample) of the kernel: flat (0.1 dB) to
+#: 0.40 fs, -4 dB at 0.45 fs, -24 dB at 0.5 fs, below -70 dB from 0.55 fs. Content between 0.45
+#: and 0.55 fs is ambiguous after sampling at fs; attenuating it keeps its images out of the grid.
+SINC_KAISER_BETA = 7.2
+SINC_CUTOFF = 0.46
+#: Fractional positions are rounded to 1/SINC_PHASES of a sample: a timing error below 2.5e-4
+#: sample, -64 dB at 0.4 fs; a table of 0.5 MB still fits the cache (4096 phases are 2x slower).
+SINC_PHASES = 2048
+_SINC_TABLE = _interpolation_table(SINC_HALF_WIDTH, SINC_PHASES, SINC_KAISER_BETA, SINC_CUTOFF)
+#: Grid points interpolated per vectorised step: 2 x 1 MB of temporaries stay in the cache.
+_INTERPOLATION_CHUNK = 4096
+
+
+def band_limited_interpolation(values: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """``values`` (uniformly sampled) at fractional sample ``positions``, windowed-sinc kernel.
+
+    Every position needs ``SINC_HALF_WIDTH`` samples on each side (checked by the caller).
+    """
+    # Rows of a sliding-window view are gathered as whole rows, faster than element indexing.
+    neighbourhoods = np.lib.stride_tricks.sliding_window_view(values, 2 * SINC_HALF_WIDTH)
+    result = np.empty(positions.size)
+    for start in range(0, positions.size, _INTERPOLATION_CHUNK):
+        chunk = positions[start:start + _INTERPOLATION_CHUNK]
+        base = chunk.astype(np.int64)  # floor, positions are >= 0
+        phase = np.rint((chunk - base) * SINC_PHASES).astype(np.int64)
+        result[start:start + chunk.size] = np.einsum(
+            "ij,ij->i", _SINC_TABLE[phase], neighbourhoods[base - (SINC_HALF_WIDTH - 1)])
+    return result
