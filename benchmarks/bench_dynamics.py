@@ -18,12 +18,13 @@ import time
 
 import numpy as np
 
-from gear_vibration_sim.model.dynamics import DOF, GearDynamics, MeshTables
+from gear_vibration_sim.model.dynamics import DOF, GearDynamics
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 from gear_vibration_sim.numerics import kernel, simulate
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
+from gear_vibration_sim.numerics.mesh_tables import MeshTables
 
 RUN_S = 2.0
 BLOCK = 1000
@@ -95,11 +96,11 @@ def numpy_newmark_rtf(pair, rate=200e3, steps=4000) -> float:
     mass = np.diag(dyn.mass)
     load = np.zeros(DOF)
     load[2], load[5] = DEFAULT_TORQUE_NM, -dyn.gear_torque(DEFAULT_TORQUE_NM)
-    d = dyn.static_deflection(tables, 0.0, DEFAULT_TORQUE_NM)
+    d = dyn.static_deflection(*tables.state(dyn, 0.0), DEFAULT_TORQUE_NM)
     v, a = np.zeros(DOF), np.zeros(DOF)
     start = time.perf_counter()
     for n in range(steps):
-        k, u = dyn.mesh_state(tables, omega * (n + 1) * h)
+        k, u = tables.state(dyn, omega * (n + 1) * h)
         stiffness = np.diag(dyn.support_stiffness) + k * np.outer(u, dyn.mesh_vector)
         damping = np.diag(dyn.support_damping) + dyn.mesh_damping * np.outer(u, dyn.mesh_vector)
         d_pred = d + h * v + (0.5 - beta) * h * h * a

@@ -186,7 +186,7 @@ def test_interpolated_mesh_stiffness_matches_the_direct_evaluation(paper_pair):
     engine = StreamingEngine(paper_pair, crack=RootCrack.from_mm_deg(2.0, 50), **QUIET)
     block = engine.advance(int(0.05 * engine.sample_rate))             # two revolutions
     angles = block.column("pinion_angle_rad")
-    direct = np.array([engine.dynamics.mesh_state(engine._tables, angle)[0] for angle in angles])
+    direct = np.array([engine._tables.state(engine.dynamics, angle)[0] for angle in angles])
     period = engine.dynamics.mesh_period_angle
     phase = np.mod(angles, period)
     events = engine.dynamics.event_phases()

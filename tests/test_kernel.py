@@ -35,7 +35,7 @@ def _reference(engine, beta, rate_hz, steps):
     offset = kernel.EVENT_OFFSET * period
 
     def matrices(angle):
-        k, u = dyn.mesh_state(tables, angle % (2 * math.pi))
+        k, u = tables.state(dyn, angle % (2 * math.pi))
         return (np.diag(dyn.support_stiffness) + k * np.outer(u, dyn.mesh_vector),
                 np.diag(dyn.support_damping) + dyn.mesh_damping * np.outer(u, dyn.mesh_vector))
 
@@ -50,7 +50,7 @@ def _reference(engine, beta, rate_hz, steps):
                                           load - damping @ v_pred - stiffness @ d_pred))
         return d_pred + beta * hs * hs * a, v_pred + gamma * hs * a, a
 
-    d = dyn.static_deflection(tables, 0.0, TORQUE_NM)
+    d = dyn.static_deflection(*tables.state(dyn, 0.0), TORQUE_NM)
     v = np.zeros(6)
     stiffness, damping = matrices(0.0)
     a = without_rigid(np.linalg.solve(mass, load - damping @ v - stiffness @ d))

@@ -43,51 +43,13 @@ The outputs ``theta_p``, ``theta_g`` are therefore vibration about the nominal r
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
-
-from gear_vibration_sim.numerics import kernel
 
 from .stiffness import MeshStiffnessModel
 
 DOF = 6
 DOF_NAMES = ("pinion_x", "pinion_y", "pinion_theta", "gear_x", "gear_y", "gear_theta")
-
-#: Contact-position samples of the pair-stiffness tables the integrator interpolates linearly.
-#: With 2001 points over the ~9.6 mm path of contact the interpolation error is below 1e-7.
-TABLE_POINTS = 2001
-
-
-@dataclass(frozen=True, eq=False)
-class MeshTables:
-    """Everything the integrator needs to evaluate the mesh at a pinion angle.
-
-    Attributes
-    ----------
-    positions : ndarray
-        Uniform contact positions along the line of action, m, from the start to the end of
-        contact.
-    healthy, cracked : ndarray
-        Stiffness of one tooth pair at ``positions`` (N/m), for a healthy pinion tooth and for
-        the cracked one (equal when there is no crack).
-    cracked_tooth : int
-        Index of the cracked pinion tooth, -1 for none.
-    """
-
-    positions: np.ndarray
-    healthy: np.ndarray
-    cracked: np.ndarray
-    cracked_tooth: int
-
-    @classmethod
-    def from_model(cls, model: MeshStiffnessModel) -> "MeshTables":
-        positions = np.linspace(model.contact_start, model.contact_end, TABLE_POINTS)
-        healthy = model.pair_stiffness(positions)
-        if model.crack is None:
-            return cls(positions, healthy, healthy, -1)
-        return cls(positions, healthy, model.pair_stiffness(positions, cracked=True), model.crack.tooth)
-
 
 class GearDynamics:
     """Matrices and mesh geometry of the 6-DOF model for one gear pair.
@@ -142,35 +104,13 @@ class GearDynamics:
         """Load torque of the gear that balances ``pinion_torque`` without friction, N m."""
         return pinion_torque * self.r_bg / self.r_bp
 
-    def mesh_state(self, tables: MeshTables, angle: float) -> tuple[float, np.ndarray]:
-        """TVMS and force-distribution vector ``u`` at pinion angle ``angle`` (for checks and the
-        start-up state; the same compiled lookup as the integrator)."""
-        u = np.empty(DOF)
-        k = kernel.mesh_state(angle % (2 * math.pi), self.kernel_geometry(), tables.positions,
-                       tables.healthy, tables.cracked, tables.cracked_tooth, u)
-        return k, u
-
-    def phase_table(self, tables: MeshTables) -> tuple[np.ndarray, np.ndarray]:
-        """The mesh state on the integrator's grid of each segment between events
-        (:func:`~gear_vibration_sim.kernel.phase_table`)."""
-        return kernel.phase_table(self.kernel_geometry(), self.event_phases(), tables.positions, tables.healthy,
-                                  tables.cracked, tables.cracked_tooth)
-
-    def kernel_geometry(self) -> np.ndarray:
-        """Packed constants of the compiled kernel (see ``kernel.GEOMETRY_FIELDS``)."""
-        return kernel.pack_geometry(self)
-
-    def kernel_model(self) -> np.ndarray:
-        """Packed masses, supports and damping of the compiled kernel (see ``kernel.MODEL_FIELDS``)."""
-        return kernel.pack_model(self)
-
-    def static_deflection(self, tables: MeshTables, angle: float, pinion_torque: float) -> np.ndarray:
-        """Static equilibrium ``q`` at a pinion angle (the start-up state).
+    def static_deflection(self, k: float, u: np.ndarray, pinion_torque: float) -> np.ndarray:
+        """Static equilibrium ``q`` under the mesh state ``k`` (TVMS, N/m) and ``u`` (force
+        distribution) of one pinion angle (the start-up state).
 
         Solves ``K q + M phi_rb alpha = Q`` with ``phi_rb^T M q = 0``: the friction torques that
         the ideal drive absorbs appear as the rigid-body acceleration ``alpha``, not as strain.
         """
-        k, u = self.mesh_state(tables, angle)
         system = np.zeros((DOF + 1, DOF + 1))
         system[:DOF, :DOF] = np.diag(self.support_stiffness) + k * np.outer(u, self.mesh_vector)
         weight = self.mass * self.rigid_mode

@@ -31,7 +31,7 @@ from scipy import signal
 
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.model.dynamics import DOF, GearDynamics, MeshTables
+from gear_vibration_sim.model.dynamics import DOF, GearDynamics
 from gear_vibration_sim.model.params import GearPair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 from gear_vibration_sim.validation import require_int, require_range
@@ -49,6 +49,7 @@ from .limits import (
     check_speed_rpm,
     check_torque_nm,
 )
+from .mesh_tables import MeshTables
 
 #: Anti-aliasing filter: pass band edge and stop band edge as fractions of the output rate.
 PASS_EDGE = 0.4
@@ -180,8 +181,8 @@ class StreamingEngine:
         self._healthy_model = MeshStiffnessModel(pair)
         self.dynamics = GearDynamics(self._healthy_model)
         self._check_stability()
-        self._geometry = self.dynamics.kernel_geometry()
-        self._model = self.dynamics.kernel_model()
+        self._geometry = kernel.pack_geometry(self.dynamics)
+        self._model = kernel.pack_model(self.dynamics)
         self._events = self.dynamics.event_phases()
         self._taps = anti_alias_taps(self.internal_rate, self.sample_rate)
         self._lead = (len(self._taps) - 1) // 2
@@ -211,13 +212,13 @@ class StreamingEngine:
     def _reset_state(self) -> None:
         """Static equilibrium at angle 0, time 0, and the filter history of that state."""
         d = self.dynamics
-        self._d = d.static_deflection(self._tables, 0.0, self._torque_to)
+        self._d = d.static_deflection(*self._tables.state(d, 0.0), self._torque_to)
         self._v = np.zeros(DOF)
         self._a = np.zeros(DOF)
         self._clock = kernel.new_clock(0.0, self._geometry, self._events)
         self._steps = 0                      # internal steps integrated
         self._emitted = 0                    # output samples returned
-        k, _ = d.mesh_state(self._tables, 0.0)
+        k, _ = self._tables.state(d, 0.0)
         initial = dict(zip(("x_p", "y_p", "theta_p", "x_g", "y_g"), self._d),
                        force=k * (d.mesh_vector @ self._d), stiffness=k)
         record = np.array([initial.get(name, 0.0) for name in kernel.OUTPUT_ROWS])
@@ -305,7 +306,7 @@ class StreamingEngine:
 
     def _set_tables(self, tables: MeshTables) -> None:
         self._tables = tables
-        self._phase_table, self._variant_of = self.dynamics.phase_table(tables)
+        self._phase_table, self._variant_of = tables.phase_table(self.dynamics)
         self._step_table = kernel.step_table(self._phase_table, self._h, self.beta, self._model, self._geometry)
 
     def _refresh_acceleration(self) -> None:

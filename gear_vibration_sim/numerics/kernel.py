@@ -38,11 +38,15 @@ combinations of them and adds the measurement noise.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
 from gear_vibration_sim.errors import GearSimError
+
+if TYPE_CHECKING:
+    from gear_vibration_sim.model.dynamics import GearDynamics
 
 #: Newmark gamma: 1/2, second-order accurate and free of numerical damping. beta is a parameter:
 #: 1/4 (average acceleration, unconditionally stable, the default) or down to 1/12 (Fox-Goodwin,
@@ -83,8 +87,8 @@ _STIFFNESS_ROW = OUTPUT_ROWS.index("stiffness")
 _ANGLE_ROW = OUTPUT_ROWS.index("angle")
 
 
-def pack_geometry(dynamics) -> np.ndarray:
-    """Constants of a :class:`~gear_vibration_sim.dynamics.GearDynamics` as a float array."""
+def pack_geometry(dynamics: GearDynamics) -> np.ndarray:
+    """The mesh geometry of ``dynamics`` in the layout of :data:`GEOMETRY_FIELDS`."""
     return np.array([dynamics.pinion_teeth, dynamics.mesh_period_angle, dynamics.contact_start,
                      dynamics.contact_end, dynamics.r_bp, dynamics.r_bg, dynamics.pitch_point,
                      dynamics.tangent_length, dynamics.friction, dynamics.slots], dtype=np.float64)
@@ -345,7 +349,7 @@ def _store(state, rho, target):
     target[5] = rho * state[2]
 
 
-def pack_model(dynamics) -> np.ndarray:
+def pack_model(dynamics: GearDynamics) -> np.ndarray:
     """Mass, support and mesh-damping constants of a :class:`~gear_vibration_sim.dynamics.GearDynamics`
     as a float array (see ``MODEL_FIELDS``), after checking that the model has the structure the
     kernel is written for (mesh vector, rigid mode, rotations without supports)."""
