@@ -83,7 +83,7 @@ def time_split(pair) -> tuple[float, float, float]:
 def peak_error(pair, **options) -> float:
     def peak(**kw):
         result = simulate.run(StreamingEngine(pair, noise_std=0.0, **kw), 0.06)
-        return result.summary()["max_mesh_displacement_m"]
+        return result.as_dict()["max_mesh_displacement_m"]
     return peak(**options) / peak(internal_rate_hz=3.2e6) - 1.0
 
 

@@ -19,7 +19,7 @@ PAPER_ANGLE = {20: 1.27, 30: 1.29, 40: 1.31, 50: 1.33}         # x 1e-7 m, crack
 
 def peak(pair, crack) -> float:
     result = simulate.run(StreamingEngine(pair, crack=crack, noise_std=0.0), 0.1)
-    return result.summary()["max_mesh_displacement_m"]
+    return result.as_dict()["max_mesh_displacement_m"]
 
 
 def table(title, cases, paper, pair):

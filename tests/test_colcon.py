@@ -82,7 +82,9 @@ def test_ros2_run_finds_the_executable_config_and_manifest_of_the_install(colcon
     executable = prefix / "lib" / PACKAGE / "sim"
     assert executable.is_file() and os.access(executable, os.X_OK)
     share = prefix / "share" / PACKAGE
-    assert {p.name for p in (share / "config").glob("*.yaml")} >= {"paper_table2.yaml", "sim.yaml"}
+    assert {p.name for p in (share / "config").glob("*.yaml")} == {"paper_table2.yaml", "sim.yaml"}
+    monitor_share = root / "install" / PACKAGE / "share" / "gear_monitor"
+    assert (monitor_share / "config" / "monitor.yaml").is_file()
     assert (share / "package.xml").is_file()
     # The node's code comes from the build, not from the repository the tests run in.
     module = Path(_in_environment(env, f"import {PACKAGE}; print({PACKAGE}.__file__)", root))

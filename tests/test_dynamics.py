@@ -19,7 +19,7 @@ QUIET = dict(noise_std=0.0, seed=0)
 
 def _peak(pair, crack, duration=0.06):
     result = simulate.run(StreamingEngine(pair, crack=crack, **QUIET), duration)
-    return result.summary()["max_mesh_displacement_m"]
+    return result.as_dict()["max_mesh_displacement_m"]
 
 
 def test_quasi_static_ramp_matches_force_over_stiffness(paper_pair):

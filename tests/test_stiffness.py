@@ -21,13 +21,13 @@ def healthy(healthy_model):
 
 
 def _reduction(model, depth_mm, angle_deg):
-    return model.with_crack(RootCrack.from_mm_deg(depth_mm, angle_deg)).revolution(PPM).summary()[
+    return model.with_crack(RootCrack.from_mm_deg(depth_mm, angle_deg)).revolution(PPM).as_dict()[
         "cracked_interval_mean_reduction"]
 
 
 def test_healthy_mean_matches_paper(healthy):
     # Paper section 2.4: 3.65e8 N/m by the potential-energy method (KISSsoft 3.77e8).
-    assert healthy.summary()["mean_stiffness_N_per_m"] == pytest.approx(3.65e8, rel=0.05)
+    assert healthy.as_dict()["mean_stiffness_N_per_m"] == pytest.approx(3.65e8, rel=0.05)
 
 
 def test_hertz_and_contact_ratio(healthy_model):
@@ -75,7 +75,7 @@ def test_crack_lowers_stiffness_only_while_cracked_tooth_in_mesh(healthy_model, 
 def test_zero_crack_is_exactly_healthy(healthy_model, healthy):
     zero = healthy_model.with_crack(RootCrack(0.0, math.radians(50))).revolution(PPM)
     assert np.array_equal(zero.stiffness, healthy.stiffness)
-    assert zero.summary()["cracked_interval_mean_reduction"] == 0.0
+    assert zero.as_dict()["cracked_interval_mean_reduction"] == 0.0
 
 
 def test_reduction_grows_with_depth_and_angle_depth_dominates(healthy_model):

@@ -16,7 +16,7 @@ from sensor_msgs.msg import PointCloud2, TimeReference
 from gear_vibration_sim.bag.errors import BagExistsError
 from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
 from gear_vibration_sim.bag.reader import BagReader
-from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.run_writer import McapRunWriter, write_mcap
 from gear_vibration_sim.messages.topics import (
@@ -28,6 +28,7 @@ from gear_vibration_sim.messages.topics import (
     PINION_ACCEL_TOPIC,
     PINION_DISPLACEMENT_TOPIC,
     TACH_TOPIC,
+    BlockSequenceError,
     MessageBuilder,
     StampedVectorsCdr,
     dashboard_decimation,
@@ -228,9 +229,11 @@ def test_dashboard_rate_must_divide_the_sample_rate(dashboard_rate, message):
 def test_blocks_must_be_contiguous_and_of_the_builders_rate(engine_blocks):
     builder = _builder()
     builder.build(engine_blocks[0])
-    with pytest.raises(ValueError, match="expected 1000"):
+    # A project error, so that every command line reports it in one line.
+    with pytest.raises(BlockSequenceError, match="expected 1000") as error:
         builder.build(engine_blocks[2])
-    with pytest.raises(ValueError, match="sample rate"):
+    assert isinstance(error.value, GearSimError)
+    with pytest.raises(BlockSequenceError, match="sample rate"):
         builder.build(_synthetic_block(1000, engine_blocks[1].columns, rate=10_000.0))
 
 

@@ -85,13 +85,13 @@ def cmd_tvms(args: argparse.Namespace) -> int:
         _require_plot_backend()
     healthy = MeshStiffnessModel(pair)
     results = [(crack, healthy.with_crack(crack).revolution(args.points_per_mesh)) for crack in cases]
-    report = dict(results[0][1].summary())
+    report = dict(results[0][1].as_dict())
     report["parameters"] = {
         "config": str(args.config) if args.config else "paper_table2.yaml",
         "points_per_mesh": args.points_per_mesh, "cracked_tooth": args.cracked_tooth,
         "crack_depth_mm": cases[0].depth_mm, "crack_angle_deg": cases[0].angle_deg,
         "gear_pair": _pair_dict(pair)}
-    report["cases"] = [{"crack_depth_mm": c.depth_mm, "crack_angle_deg": c.angle_deg, **r.summary()}
+    report["cases"] = [{"crack_depth_mm": c.depth_mm, "crack_angle_deg": c.angle_deg, **r.as_dict()}
                        for c, r in results]
     if args.csv:
         _write_tvms_csv(args.csv, results)
@@ -109,7 +109,7 @@ def cmd_tvms(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
     else:
         for crack, result in results:
-            s = result.summary()
+            s = result.as_dict()
             print(f"{_case_label(crack)}: mean {s['mean_stiffness_N_per_m']:.4g} N/m, "
                   f"min {s['min_stiffness_N_per_m']:.4g}, max {s['max_stiffness_N_per_m']:.4g}, "
                   f"single-pair mean {s['single_pair_mean_N_per_m']:.4g}, "
@@ -165,7 +165,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     finally:
         if close is not None:
             close()
-    report = result.summary()
+    report = result.as_dict()
     report["parameters"] = {
         "config": str(args.config) if args.config else "paper_table2.yaml",
         "duration_s": args.duration_s, "crack_depth_mm": args.crack_depth_mm,

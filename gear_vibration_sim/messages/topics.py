@@ -59,7 +59,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import PointCloud2, TimeReference
 from std_msgs.msg import Header
 
-from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.numerics.channels import CHANNEL_INDEX
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import MAX_SPEED_RPM
@@ -207,6 +207,10 @@ class StampedVectorsCdr:
         return [data[offset:offset + size] for offset in range(0, len(data), size)]
 
 
+class BlockSequenceError(GearSimError, ValueError):
+    """A block given to :class:`MessageBuilder` does not continue the stream it is building."""
+
+
 class MessageBuilder:
     """Turn consecutive sample blocks into the serialized messages of every topic.
 
@@ -296,14 +300,14 @@ class MessageBuilder:
 
         Raises
         ------
-        ValueError
+        BlockSequenceError
             If the block does not follow the previous one or has another sample rate.
         """
         if block.sample_rate != self.sample_rate_hz:
-            raise ValueError(f"block sample rate {block.sample_rate:g} Hz differs from the "
+            raise BlockSequenceError(f"block sample rate {block.sample_rate:g} Hz differs from the "
                              f"builder's {self.sample_rate_hz:g} Hz")
         if self._next_index is not None and block.start_index != self._next_index:
-            raise ValueError(f"block starts at sample {block.start_index}, expected "
+            raise BlockSequenceError(f"block starts at sample {block.start_index}, expected "
                              f"{self._next_index} (blocks must be contiguous)")
         self._next_index = block.start_index + len(block)
         messages: list[tuple[str, bytes, int]] = []

@@ -204,7 +204,7 @@ class MeshStiffness:
             return np.zeros(self.angle.shape, dtype=bool)
         return (self.pair_tooth == self.crack.tooth).any(axis=0)
 
-    def summary(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, Any]:
         """Scalar figures of the curve (N/m unless the key says otherwise)."""
         single = self.pairs_in_contact == 1
         multiple = self.pairs_in_contact >= 2
@@ -231,12 +231,12 @@ class MeshStiffness:
         table = np.column_stack([self.angle, self.stiffness, self.lsr.T])
         np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.9g")
 
-    def plot(self, axes=None, label: str | None = None, tooth: int | None = None):
+    def plot(self, ax=None, label: str | None = None, tooth: int | None = None):
         """Draw the TVMS (top) and one tooth's LSR (bottom) against pinion angle.
 
         Parameters
         ----------
-        axes : sequence of two matplotlib Axes, optional
+        ax : sequence of two matplotlib Axes, optional
             Draw into these, e.g. to overlay several cracks as in the paper's Figs. 7-8.
         label : str, optional
             Legend label.
@@ -246,12 +246,12 @@ class MeshStiffness:
 
         Returns
         -------
-        sequence of Axes
+        ndarray of two Axes
         """
         import matplotlib.pyplot as plt  # optional dependency, only for plotting
 
-        if axes is None:
-            _, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+        if ax is None:
+            _, ax = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
         if tooth is None:
             tooth = self.crack.tooth if self.crack is not None else 0
         period = self.mesh_period_angle
@@ -261,14 +261,14 @@ class MeshStiffness:
         order = np.argsort(shifted)
         window = shifted[order] <= (self.contact_ratio + 2.0) * period
         degrees = np.degrees(shifted[order][window] + start)
-        axes[0].plot(degrees, self.stiffness[order][window], label=label, lw=1)
-        axes[0].set_ylabel("mesh stiffness [N/m]")
-        axes[1].plot(degrees, self.tooth_lsr(tooth)[order][window], label=label, lw=1)
-        axes[1].set_ylabel(f"LSR of pinion tooth {tooth}")
-        axes[1].set_xlabel("pinion angle [deg]")
+        ax[0].plot(degrees, self.stiffness[order][window], label=label, lw=1)
+        ax[0].set_ylabel("mesh stiffness [N/m]")
+        ax[1].plot(degrees, self.tooth_lsr(tooth)[order][window], label=label, lw=1)
+        ax[1].set_ylabel(f"LSR of pinion tooth {tooth}")
+        ax[1].set_xlabel("pinion angle [deg]")
         if label is not None:
-            axes[0].legend(fontsize="small")
-        return axes
+            ax[0].legend(fontsize="small")
+        return ax
 
     def tooth_lsr(self, tooth: int) -> np.ndarray:
         """Load-sharing ratio of pinion tooth ``tooth`` at every angle (0 out of contact)."""

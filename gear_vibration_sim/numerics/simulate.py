@@ -104,7 +104,7 @@ class SimulationResult:
         lag = low + int(np.argmax(autocorr[low:high]))
         return lag / self.sample_rate
 
-    def summary(self) -> dict:
+    def as_dict(self) -> dict:
         """Figures of ``gear-sim simulate --json`` (SI; after the transient)."""
         settled = self._settled()
         return {
@@ -119,30 +119,30 @@ class SimulationResult:
             "realtime_factor": self.duration_s / self.wall_s if self.wall_s > 0 else math.inf,
         }
 
-    def plot(self, axes=None, label: str | None = None, revolutions: float = 2.0):
+    def plot(self, ax=None, label: str | None = None, revolutions: float = 2.0):
         """Time-domain response as the paper's Figs. 10-12: mesh deflection delta (top) and pinion
         acceleration along the line of action (bottom) over ``revolutions`` pinion revolutions after
         the transient.
 
         Returns
         -------
-        sequence of Axes
+        ndarray of two Axes
         """
         import matplotlib.pyplot as plt  # optional dependency, only for plotting
 
-        if axes is None:
-            _, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
+        if ax is None:
+            _, ax = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
         start = self._settled().start
         stop = start + int(round(revolutions * 60.0 / self.speed_rpm * self.sample_rate))
         t = self.time[start:stop]
-        axes[0].plot(t, self.column("mesh_deflection_m")[start:stop], lw=0.8, label=label)
-        axes[0].set_ylabel("mesh deflection delta [m]")
-        axes[1].plot(t, self.column("pinion_y_acc_m_s2")[start:stop], lw=0.6, label=label)
-        axes[1].set_ylabel("pinion y acceleration [m/s^2]")
-        axes[1].set_xlabel("time [s]")
+        ax[0].plot(t, self.column("mesh_deflection_m")[start:stop], lw=0.8, label=label)
+        ax[0].set_ylabel("mesh deflection delta [m]")
+        ax[1].plot(t, self.column("pinion_y_acc_m_s2")[start:stop], lw=0.6, label=label)
+        ax[1].set_ylabel("pinion y acceleration [m/s^2]")
+        ax[1].set_xlabel("time [s]")
         if label is not None:
-            axes[0].legend(fontsize="small", loc="upper right")
-        return axes
+            ax[0].legend(fontsize="small", loc="upper right")
+        return ax
 
 
 def run(engine: StreamingEngine, duration_s: float, *, block_samples: int = 1000,
