@@ -196,7 +196,7 @@ def test_raw_messages_copy_into_an_equal_recording(recording, tmp_path, items):
 def test_an_existing_file_is_not_overwritten_without_the_flag(recording, tmp_path, items):
     path = tmp_path / "keep.mcap"
     path.write_bytes(recording.read_bytes())
-    with pytest.raises(BagExistsError, match="overwrite=True"):
+    with pytest.raises(BagExistsError, match="--overwrite replaces"):
         BagWriter(path)
     assert path.read_bytes() == recording.read_bytes()
 
@@ -220,6 +220,23 @@ def test_split_by_size_names_parts_and_loses_nothing(tmp_path, items):
     assert read == _expected_values(items)
     with pytest.raises(BagExistsError, match="run_0.mcap"):
         BagWriter(tmp_path / "run.mcap", max_bytes=25_000)
+
+
+def test_overwriting_a_split_recording_removes_its_parts_and_nothing_else(tmp_path, items):
+    earlier = _write(tmp_path / "run.mcap", items, max_bytes=25_000, chunk_size=8 * 1024)
+    unrelated = {name: tmp_path / name for name in ("run_2024.mcap", "run_x.mcap", "run.mcap",
+                                                    "other_0.mcap")}
+    for path in unrelated.values():
+        path.write_bytes(b"someone else's file")
+    beyond = tmp_path / f"run_{len(earlier.paths) + 1}.mcap"   # not consecutive: not ours
+    beyond.write_bytes(b"kept")
+    with BagWriter(tmp_path / "run.mcap", overwrite=True, max_bytes=10**9) as bag:
+        bag.add_topic(SAMPLES, "sensor_msgs/msg/PointCloud2", qos_profile_sensor_data)
+    assert [p.name for p in bag.paths] == ["run_0.mcap"]
+    for index in range(1, len(earlier.paths)):
+        assert not (tmp_path / f"run_{index}.mcap").exists()
+    assert all(path.read_bytes() == b"someone else's file" for path in unrelated.values())
+    assert beyond.read_bytes() == b"kept"
 
 
 def test_split_by_duration(tmp_path, items):

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 
 import pytest
 import yaml
 
 from gear_vibration_sim.errors import ConfigFileError, ParameterError
+from gear_vibration_sim.model.config_file import MAX_CONFIG_BYTES
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.resources import config_path
 
@@ -93,6 +95,30 @@ def test_unreadable_files(tmp_path):
     bad.write_text("module: [1, 2\n")
     with pytest.raises(ConfigFileError, match="not valid YAML"):
         load_gear_pair(bad)
+
+
+def test_files_that_are_not_small_utf8_yaml_with_unique_keys_are_refused(tmp_path, paper_pair):
+    text = config_path("paper_table2.yaml").read_text()
+    duplicate = tmp_path / "duplicate.yaml"
+    duplicate.write_text(text + "module: 3.0e-3\n")
+    with pytest.raises(ConfigFileError, match=r"key 'module' given twice \(first on line \d+\)"):
+        load_gear_pair(duplicate)
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes(text.encode() + b"# Zahnr\xe4der\n")
+    with pytest.raises(ConfigFileError, match="not UTF-8 text"):
+        load_gear_pair(latin1)
+    huge = tmp_path / "huge.yaml"
+    huge.write_bytes(b"#" * (MAX_CONFIG_BYTES + 1))
+    with pytest.raises(ConfigFileError, match=f"allowed at most {MAX_CONFIG_BYTES} bytes"):
+        load_gear_pair(huge)
+    with pytest.raises(ConfigFileError, match="not a regular file"):
+        load_gear_pair("/dev/zero")
+    with pytest.raises(ConfigFileError, match="Is a directory"):
+        load_gear_pair(tmp_path)
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    with pytest.raises(ConfigFileError, match="not a regular file"):   # and does not hang
+        load_gear_pair(fifo)
 
 
 def test_frozen_and_replace_revalidates(paper_pair):

@@ -139,6 +139,11 @@ def test_crack_must_fit_the_tooth(healthy_model):
         healthy_model.with_crack(RootCrack.from_mm_deg(2.5, 50))
     with pytest.raises(ParameterError, match=r"cracked_tooth = 25 .*\[0, 24\]"):
         healthy_model.with_crack(RootCrack.from_mm_deg(1.0, 50, tooth=25))
+    # A shallow crack far longer than the tooth is high (4.65 mm, root to tip) is no root crack.
+    for depth_mm, angle_deg in ((100.0, 1.0), (1000.0, 0.001), (4.7, 1.0)):
+        with pytest.raises(ParameterError, match=r"crack_depth_mm .*\[0, 4\.65\d*\] mm"):
+            healthy_model.with_crack(RootCrack.from_mm_deg(depth_mm, angle_deg))
+    healthy_model.with_crack(RootCrack.from_mm_deg(4.6, 1.0))
 
 
 def test_contact_ratio_below_one_is_rejected(paper_pair):

@@ -27,7 +27,6 @@ Crash safety
 from __future__ import annotations
 
 import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -77,7 +76,7 @@ class _UnbufferedFile:
             flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
             self._fd = os.open(path, flags, 0o644)
         except FileExistsError:
-            raise BagExistsError(f"{path} exists; pass overwrite=True to replace it") from None
+            raise BagExistsError(f"{path} exists (--overwrite replaces it)") from None
         self.position = 0
 
     def write(self, data: bytes) -> int:
@@ -273,25 +272,35 @@ class BagWriter:
 
     # internals
 
+    def _part_path(self, index: int) -> Path:
+        """File ``index`` of a split recording: ``<stem>_<index><suffix>``."""
+        return self._path.with_name(f"{self._path.stem}_{index}{self._path.suffix}")
+
     def _remove_or_refuse_existing(self, overwrite: bool) -> None:
+        """Refuse, or with ``overwrite`` remove, what this recording would write over: the file,
+        or the parts ``<stem>_0``, ``<stem>_1``... of an earlier split recording of the same name
+        (consecutive from 0, as this writer makes them). Any other file, such as an unrelated
+        ``<stem>_2024.mcap``, is never touched; should a split reach its name, opening that part
+        fails (``O_EXCL``) instead of writing into it."""
+        existing = []
         if self._splits:
-            part = re.compile(re.escape(self._path.stem) + r"_\d+" + re.escape(self._path.suffix))
-            existing = sorted(p for p in self._path.parent.iterdir() if part.fullmatch(p.name))
-        else:
-            existing = [self._path] if os.path.lexists(self._path) else []
+            while os.path.lexists(self._part_path(len(existing))):
+                existing.append(self._part_path(len(existing)))
+        elif os.path.lexists(self._path):
+            existing.append(self._path)
         if not existing:
             return
         if not overwrite:
-            raise BagExistsError(f"{', '.join(str(p) for p in existing)} already exist(s); "
-                                 f"pass overwrite=True to replace")
+            raise BagExistsError(f"{', '.join(str(p) for p in existing)} already exist(s) "
+                                 "(--overwrite replaces)")
         for path in existing:
             if path.is_dir():
                 raise BagExistsError(f"{path} is a directory; it is not replaced")
+        for path in existing:
             path.unlink()
 
     def _open_next_file(self) -> None:
-        path = (self._path.with_name(f"{self._path.stem}_{len(self._paths)}{self._path.suffix}")
-                if self._splits else self._path)
+        path = self._part_path(len(self._paths)) if self._splits else self._path
         self._file = _UnbufferedFile(path)
         self._paths.append(path)
         # The writer's own size trigger decides the chunks; write() notices them by the position.

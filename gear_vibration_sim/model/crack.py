@@ -84,8 +84,11 @@ class RootCrack:
         return self.depth == 0.0
 
     def max_depth(self, profile: ToothProfile) -> float:
-        """Deepest crack (m) at this angle whose tip stays on the cracked side of the centre line."""
-        return profile.form_half_thickness / math.sin(self.angle)
+        """Deepest crack (m) at this angle: its tip stays on the cracked side of the centre line,
+        and it is no longer than the tooth is high (root to tip), beyond which a crack at a small
+        angle would run through the rim and is no tooth-root crack of eqs. (19)-(22)."""
+        whole_depth = float(profile.y[-1] - profile.y[0])
+        return min(profile.form_half_thickness / math.sin(self.angle), whole_depth)
 
     def check_fits(self, profile: ToothProfile) -> None:
         """Raise :class:`ParameterError` if the crack reaches beyond the tooth centre line or the
@@ -96,7 +99,7 @@ class RootCrack:
             raise ParameterError(
                 "crack_depth_mm", round(self.depth_mm, 6),
                 f"[0, {limit * 1e3:.4g}] mm at {self.angle_deg:g} deg (the tip must not pass "
-                "the tooth centre line)")
+                "the tooth centre line, and the crack is at most as long as the tooth is high)")
 
     def section_thickness(self, profile: ToothProfile) -> np.ndarray:
         """Effective section thickness (``h_left + h_right``, m) at every ``profile.y``.

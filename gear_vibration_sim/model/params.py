@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
-
 from gear_vibration_sim.errors import ConfigFileError, ParameterError
+from gear_vibration_sim.model.config_file import read_yaml
 from gear_vibration_sim.resources import config_path
 from gear_vibration_sim.validation import require_int, require_range
 
@@ -26,18 +24,6 @@ DEFAULT_GEAR_CONFIG = "paper_table2.yaml"
 def _store(instance: Any, name: str, value: Any) -> None:
     """Set a field of a frozen dataclass to its validated, normalised value (int -> float)."""
     object.__setattr__(instance, name, value)
-
-
-class _Loader(yaml.SafeLoader):
-    """YAML loader that also reads ``6.7e8`` (no dot, no exponent sign) as a float, as YAML 1.2
-    does; PyYAML's YAML 1.1 rules would make it a string."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)(?:[eE][-+]?[0-9]+)?$"
-               r"|^[-+]?\.(?:inf|Inf|INF)$|^\.(?:nan|NaN|NAN)$"),
-    list("-+0123456789."))
 
 
 @dataclass(frozen=True)
@@ -234,12 +220,4 @@ def gear_pair_from_mapping(data: Any, where: str = "gear pair") -> GearPair:
 def load_gear_pair(path: str | Path | None = None) -> GearPair:
     """Load a gear pair from YAML; ``None`` loads the paper's Table 2 pair."""
     path = Path(path) if path is not None else config_path(DEFAULT_GEAR_CONFIG)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigFileError(f"cannot read gear config {str(path)!r}: {exc.strerror}") from None
-    try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
-    except yaml.YAMLError as exc:
-        raise ConfigFileError(f"{path}: not valid YAML: {exc}") from None
-    return gear_pair_from_mapping(data, str(path))
+    return gear_pair_from_mapping(read_yaml(path, "gear config"), str(path))
