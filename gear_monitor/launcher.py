@@ -4,9 +4,11 @@ ROS 2's ``launch`` is not installable from PyPI, so this module starts the nodes
 processes (as ``ros2 launch`` would), one simulator and one monitor per gearbox, each gearbox in
 its own namespace (``/gearbox1`` ...), and one recorder for all of them. The launcher itself is a
 small node that prints every alarm transition as it is published on ``<ns>/monitor/alarm`` and
-keeps the simulators' sample counts from ``/diagnostics``. It stops ``--duration-s`` after every
-simulator has reported samples (the first run after an install spends several seconds compiling
-the numba kernels before the first sample), or on Ctrl-C / SIGTERM: the nodes get SIGINT (then SIGTERM, then SIGKILL if they hang), the recorder
+counts each simulator's samples from the ``sample_index`` of the blocks it receives on
+``<ns>/vibration/block`` (the data itself: the 1 Hz ``/diagnostics`` counts lag by up to a
+second, and a block the launcher misses on a busy machine does not make the count short). It
+stops ``--duration-s`` after every simulator has sent samples (the first run after an install
+spends several seconds compiling the numba kernels before the first sample), or on Ctrl-C / SIGTERM: the nodes get SIGINT (then SIGTERM, then SIGKILL if they hang), the recorder
 last, so that its file is closed with everything in it.
 
 Fleet scenarios (``--gearboxes N``), gearbox ``k`` cycling through:
@@ -148,11 +150,14 @@ class ProcessGroup:
 
 
 def _watch(gearboxes: int, stop: threading.Event, alarms: list, samples: dict, started: float) -> None:
-    """Launcher node: print alarm transitions as they are published; keep sample counts."""
+    """Launcher node: print alarm transitions as they are published; count the samples published."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import PointCloud2
+
+    from gear_vibration_sim.block_msg import msg_to_block
 
     context = rclpy.Context()
     rclpy.init(context=context, args=[])
@@ -171,16 +176,17 @@ def _watch(gearboxes: int, stop: threading.Event, alarms: list, samples: dict, s
             alarms.append((wall, gearbox, level, status.message))
             print(f"[{wall:7.2f} s] {gearbox}: {level}: {status.message}", flush=True)
 
-    def on_diagnostics(message: DiagnosticArray) -> None:
-        for status in message.status:
-            values = {kv.key: kv.value for kv in status.values}
-            if "samples_published" in values and status.hardware_id:
-                samples[status.hardware_id] = int(float(values["samples_published"]))
+    def on_block(message: PointCloud2, gearbox: str) -> None:
+        # Samples are numbered from 0: the block's last index + 1 have been published.
+        last = int(msg_to_block(message).column("sample_index")[-1]) + 1
+        samples[gearbox] = max(samples.get(gearbox, 0), last)
 
+    blocks_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     for k in range(1, gearboxes + 1):
         node.create_subscription(DiagnosticArray, f"/gearbox{k}/monitor/alarm",
                                  lambda m, g=f"gearbox{k}": on_alarm(m, g), latched)
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 100)
+        node.create_subscription(PointCloud2, f"/gearbox{k}/vibration/block",
+                                 lambda m, g=f"gearbox{k}": on_block(m, g), blocks_qos)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
@@ -246,7 +252,7 @@ def run(options: argparse.Namespace) -> int:
         try:
             watcher.start()
             group.start()
-            running_since = None                  # when every simulator had reported samples
+            running_since = None                  # when samples had come from every simulator
             never_started = False
             while not signalled:
                 now = time.monotonic()
