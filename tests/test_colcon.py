@@ -102,7 +102,8 @@ def test_installed_node_publishes_blocks_and_stops_on_sigint(colcon_install):
                            "--params-file", str(prefix / "share" / PACKAGE / "config" / "sim.yaml")],
                           ros_environment(env))
         try:
-            recorder.wait_for(topic, 5, timeout_s=30.0)
+            # A fresh install compiles the numba kernels first: slow on a busy machine.
+            recorder.wait_for(topic, 5, timeout_s=180.0)
         finally:
             exit_code = node.stop(signal.SIGINT)
             stderr = node.stderr

@@ -186,9 +186,11 @@ class TestCrack:
             transition_ns / 1e9, abs=1e-6)
         delay_s = (transition_ns - run["onset_ns"]) / 1e9
         assert 0.0 < delay_s <= 2 * HOP_S + REVOLUTION_S
-        # Published on the block that completed the window: well within one hop of its end.
-        assert (received_ns - transition_ns) / 1e9 < HOP_S + 0.1
         windows = run["recorder"].messages(self.INDICATORS)
+        # Published on the block that completed the window, not a window later: received before
+        # the next window's indicators (counted in windows, not wall time, for a busy machine).
+        next_window = next(m for m in windows if stamp_ns(m.msg) > transition_ns)
+        assert received_ns <= next_window.receive_ns
         error_window = next(m.msg for m in windows if stamp_ns(m.msg) == transition_ns)
         assert float(values_of(error_window.status[0])["score"]) >= CONFIG.alarm.k_immediate
 

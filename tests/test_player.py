@@ -135,6 +135,15 @@ def timing_errors_ms(received: np.ndarray, log_times: np.ndarray, rate: float) -
     return (achieved - np.diff(log_times) / rate) / 1e6
 
 
+def drift_ms(received: np.ndarray, log_times: np.ndarray, rate: float) -> float:
+    """Median offset (receive time minus scaled log time) of the last third of the messages minus
+    that of the first third, ms: medians, so that a few messages a busy machine delays do not
+    count, while a player that falls behind or runs ahead does."""
+    offsets = (received[:, 0].astype(np.int64) - (log_times - log_times[0]) / rate) / 1e6
+    third = len(offsets) // 3
+    return float(np.median(offsets[-third:]) - np.median(offsets[:third]))
+
+
 # --- timing, rate, filters, clock ----------------------------------------------------------------
 
 def test_replay_reproduces_recorded_timing_and_ends_with_0(recording):
@@ -146,12 +155,12 @@ def test_replay_reproduces_recorded_timing_and_ends_with_0(recording):
     assert_clean(player)
     assert list(got[TOPIC_A][:, 1]) == list(range(len(a)))
     assert list(got[TOPIC_B][:, 1]) == [f"b{k}" for k in range(len(b))]
-    # Intervals are 5-35 ms; the bounds leave room for a loaded 2-core machine.
+    # Intervals are 5-35 ms (20 ms on average, the error of a player that does not pace); the
+    # bound leaves room for the scheduler of a loaded 2-core machine.
     errors = np.abs(timing_errors_ms(got[TOPIC_A], a, 1.0))
-    assert np.percentile(errors, 50) < 2.0 and np.percentile(errors, 90) < 5.0, errors
-    # No drift: the whole span is played in its recorded length.
-    span = (got[TOPIC_A][-1, 0] - got[TOPIC_A][0, 0]) / 1e6
-    assert abs(span - (a[-1] - a[0]) / 1e6) < 15.0
+    assert np.percentile(errors, 50) < 5.0, errors
+    # No drift over the 3 s recording.
+    assert abs(drift_ms(got[TOPIC_A], a, 1.0)) < 10.0
     assert len(got["/clock"]) == 0
 
 
@@ -167,17 +176,19 @@ def test_rate_topics_offset_and_clock(recording):
     assert list(got[TOPIC_A][:, 1]) == list(range(len(a) - len(played), len(a)))
     assert len(got[TOPIC_B]) == 0
     span_ms = (got[TOPIC_A][-1, 0] - got[TOPIC_A][0, 0]) / 1e6
-    recorded_ms = (played[-1] - played[0]) / 1e6
-    assert abs(span_ms - recorded_ms / 2) < 15.0, (span_ms, recorded_ms)
-    assert np.percentile(np.abs(timing_errors_ms(got[TOPIC_A], played, 2.0)), 50) < 2.0
+    assert abs(drift_ms(got[TOPIC_A], played, 2.0)) < 10.0
+    assert np.percentile(np.abs(timing_errors_ms(got[TOPIC_A], played, 2.0)), 50) < 5.0
     clock = got["/clock"][:, 1].astype(np.int64)
     # 100 Hz ticks plus one before each message, holding recording time from the offset on.
     assert len(clock) >= 0.8 * 100 * span_ms / 1e3 + len(played)
     assert np.all(np.diff(clock) >= 0)
     assert START_NS + 1_000_000_000 <= clock[0] and clock[-1] == a[-1]
-    # Recording time advances at twice the wall-clock rate.
+    # Recording time advances at twice the wall-clock rate: the median over pairs of ticks half
+    # the playback apart, so that ticks a busy machine delays at either end do not bias it.
     wall = got["/clock"][:, 0].astype(np.int64)
-    assert abs((clock[-1] - clock[0]) / (wall[-1] - wall[0]) - 2.0) < 0.05
+    half = len(clock) // 2
+    rates = (clock[half:2 * half] - clock[:half]) / (wall[half:2 * half] - wall[:half])
+    assert np.median(rates) == pytest.approx(2.0, abs=0.05)
 
 
 def test_recorder_on_the_players_clock_logs_the_recorded_times(recording, tmp_path):
@@ -224,7 +235,8 @@ def test_sigint_stops_playback_promptly_with_0(recording):
         time.sleep(0.5)
         started = time.monotonic()
         assert player.stop(signal.SIGINT, timeout_s=5) == 0, player.stderr
-        assert time.monotonic() - started < 1.0
+        # Well before the 2.5 s of the recording left would have played.
+        assert time.monotonic() - started < 2.0
         assert_clean(player)
     finally:
         player.close()

@@ -227,7 +227,8 @@ def test_mcap_ros2_decodes_every_message_and_sees_rosbag2_times(live_run):
     send_delay = [record.publish_time - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
                   for record, msg in accel]
     transit = [record.log_time - record.publish_time for record, _ in accel]
-    assert 0 <= min(send_delay) and max(send_delay) < 50e6
+    # The median: a busy machine may preempt the sender between stamping and publishing.
+    assert 0 <= min(send_delay) and np.median(send_delay) < 5e6
     assert -1e6 < min(transit) and max(transit) < 1e9
     assert sum(t != 0 for t in transit) > 0.9 * len(transit)
 

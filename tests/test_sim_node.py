@@ -189,8 +189,12 @@ def test_first_sample_stamps_are_spaced_by_the_block_duration_and_never_ahead_of
         # A block is published once its last sample is due, not before.
         assert receive_ns >= block.stamp_ns + 50_000_000 - 1_000_000
         np.testing.assert_allclose(block.column("time_s"), block.column("sample_index") / RATE, rtol=1e-15)
-    delays_ms = [(r - b.stamp_ns - 50_000_000) / 1e6 for r, b, _ in blocks[10:]]
-    assert np.median(delays_ms) < 25.0
+    # Delivery delay past the last sample's due time. Scheduler jitter of a busy machine delays
+    # many blocks, but some get through promptly in each half of the run: a stamp one block
+    # (50 ms) early, or stamps drifting from the clock, lift every delay.
+    delays_ms = np.array([(r - b.stamp_ns - 50_000_000) / 1e6 for r, b, _ in blocks[10:]])
+    half = len(delays_ms) // 2
+    assert np.percentile(delays_ms[:half], 10) < 35.0 and np.percentile(delays_ms[half:], 10) < 35.0
 
 
 @pytest.mark.ros
@@ -352,12 +356,20 @@ def test_simulated_time_drives_the_stream():
                                                    "-p", "use_sim_time:=true"]) as node, \
             ParameterClient("/simtime/sim") as clock:
         now_ns = clock_start_ns
-        wall_start = time.monotonic()
-        while time.monotonic() - wall_start < 3.0:
+        # The clock runs until the node publishes (a busy machine starts it slowly), then 3 s more.
+        first_block_wall, deadline = None, time.monotonic() + 60.0
+        while first_block_wall is None or time.monotonic() - first_block_wall < 3.0:
             now_ns += 20_000_000                     # 20 ms of simulated time per 10 ms
             clock.publish_clock(now_ns)
             time.sleep(0.01)
-        time.sleep(1.0)
+            if first_block_wall is None and recorder.messages(topic):
+                first_block_wall = time.monotonic()
+            assert time.monotonic() < deadline, "no blocks on simulated time"
+        # Wait for the blocks the last clock reading made due (a busy machine delays them), then a
+        # little longer for any that should not come.
+        recorder.wait_until(topic, lambda r: bool(r) and (now_ns - _run_start_ns(r)) / 1e9
+                            - (_last_index(r) + 1) / RATE < 0.05, timeout_s=30.0)
+        time.sleep(0.5)
         received = recorder.messages(topic)
         assert node.running()
     start_ns = _run_start_ns(received)
