@@ -1,7 +1,7 @@
 """The ``monitor`` node as a real process on a real ``sim`` process, and its stream logic.
 
 Both scenarios monitor against a baseline file learned here, by :mod:`gear_monitor.analysis`,
-from an offline healthy run (seed 1) written by :func:`gear_vibration_sim.offline.write_mcap`;
+from an offline healthy run (seed 1) written by :func:`gear_vibration_sim.messages.run_writer.write_mcap`;
 the live simulator runs other seeds, so the baseline never saw the noise it judges. Window 10 and
 hop 5 revolutions (0.25 s and 0.125 s at 2400 rpm) keep the runs short.
 
@@ -189,9 +189,11 @@ class TestCrack:
             transition_ns / 1e9, abs=1e-6)
         delay_s = (transition_ns - run["onset_ns"]) / 1e9
         assert 0.0 < delay_s <= 2 * HOP_S + REVOLUTION_S
-        # Published on the block that completed the window: well within one hop of its end.
-        assert (received_ns - transition_ns) / 1e9 < HOP_S + 0.1
         windows = run["recorder"].messages(self.INDICATORS)
+        # Published on the block that completed the window, not a window later: received before
+        # the next window's indicators (counted in windows, not wall time, for a busy machine).
+        next_window = next(m for m in windows if stamp_ns(m.msg) > transition_ns)
+        assert received_ns <= next_window.receive_ns
         error_window = next(m.msg for m in windows if stamp_ns(m.msg) == transition_ns)
         assert float(values_of(error_window.status[0])["score"]) >= CONFIG.alarm.k_immediate
 
