@@ -4,9 +4,12 @@ rate, with measurement noise, and changes of crack, speed, torque and noise betw
 Internal step and anti-aliasing: the model is integrated at ``D * sample_rate_hz`` with
 ``D = ceil(internal_rate_hz / sample_rate_hz)`` (200 kHz or more by default, which keeps the peak
 error of delta below 0.5 %, see ``docs/dynamics.md``). The measured channels are low-pass
-filtered by a linear-phase FIR (Kaiser window, pass band to 0.4 x the output rate, 40 dB of
-attenuation from 0.6 x, so aliases in [0, 0.4 fs] stay 40 dB down, below the default noise) and
-taken every D-th internal sample (``kernel.measure``; channels that are exact linear combinations
+filtered by a linear-phase FIR designed like a measurement ADC's decimator: flat to
+``PASS_FRACTION`` x the output rate (fs / 2.56, the analysers' convention; ripple at most
+``PASS_RIPPLE_DB``) and at least ``STOP_ATTENUATION_DB`` down from ``fs - PASS_FRACTION fs`` on,
+i.e. over everything that folds into the pass band (equiripple, Parks-McClellan). The pass band
+is the usable band (``StreamingEngine.usable_band_hz``); content of the transition band folds
+only into (``usable_band_hz``, fs / 2). The samples are taken every D-th internal sample (``kernel.measure``; channels that are exact linear combinations
 of others, such as delta, are combined after filtering, which is the same as filtering them).
 The filter's delay is compensated by integrating ``(taps - 1) / 2`` internal steps ahead, so
 sample ``k`` is the filtered response *at* ``k / sample_rate_hz``. ``mesh_stiffness_N_m``, time,
@@ -18,6 +21,14 @@ point, measured once at construction (a sensor's noise floor does not follow the
 (``numpy.random.default_rng(seed)``, whose deviates the compiled output stage draws in the order
 of ``rng.standard_normal((n, channels))``), so runs are reproducible and the stream does not
 depend on how it is cut into blocks.
+
+Operating conditions: with an active ``OperatingProfile`` (``operating.py``: speed wander and
+jitter, torque band) or during a speed ramp, speed and torque are updated on a fixed grid of
+``UPDATE_INTERVAL_S`` (internal steps ``k * round(UPDATE_INTERVAL_S * internal rate)``): the
+speed is constant over an interval, the torque follows a raised-cosine ramp across it to the next
+update's value. The kernel integrates the pinion angle, so the mesh phase stays continuous
+through every change. The grid counts from the start of the run, so this too is the same however
+the run is cut into blocks.
 """
 
 from __future__ import annotations
@@ -33,6 +44,7 @@ from .channels import CHANNEL_INDEX, CHANNEL_NAMES
 from .crack import RootCrack
 from .dynamics import DOF, GearDynamics, MeshTables
 from .errors import ParameterError
+from .operating import UPDATE_INTERVAL_S, OperatingProcess, OperatingProfile
 from .params import GearPair, require_int, require_range
 from .stiffness import MeshStiffnessModel
 
@@ -45,10 +57,15 @@ DEFAULT_INTERNAL_RATE_HZ = 200_000.0
 DEFAULT_NOISE_STD = 0.05
 DEFAULT_TORQUE_RAMP_S = 0.02
 
-#: Anti-aliasing filter: pass band edge and stop band edge as fractions of the output rate.
-PASS_EDGE = 0.4
-STOP_EDGE = 0.6
-STOP_ATTENUATION_DB = 40.0
+#: Anti-aliasing filter: pass band edge as a fraction of the output rate (the usable band), its
+#: largest deviation from 0 dB in the pass band, and its least attenuation from ``1 - PASS_FRACTION``
+#: of the output rate on (everything that folds into the pass band).
+PASS_FRACTION = 1.0 / 2.56
+PASS_RIPPLE_DB = 0.01
+STOP_ATTENUATION_DB = 90.0
+# Above this many taps the equiripple design is slow and may not converge: a Kaiser window
+# (same pass-band ripple as stop-band, so far flatter) instead.
+_REMEZ_MAX_TAPS = 601
 
 MAX_SPEED_RPM = 20_000.0
 MAX_TORQUE_NM = 1.0e4
@@ -121,14 +138,40 @@ class SimulationBlock:
 
 def anti_alias_taps(internal_rate: float, sample_rate: float) -> np.ndarray:
     """Symmetric low-pass FIR of the decimation (see the module docstring); a single unit tap
-    when the output rate is the internal rate (nothing to decimate)."""
+    when the output rate is the internal rate (nothing to decimate).
+
+    Equiripple (Parks-McClellan, ``scipy.signal.remez``) with the stop band weighted by the ratio
+    of the allowed pass- and stop-band deviations; the shortest odd length that meets both
+    limits on a dense frequency grid, starting from Kaiser's length estimate. Very long filters
+    (low output rates) use a Kaiser window instead (``scipy.signal.firwin``).
+    """
     if internal_rate <= sample_rate:
         return np.ones(1)
-    width = (STOP_EDGE - PASS_EDGE) * sample_rate / (0.5 * internal_rate)
-    taps, beta = signal.kaiserord(STOP_ATTENUATION_DB, width)
-    taps |= 1                                   # odd length: integer delay
-    cutoff = 0.5 * (PASS_EDGE + STOP_EDGE) * sample_rate
-    return signal.firwin(taps, cutoff, window=("kaiser", beta), fs=internal_rate)
+    pass_hz = PASS_FRACTION * sample_rate
+    stop_hz = sample_rate - pass_hz
+    pass_dev = 10.0 ** (PASS_RIPPLE_DB / 20.0) - 1.0
+    stop_dev = 10.0 ** (-STOP_ATTENUATION_DB / 20.0)
+    n, beta = signal.kaiserord(STOP_ATTENUATION_DB, (stop_hz - pass_hz) / (0.5 * internal_rate))
+    if n > _REMEZ_MAX_TAPS:
+        taps = signal.firwin(n | 1, 0.5 * (pass_hz + stop_hz), window=("kaiser", beta), fs=internal_rate)
+        if not _meets_spec(taps, internal_rate, pass_hz, stop_hz):
+            raise ParameterError("sample_rate_hz", sample_rate, "a rate whose anti-aliasing filter can be designed")
+        return taps
+    n = max(3, int(0.7 * n)) | 1              # equiripple needs about 3/4 of Kaiser's length
+    while True:
+        taps = signal.remez(n, [0.0, pass_hz, stop_hz, 0.5 * internal_rate], [1.0, 0.0],
+                            weight=[1.0, pass_dev / stop_dev], fs=internal_rate)
+        if _meets_spec(taps, internal_rate, pass_hz, stop_hz):
+            return taps
+        n += 2
+
+
+def _meets_spec(taps: np.ndarray, internal_rate: float, pass_hz: float, stop_hz: float) -> bool:
+    """Whether ``taps`` keep the pass-band ripple and the stop-band attenuation of the module."""
+    f, h = signal.freqz(taps, worN=16384, fs=internal_rate)
+    gain_db = 20.0 * np.log10(np.maximum(np.abs(h), 1e-300))
+    return bool(np.all(np.abs(gain_db[f <= pass_hz]) <= PASS_RIPPLE_DB)
+                and np.all(gain_db[f >= stop_hz] <= -STOP_ATTENUATION_DB))
 
 
 class StreamingEngine:
@@ -157,6 +200,9 @@ class StreamingEngine:
     noise_reference : ndarray or None
         Per-channel RMS the noise is relative to (``noise_reference`` of another engine, to share
         a noise floor); ``None`` measures healthy steady running at construction.
+    profile : OperatingProfile or None
+        Variation of speed and torque about their set points (``None``: none); seeded from
+        ``seed`` by a generator of its own.
     """
 
     def __init__(self, pair: GearPair, *, speed_rpm: float = DEFAULT_SPEED_RPM,
@@ -165,8 +211,11 @@ class StreamingEngine:
                  internal_rate_hz: float = DEFAULT_INTERNAL_RATE_HZ,
                  noise_std: float = DEFAULT_NOISE_STD, seed: int | None = None,
                  torque_ramp_s: float = DEFAULT_TORQUE_RAMP_S, newmark_beta: float = kernel.AVERAGE_ACCELERATION,
-                 noise_reference: np.ndarray | None = None):
-        self._omega = check_speed_rpm(speed_rpm) * math.pi / 30.0
+                 noise_reference: np.ndarray | None = None, profile: OperatingProfile | None = None):
+        omega = check_speed_rpm(speed_rpm) * math.pi / 30.0
+        if profile is not None and not isinstance(profile, OperatingProfile):
+            raise ParameterError("profile", profile, "an OperatingProfile or None")
+        self.profile = profile if profile is not None else OperatingProfile()
         torque = check_torque_nm(torque_Nm)
         self._noise_std = check_noise_std(noise_std)
         internal_rate_hz = require_range("internal_rate_hz", internal_rate_hz, 1.0e3, 1.0e8, unit="Hz")
@@ -180,6 +229,13 @@ class StreamingEngine:
         self.decimation = math.ceil(internal_rate_hz / self.sample_rate - 1e-9)
         self.internal_rate = self.decimation * self.sample_rate
         self._h = 1.0 / self.internal_rate
+        self._update_steps = max(1, round(UPDATE_INTERVAL_S * self.internal_rate))
+        # Speed: set point ramping linearly from _omega_from to _omega_to; _omega is the speed
+        # the kernel integrates with (set point times the profile's factor).
+        self._omega = self._omega_from = self._omega_to = omega
+        self._speed_ramp_start = 0.0
+        self._speed_ramp_s = 0.0
+        self._speed_factor = 1.0
 
         self._healthy_model = MeshStiffnessModel(pair)
         self.dynamics = GearDynamics(self._healthy_model)
@@ -194,8 +250,13 @@ class StreamingEngine:
         initial = self._healthy_model.with_crack(crack)
         self._crack: RootCrack | None = initial.crack
         self._set_tables(MeshTables.from_model(initial))
+        # Torque: set point ramp (_torque_*), and the ramp the kernel follows (_drive_*), which is
+        # the set point's unless the profile varies the torque.
         self._torque_from = self._torque_to = torque
         self._ramp_start = 0.0
+        self._drive = (torque, torque, 0.0, self.torque_ramp_s)
+        self._process = OperatingProcess(self.profile, seed) if self.profile.active else None
+        self._last_update = -1               # internal step of the last update applied
         self._rng = np.random.default_rng(seed)
         self._reset_state()
         if noise_reference is None:
@@ -249,6 +310,13 @@ class StreamingEngine:
         return self._emitted / self.sample_rate
 
     @property
+    def usable_band_hz(self) -> float:
+        """Upper edge of the alias-free band, Hz: the anti-aliasing filter's pass-band edge
+        (``PASS_FRACTION`` x the output rate). Content above it, up to half the output rate, may
+        hold folded transition-band content; analyse only [0, usable_band_hz]."""
+        return PASS_FRACTION * self.sample_rate
+
+    @property
     def internal_steps(self) -> int:
         """Internal integration steps taken so far (including the filter's look-ahead)."""
         return self._steps
@@ -260,7 +328,19 @@ class StreamingEngine:
 
     @property
     def speed_rpm(self) -> float:
+        """Speed set point the engine is heading to (the end of a ramp in progress), rpm."""
+        return self._omega_to * 30.0 / math.pi
+
+    @property
+    def speed_now_rpm(self) -> float:
+        """Speed of the integration at its current step (ramp and profile included), rpm; the
+        integration runs the anti-aliasing filter's half length ahead of the output."""
         return self._omega * 30.0 / math.pi
+
+    @property
+    def torque_now_Nm(self) -> float:
+        """Torque of the integration at its current step (ramp and profile included), N m."""
+        return self._torque_at(self._steps * self._h)
 
     @property
     def torque_Nm(self) -> float:
@@ -288,9 +368,18 @@ class StreamingEngine:
         self._crack = model.crack
         self._refresh_acceleration()
 
-    def set_speed(self, speed_rpm: float) -> None:
-        """New pinion speed from the current instant; the angle stays continuous."""
-        self._omega = check_speed_rpm(speed_rpm) * math.pi / 30.0
+    def set_speed(self, speed_rpm: float, ramp_s: float = 0.0) -> None:
+        """New pinion speed from the current instant, at once or by a linear ramp over
+        ``ramp_s`` seconds ([0, 1000]; held constant over each update interval); the angle
+        stays continuous."""
+        target = check_speed_rpm(speed_rpm) * math.pi / 30.0
+        ramp_s = require_range("ramp_s", ramp_s, 0.0, 1000.0, unit="s")
+        now = self._steps * self._h
+        self._omega_from = self._nominal_omega(now)
+        self._omega_to = target
+        self._speed_ramp_start = now
+        self._speed_ramp_s = ramp_s
+        self._omega = self._nominal_omega(now) * self._speed_factor
 
     def set_torque(self, torque_Nm: float) -> None:
         """Ramp the torque to a new value over ``torque_ramp_s`` from the current instant."""
@@ -299,13 +388,42 @@ class StreamingEngine:
         self._torque_from = self._torque_at(now)
         self._torque_to = target
         self._ramp_start = now
+        if self._process is None or self.profile.torque_band_fraction == 0.0:
+            self._drive = (self._torque_from, target, now, self.torque_ramp_s)
 
     def set_noise(self, noise_std: float) -> None:
         """New relative noise level."""
         self._noise_std = check_noise_std(noise_std)
 
     def _torque_at(self, t: float) -> float:
-        return kernel.torque_at(t, self._torque_from, self._torque_to, self._ramp_start, self.torque_ramp_s)
+        """Torque the kernel applies at time ``t``."""
+        return kernel.torque_at(t, *self._drive)
+
+    def _nominal_omega(self, t: float) -> float:
+        """Speed set point at time ``t`` (linear ramp), rad/s."""
+        if self._speed_ramp_s <= 0.0 or t >= self._speed_ramp_start + self._speed_ramp_s:
+            return self._omega_to
+        x = max(t - self._speed_ramp_start, 0.0) / self._speed_ramp_s
+        return self._omega_from + (self._omega_to - self._omega_from) * x
+
+    def _updating(self) -> bool:
+        """Whether the update grid is in use: a profile, or a speed ramp not yet at its end."""
+        return self._process is not None or self._omega != self._omega_to
+
+    def _update(self) -> None:
+        """Speed and torque for the update interval that starts at the current step."""
+        t = self._steps * self._h
+        if self._process is not None:
+            self._speed_factor, _ = self._process.factors()
+            self._process.step()
+            if self.profile.torque_band_fraction > 0.0:
+                _, torque_factor = self._process.factors()
+                end = t + self._update_steps * self._h
+                nominal = kernel.torque_at(end, self._torque_from, self._torque_to, self._ramp_start,
+                                           self.torque_ramp_s)
+                self._drive = (self._torque_at(t), nominal * torque_factor, t, self._update_steps * self._h)
+        self._omega = self._nominal_omega(t) * self._speed_factor
+        self._last_update = self._steps
 
     def _set_tables(self, tables: MeshTables) -> None:
         self._tables = tables
@@ -318,19 +436,29 @@ class StreamingEngine:
 
     # -- stepping -------------------------------------------------------------------------------
     def _integrate(self, n_steps: int) -> None:
-        """Integrate ``n_steps`` internal steps, appending them to the filter history."""
-        need = self._history_fill + n_steps
-        if need > self._history.shape[1]:
-            grown = np.empty((self._history.shape[0], max(need, 2 * self._history.shape[1])))
-            grown[:, :self._history_fill] = self._history[:, :self._history_fill]
-            self._history = grown
-        out = self._history[:, self._history_fill:need]
-        kernel.integrate(self._d, self._v, self._a, self._clock, self._steps, n_steps, self._h, self.beta,
-                         self._omega, self._torque_from, self._torque_to, self._ramp_start, self.torque_ramp_s,
-                         self._model, self._geometry, self._events, self._phase_table, self._step_table,
-                         self._variant_of, out)
-        self._steps += n_steps
-        self._history_fill = need
+        """Integrate at least ``n_steps`` internal steps, appending them to the filter history.
+
+        While the update grid is in use, whole update intervals are integrated, each in one
+        kernel call (the kernel's times count from the first step of a call, so the same calls
+        give the same bits however the output is cut into blocks)."""
+        end = self._steps + n_steps
+        while self._steps < end:
+            chunk = end - self._steps
+            if self._updating():
+                if self._steps % self._update_steps == 0 and self._last_update != self._steps:
+                    self._update()
+                chunk = self._update_steps - self._steps % self._update_steps
+            need = self._history_fill + chunk
+            if need > self._history.shape[1]:
+                grown = np.empty((self._history.shape[0], max(need, 2 * self._history.shape[1])))
+                grown[:, :self._history_fill] = self._history[:, :self._history_fill]
+                self._history = grown
+            kernel.integrate(self._d, self._v, self._a, self._clock, self._steps, chunk, self._h, self.beta,
+                             self._omega, *self._drive, self._model, self._geometry, self._events,
+                             self._phase_table, self._step_table, self._variant_of,
+                             self._history[:, self._history_fill:need])
+            self._steps += chunk
+            self._history_fill = need
 
     def _advance_raw(self, n: int, out: np.ndarray, columns: np.ndarray) -> None:
         """The next ``n`` output samples (see ``kernel.measure``): the measured channels

@@ -125,7 +125,7 @@ def test_speed_and_torque_changes_are_smooth(paper_pair):
     lead = engine._lead // engine.decimation
     assert np.allclose(step[:lead], old, rtol=1e-9)
     assert np.allclose(step[lead + 1:], new, rtol=1e-9)
-    assert new <= step[lead] <= old
+    assert new * (1 - 1e-12) <= step[lead] <= old * (1 + 1e-12)
 
 
 def test_rigid_rotation_is_removed(paper_pair):
