@@ -1,8 +1,8 @@
 """Benchmark: real-time factor of the streaming engine at the default settings, with its error.
 
 Prints simulated seconds per wall second (one core) of ``StreamingEngine.advance`` in 50 ms blocks
-(the node's block size), for the default average-acceleration integrator at 204.8 kHz (51.2 kHz output; also at the
-25.6 and 20 kHz outputs, and with the demo's operating profile) and for the Fox-Goodwin option
+(the node's block size), for the default average-acceleration integrator at 200 kHz (20 kHz output; also at the
+51.2 and 25.6 kHz outputs at 204.8 kHz, and with the demo's operating profile) and for the Fox-Goodwin option
 at 102.4 kHz, each with its peak error of delta against a 3.2 MHz reference; and,
 as the baseline measured in the same run, a straightforward Newmark loop in numpy (one 6x6 solve per
 step, no event splitting) at the same 200 kHz step. Then where the default engine's time goes,
@@ -117,16 +117,16 @@ def main() -> None:
     baseline = numpy_newmark_rtf(pair)
     rows = [
         ("baseline: numpy Newmark loop, 200 kHz, no event splitting", baseline, None),
-        ("engine, average acceleration, 204.8 kHz, 51.2 kHz output (default)", engine_rtf(pair),
+        ("engine, average acceleration, 204.8 kHz, 51.2 kHz output", engine_rtf(pair, sample_rate_hz=51_200.0),
          peak_error(pair)),
         ("engine, average acceleration, 204.8 kHz, 25.6 kHz output", engine_rtf(pair, sample_rate_hz=25_600.0),
          None),
-        ("engine, average acceleration, 200 kHz, 20 kHz output", engine_rtf(pair, sample_rate_hz=20_000.0),
+        ("engine, average acceleration, 200 kHz, 20 kHz output (default)", engine_rtf(pair),
          None),
-        ("engine, Fox-Goodwin beta = 1/12, 102.4 kHz", engine_rtf(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN),
+        ("engine, Fox-Goodwin beta = 1/12, 100 kHz", engine_rtf(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN),
          peak_error(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN)),
-        ("engine, average acceleration, 51.2 kHz output, noise off", engine_rtf(pair, noise_std=0.0), None),
-        ("engine, 51.2 kHz output, operating profile of the demo", engine_rtf(pair, profile=DEMO_PROFILE), None),
+        ("engine, average acceleration, 20 kHz output, noise off", engine_rtf(pair, noise_std=0.0), None),
+        ("engine, 20 kHz output, operating profile of the demo", engine_rtf(pair, profile=DEMO_PROFILE), None),
     ]
     print(f"real-time factor (simulated s per wall s, one core), {RUN_S:g} s runs in {BLOCK}-sample blocks, best of {REPEATS}")
     print(f"{'configuration':<72}{'RTF':>9}{'vs baseline':>13}{'peak error':>12}")
