@@ -10,7 +10,15 @@
     sample_rate_hz: 20000.0     # Hz
     block_duration_s: 0.05      # s per vibration/block message (1000 samples)
     dashboard_rate_hz: 1000.0   # Hz; must divide sample_rate_hz
-    seed: -1                    # noise seed; -1 = random (the seed used is logged)
+    seed: -1                    # noise and profile seed; -1 = random (the seed used is logged)
+    # Operating profile (docs/dynamics.md, "Operating conditions"): speed and torque vary about
+    # their set points; fractions are half widths of the band, 0 = off (the default).
+    speed_wander_fraction: 0.0  # slow speed wander, e.g. 0.005 (the demo's)
+    speed_wander_time_s: 2.0    # its correlation time, s
+    speed_jitter_fraction: 0.0  # fast speed jitter, e.g. 0.0005
+    speed_jitter_time_s: 0.05   # s
+    torque_band_fraction: 0.0   # torque variation, e.g. 0.05
+    torque_time_s: 1.0          # s
 
     # Operating point, changeable at run time (ros2 param set /sim speed_rpm 3000.0).
     speed_rpm: 2400.0

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Sequence
 
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.operating import DEMO_PROFILE, OperatingProfile
 from gear_vibration_sim.params import require_int, require_range
 
 from .shutdown import stop_on_signals
@@ -74,6 +75,13 @@ def scenario_schedule(gearbox: int, onset_s: float, step_s: float) -> CrackSched
     return CrackSchedule(growth, GROWTH_DEPTHS_MM, (20.0,) * len(growth))
 
 
+def profile_arguments(profile: OperatingProfile) -> list[str]:
+    """The simulator node's parameters of an operating profile (its fields, as doubles)."""
+    return [argument for name in ("speed_wander_fraction", "speed_wander_time_s", "speed_jitter_fraction",
+                                  "speed_jitter_time_s", "torque_band_fraction", "torque_time_s")
+            for argument in ("-p", f"{name}:={float(getattr(profile, name))!r}")]
+
+
 @dataclass(frozen=True)
 class ProcessSpec:
     """One node process: a name for the log and its command line."""
@@ -105,7 +113,7 @@ def demo_processes(gearboxes: int, onset_s: float, step_s: float, output: Path, 
     for k, ns in enumerate(namespaces, start=1):
         sim = [python, "-m", "gear_vibration_sim.sim_node", "--ros-args", "-r", f"__ns:={ns}",
                "-p", f"gearbox_name:=gearbox{k}", "-p", f"seed:={seed + k}",
-               *scenario_schedule(k, onset_s, step_s).ros_arguments()]
+               *scenario_schedule(k, onset_s, step_s).ros_arguments(), *profile_arguments(DEMO_PROFILE)]
         specs.append(ProcessSpec(f"sim{k}", tuple(sim)))
     return specs
 

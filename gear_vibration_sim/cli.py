@@ -142,17 +142,31 @@ class ProgressBar:
         sys.stderr.flush()
 
 
+#: ``OperatingProfile`` fields as ``gear-sim simulate`` options (``--speed-wander-fraction`` ...).
+_PROFILE_FIELDS = {
+    "speed_wander_fraction": "half width of the slow speed wander, fraction of the speed (0 = off)",
+    "speed_wander_time_s": "its correlation time",
+    "speed_jitter_fraction": "half width of the fast speed jitter, fraction of the speed (0 = off)",
+    "speed_jitter_time_s": "its correlation time",
+    "torque_band_fraction": "half width of the torque variation, fraction of the torque (0 = off)",
+    "torque_time_s": "its correlation time",
+}
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``gear-sim simulate``: offline run, summary, figure and MCAP file."""
     from . import simulate
     from .engine import StreamingEngine
+    from .operating import OperatingProfile
 
     pair = load_gear_pair(args.config)
     crack = RootCrack.from_mm_deg(args.crack_depth_mm, args.crack_angle_deg, args.cracked_tooth)
     if args.plot:
         _require_plot_backend()
+    profile = OperatingProfile(**{name: getattr(args, name) for name in _PROFILE_FIELDS})
     engine = StreamingEngine(pair, speed_rpm=args.speed_rpm, torque_Nm=args.torque_Nm, crack=crack,
-                             sample_rate_hz=args.sample_rate_hz, noise_std=args.noise_std, seed=args.seed)
+                             sample_rate_hz=args.sample_rate_hz, noise_std=args.noise_std, seed=args.seed,
+                             profile=profile)
     on_block, close = None, None
     if args.out:
         from .offline import McapRunWriter
@@ -172,7 +186,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "crack_angle_deg": args.crack_angle_deg, "cracked_tooth": args.cracked_tooth,
         "torque_Nm": args.torque_Nm, "speed_rpm": args.speed_rpm,
         "sample_rate_hz": args.sample_rate_hz, "internal_rate_hz": engine.internal_rate,
-        "noise_std": args.noise_std, "seed": args.seed, "out": str(args.out) if args.out else None}
+        "noise_std": args.noise_std, "seed": args.seed, "out": str(args.out) if args.out else None,
+        **{name: getattr(profile, name) for name in _PROFILE_FIELDS}}
     if args.plot:
         axes = result.plot()
         axes[0].set_title(f"{_case_label(crack)}, {args.speed_rpm:g} rpm, {args.torque_Nm:g} N m")
@@ -223,7 +238,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"output sample rate (default {DEFAULT_SAMPLE_RATE_HZ:g})")
     sim.add_argument("--noise-std", type=float, default=DEFAULT_NOISE_STD, metavar="F",
                      help=f"measurement noise, fraction of the healthy RMS (default {DEFAULT_NOISE_STD:g}; 0 = off)")
-    sim.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    sim.add_argument("--seed", type=int, default=0, help="noise and operating-profile seed (default 0)")
+    from .operating import OperatingProfile
+    defaults = OperatingProfile()
+    for name, text in _PROFILE_FIELDS.items():
+        sim.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(defaults, name),
+                         metavar="S" if name.endswith("_s") else "F",
+                         help=f"{text} (default {getattr(defaults, name):g})")
     sim.add_argument("--out", type=Path, metavar="FILE.mcap", help="write the node's messages to MCAP")
     sim.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     sim.add_argument("--frame-id", default="gearbox", help="gearbox name in the messages (default gearbox)")

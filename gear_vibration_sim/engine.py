@@ -54,6 +54,8 @@ DEFAULT_SPEED_RPM = 2400.0
 DEFAULT_TORQUE_NM = 0.68
 DEFAULT_SAMPLE_RATE_HZ = 20_000.0
 DEFAULT_INTERNAL_RATE_HZ = 200_000.0
+#: Duration of one block of the simulator node's stream (and of the offline writers' blocks).
+DEFAULT_BLOCK_DURATION_S = 0.05
 DEFAULT_NOISE_STD = 0.05
 DEFAULT_TORQUE_RAMP_S = 0.02
 

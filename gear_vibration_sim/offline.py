@@ -16,7 +16,7 @@ from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from .engine import SimulationBlock, StreamingEngine
+from .engine import DEFAULT_BLOCK_DURATION_S, SimulationBlock, StreamingEngine
 from .mcap_io import BagWriter
 from .params import require_int
 from .topics import (DEFAULT_DASHBOARD_RATE_HZ, DIAGNOSTICS_TOPIC, MessageBuilder, diagnostics_message,
@@ -113,7 +113,7 @@ class McapRunWriter:
 
 
 def write_mcap(engine: StreamingEngine, n_samples: int, path: str | os.PathLike, *,
-               block_samples: int = 1000, frame_id: str = "gearbox", namespace: str = "/",
+               block_samples: int | None = None, frame_id: str = "gearbox", namespace: str = "/",
                dashboard_rate_hz: float = DEFAULT_DASHBOARD_RATE_HZ, start_stamp_ns: int = 0,
                overwrite: bool = False, progress: Callable[[float], None] | None = None) -> None:
     """Advance ``engine`` by ``n_samples`` and record them as the live node publishes them.
@@ -126,15 +126,17 @@ def write_mcap(engine: StreamingEngine, n_samples: int, path: str | os.PathLike,
         Samples to simulate, >= 1.
     path : str or os.PathLike
         The ``.mcap`` file to create.
-    block_samples : int
-        Samples per block message (the node's ``block_duration_s * sample_rate_hz``); the last
-        block may be shorter.
+    block_samples : int or None
+        Samples per block message (the node's ``block_duration_s * sample_rate_hz``; ``None``:
+        its default, ``DEFAULT_BLOCK_DURATION_S`` of samples); the last block may be shorter.
     frame_id, namespace, dashboard_rate_hz, start_stamp_ns, overwrite
         As for :class:`McapRunWriter`.
     progress : callable, optional
         Called with the fraction done after every block.
     """
     total = require_int("n_samples", n_samples, 1)
+    if block_samples is None:
+        block_samples = max(1, round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
     block_samples = require_int("block_samples", block_samples, 1)
     with McapRunWriter(path, engine, frame_id=frame_id, namespace=namespace,
                        dashboard_rate_hz=dashboard_rate_hz,

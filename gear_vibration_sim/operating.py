@@ -78,11 +78,12 @@ class OperatingProfile:
 
 
 #: The profile of the demo (``gear-monitor demo``): a drive holding its speed to +-0.5 % with a
-#: wander over seconds and a little jitter, under a load varying by +-5 % (within the monitor's
-#: 3 % speed and 10 % torque applicability limits).
+#: wander over seconds and a little jitter, under a load varying by +-1 % (the monitor compares
+#: synchronous averages with a baseline learned at one load, and a wider band raised WARN on the
+#: demo's healthy control gearbox).
 DEMO_PROFILE = OperatingProfile(speed_wander_fraction=0.005, speed_wander_time_s=2.0,
                                 speed_jitter_fraction=0.0005, speed_jitter_time_s=0.05,
-                                torque_band_fraction=0.05, torque_time_s=1.0)
+                                torque_band_fraction=0.01, torque_time_s=1.0)
 
 
 class OperatingProcess:

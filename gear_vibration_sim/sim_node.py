@@ -46,17 +46,20 @@ from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from .crack import RootCrack
-from .engine import (DEFAULT_NOISE_STD, DEFAULT_SAMPLE_RATE_HZ, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM,
+from .engine import (DEFAULT_BLOCK_DURATION_S, DEFAULT_NOISE_STD, DEFAULT_SAMPLE_RATE_HZ, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM,
                      MAX_SPEED_RPM, MAX_TORQUE_NM, SimulationBlock, StreamingEngine, check_noise_std,
                      check_speed_rpm, check_torque_nm)
 from .errors import GearSimError, ParameterError
 from .geometry import ToothProfile
+from .operating import OperatingProfile
 from .params import load_gear_pair
 from .topics import (BLOCK_TOPIC, BURST_S, DEFAULT_DASHBOARD_RATE_HZ, DIAGNOSTICS_TOPIC, MessageBuilder,
                      dashboard_decimation, diagnostics_message, operating_point, topic_layout)
 
 NODE_NAME = "sim"
-DEFAULT_BLOCK_DURATION_S = 0.05
+#: Read-only parameters of the operating profile (``operating.OperatingProfile``'s fields).
+PROFILE_PARAMETERS = ("speed_wander_fraction", "speed_wander_time_s", "speed_jitter_fraction",
+                      "speed_jitter_time_s", "torque_band_fraction", "torque_time_s")
 DEFAULT_CRACK_ANGLE_DEG = 50.0
 MAX_SAMPLE_RATE_HZ = 100_000.0
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -67,7 +70,7 @@ _MAX_SEED = 2**63 - 1
 # Double parameters (an integer set at run time is taken as the double it means), the schedule
 # arrays, and every parameter the set-parameters callback applies.
 _DOUBLE_PARAMETERS = ("speed_rpm", "torque_Nm", "crack_depth_mm", "crack_angle_deg", "noise_std",
-                      "sample_rate_hz", "block_duration_s", "dashboard_rate_hz")
+                      "sample_rate_hz", "block_duration_s", "dashboard_rate_hz") + PROFILE_PARAMETERS
 _SCHEDULE_PARAMETERS = ("crack_schedule_times_s", "crack_schedule_depths_mm",
                         "crack_schedule_angles_deg")
 _RUNTIME_PARAMETERS = ("speed_rpm", "torque_Nm", "noise_std", "crack_depth_mm", "crack_angle_deg",
@@ -222,12 +225,14 @@ class SimNode(Node):
         sample_rate_hz = self._value("sample_rate_hz")
         dashboard_rate_hz = self._value("dashboard_rate_hz")
         dashboard_decimation(sample_rate_hz, dashboard_rate_hz)
-        # The engine checks speed, torque, noise and the crack, with the parameters' names.
+        # The engine checks speed, torque, noise, profile and the crack, with the parameters' names.
+        self.operating_profile = OperatingProfile(**{name: self._value(name) for name in PROFILE_PARAMETERS})
         self._engine = StreamingEngine(
             pair, sample_rate_hz=sample_rate_hz, seed=self.seed, speed_rpm=self._value("speed_rpm"),
             torque_Nm=self._value("torque_Nm"), noise_std=self._value("noise_std"),
             crack=RootCrack.from_mm_deg(self._value("crack_depth_mm"), self._value("crack_angle_deg"),
-                                        self._value("cracked_tooth")))
+                                        self._value("cracked_tooth")),
+            profile=self.operating_profile)
         self._profile = self._engine.mesh_stiffness_model.pinion_profile
         self.block_samples = max(1, round(self._value("block_duration_s") * sample_rate_hz))
         self.block_duration_s = self.block_samples / sample_rate_hz
@@ -301,8 +306,22 @@ class SimNode(Node):
                       "Rate of the dashboard/* streams, Hz (block means of sample_rate_hz / "
                       "dashboard_rate_hz samples, a whole number)." + fixed,
                       read_only=True, value_range=(1.0, MAX_SAMPLE_RATE_HZ))
-        self._declare("seed", -1, "Seed of the measurement noise; -1 = a random seed (logged)." + fixed,
-                      read_only=True, value_range=(-1, _MAX_SEED))
+        self._declare("seed", -1, "Seed of the measurement noise and of the operating profile; -1 = a "
+                      "random seed (logged)." + fixed, read_only=True, value_range=(-1, _MAX_SEED))
+        # The operating profile (OperatingProfile's fields): speed wander and jitter, torque band.
+        defaults = OperatingProfile()
+        for name, description, high in (
+                ("speed_wander_fraction", "Half width of the slow speed wander, fraction of speed_rpm "
+                                          "(0 = none).", 0.1),
+                ("speed_wander_time_s", "Correlation time of the speed wander, s.", 1000.0),
+                ("speed_jitter_fraction", "Half width of the fast speed jitter, fraction of speed_rpm "
+                                          "(0 = none).", 0.05),
+                ("speed_jitter_time_s", "Correlation time of the speed jitter, s.", 1000.0),
+                ("torque_band_fraction", "Half width of the torque variation, fraction of torque_Nm "
+                                         "(0 = none).", 0.5),
+                ("torque_time_s", "Correlation time of the torque variation, s.", 1000.0)):
+            self._declare(name, getattr(defaults, name), description + fixed, read_only=True,
+                          value_range=(0.0, high))
 
     def _declare_runtime_parameters(self, pinion_teeth: int) -> None:
         """The operating point, changeable at run time."""

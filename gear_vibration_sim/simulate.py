@@ -15,7 +15,7 @@ import numpy as np
 
 from .channels import CHANNEL_INDEX
 from .crack import RootCrack
-from .engine import SimulationBlock, StreamingEngine
+from .engine import DEFAULT_BLOCK_DURATION_S, SimulationBlock, StreamingEngine
 from .params import require_range
 
 #: Start-up transient excluded from the peak figures (the run starts at static equilibrium and
@@ -144,7 +144,7 @@ class SimulationResult:
         return axes
 
 
-def run(engine: StreamingEngine, duration_s: float, *, block_samples: int = 1000,
+def run(engine: StreamingEngine, duration_s: float, *, block_samples: int | None = None,
         transient_s: float = DEFAULT_TRANSIENT_S,
         on_block: Callable[[SimulationBlock], None] | None = None,
         progress: Callable[[float], None] | None = None) -> SimulationResult:
@@ -155,8 +155,9 @@ def run(engine: StreamingEngine, duration_s: float, *, block_samples: int = 1000
     engine : StreamingEngine
     duration_s : float
         Simulated duration, (0, 3600] s.
-    block_samples : int
-        Samples per engine call (the result does not depend on it).
+    block_samples : int or None
+        Samples per engine call (the result does not depend on it); ``None``: the node's block,
+        ``DEFAULT_BLOCK_DURATION_S`` of samples.
     transient_s : float
         Leading time excluded from the peak figures.
     on_block : callable, optional
@@ -166,6 +167,8 @@ def run(engine: StreamingEngine, duration_s: float, *, block_samples: int = 1000
     """
     duration_s = require_range("duration_s", duration_s, 0.0, 3600.0, low_open=True, unit="s")
     total = max(1, int(round(duration_s * engine.sample_rate)))
+    if block_samples is None:
+        block_samples = max(1, round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
     columns, velocities = [], []
     steps_before = engine.internal_steps
     start = time.perf_counter()

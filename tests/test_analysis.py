@@ -26,7 +26,7 @@ from gear_monitor.cli import main
 from gear_monitor.monitor_node import StreamMonitor
 from gear_vibration_sim.block_msg import block_to_msg, msg_to_block
 from gear_vibration_sim.crack import RootCrack
-from gear_vibration_sim.engine import StreamingEngine
+from gear_vibration_sim.engine import DEFAULT_SAMPLE_RATE_HZ, StreamingEngine
 from gear_vibration_sim.mcap_io import BagReader, BagWriter
 from gear_vibration_sim.offline import McapRunWriter, write_mcap
 from gear_vibration_sim.params import load_gear_pair
@@ -47,14 +47,14 @@ def files(tmp_path_factory):
     pair = load_gear_pair()
     healthy = directory / "healthy.mcap"
     seconds = (CONFIG.settle_revolutions + CONFIG.baseline_revolutions + 2) * REVOLUTION_S
-    write_mcap(StreamingEngine(pair, seed=1), round(seconds * 20_000), healthy)
+    write_mcap(StreamingEngine(pair, seed=1), round(seconds * DEFAULT_SAMPLE_RATE_HZ), healthy)
     cracked = directory / "cracked.mcap"
     engine = StreamingEngine(pair, seed=2)
     with McapRunWriter(cracked, engine, frame_id="gb_offline", namespace="/gb_offline") as writer:
         for i in range(120):                                  # 6 s of 50 ms blocks
             if i == round(ONSET_S / 0.05):
                 engine.set_crack(RootCrack.from_mm_deg(1.5, 50.0))
-            writer.write_block(engine.advance(1000))
+            writer.write_block(engine.advance(round(0.05 * engine.sample_rate)))
     baseline = directory / "baseline.npz"
     assert main(["baseline", str(healthy), "--out", str(baseline), *WINDOW]) == 0
     return dict(directory=directory, healthy=healthy, cracked=cracked, baseline=baseline)
@@ -64,7 +64,7 @@ def test_analysis_of_a_cracked_recording_raises_error_right_after_the_onset(file
     baseline = Baseline.load(files["baseline"])
     analysis = analyze_recording(files["cracked"], CONFIG, baseline=baseline)
     assert analysis.topic == BLOCKS and analysis.gearbox == "gb_offline"
-    assert analysis.blocks == 120 and analysis.samples == 120_000
+    assert analysis.blocks == 120 and analysis.samples == round(6 * DEFAULT_SAMPLE_RATE_HZ)
     transitions = analysis.transitions
     assert [(t.previous, t.level) for t in transitions] == [(AlarmLevel.OK, AlarmLevel.ERROR)]
     delay_s = analysis.relative_s(transitions[0].time_s) - ONSET_S
@@ -217,7 +217,7 @@ def test_bad_inputs_exit_with_a_clear_message(files, tmp_path, capsys, case, wor
     if case == "no_block_topic":
         _only_diagnostics(tmp_path / "diagnostics_only.mcap")
     if case == "short_for_baseline":
-        write_mcap(StreamingEngine(load_gear_pair(), seed=4), 20_000, short)
+        write_mcap(StreamingEngine(load_gear_pair(), seed=4), round(DEFAULT_SAMPLE_RATE_HZ), short)
     assert main(commands[case]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"gear-monitor {commands[case][0]}: error: ")

@@ -32,6 +32,8 @@ def test_json_summary_healthy_and_cracked(tmp_path):
     (["--sample-rate-hz", "1e6"], "sample_rate_hz = 1000000.0 is out of range"),
     (["--duration-s", "nan"], "duration_s = nan"),
     (["--crack-depth-mm", "2.5"], "crack_depth_mm = 2.5"),
+    (["--torque-band-fraction", "2"], "torque_band_fraction = 2.0 is out of range"),
+    (["--speed-wander-time-s", "0"], "speed_wander_time_s = 0.0 is out of range"),
 ])
 def test_bad_input_is_a_clear_error(args, message):
     result = gear_sim("simulate", "--duration-s", "0.01", *args, check=False)
@@ -52,3 +54,14 @@ def test_out_writes_the_live_nodes_messages(tmp_path):
         assert "/dashboard/mesh" in counts and "/diagnostics" in counts
     existing = gear_sim("simulate", "--duration-s", "0.1", "--out", str(out), check=False)
     assert existing.returncode == 2 and "Traceback" not in existing.stderr
+
+
+def test_operating_profile_options_vary_the_speed_and_are_reported():
+    steady = json.loads(gear_sim("simulate", "--duration-s", "0.3", "--noise-std", "0", "--json").stdout)
+    varied = json.loads(gear_sim("simulate", "--duration-s", "0.3", "--noise-std", "0", "--json",
+                                 "--speed-wander-fraction", "0.02", "--speed-wander-time-s", "0.05",
+                                 "--torque-band-fraction", "0.1", "--torque-time-s", "0.05").stdout)
+    assert varied["parameters"]["speed_wander_fraction"] == 0.02
+    assert varied["parameters"]["torque_band_fraction"] == 0.1
+    assert steady["parameters"]["speed_wander_fraction"] == 0.0
+    assert varied["rms_pinion_y_acc_m_s2"] != steady["rms_pinion_y_acc_m_s2"]

@@ -11,6 +11,7 @@ import time
 import pytest
 from rosbags.highlevel import AnyReader
 
+from gear_vibration_sim.engine import DEFAULT_SAMPLE_RATE_HZ
 from ros_harness import ros_environment
 
 pytestmark = pytest.mark.ros
@@ -35,7 +36,7 @@ def test_demo_runs_end_to_end_and_records_everything(tmp_path):
     assert alarms, stdout
     assert any(level == "ERROR" for _, level in alarms)
     samples = int(re.search(r"gearbox1: (\d+) samples published", stdout).group(1))
-    assert samples >= 10 * 20000
+    assert samples >= 10 * DEFAULT_SAMPLE_RATE_HZ
     assert f"file written: {out}" in stdout
     with AnyReader([out]) as reader:
         topics = {c.topic: c.msgcount for c in reader.connections}

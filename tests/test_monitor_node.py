@@ -32,7 +32,7 @@ from gear_monitor.monitor_node import StreamMonitor, reported_operating_point, s
 from gear_monitor.synchronous import StreamEvent, StreamEventKind
 from gear_vibration_sim.block_msg import msg_to_block
 from gear_vibration_sim.crack import RootCrack
-from gear_vibration_sim.engine import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, StreamingEngine
+from gear_vibration_sim.engine import DEFAULT_SAMPLE_RATE_HZ, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM, StreamingEngine
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.offline import write_mcap
 from gear_vibration_sim.topics import MessageBuilder, diagnostics_message, operating_point
@@ -113,7 +113,7 @@ def baseline_file(tmp_path_factory):
     directory = tmp_path_factory.mktemp("monitor")
     recording = directory / "healthy.mcap"
     seconds = (CONFIG.settle_revolutions + CONFIG.baseline_revolutions + 2) * REVOLUTION_S
-    write_mcap(StreamingEngine(_pair(), seed=1), round(seconds * 20_000), recording)
+    write_mcap(StreamingEngine(_pair(), seed=1), round(seconds * DEFAULT_SAMPLE_RATE_HZ), recording)
     path = directory / "baseline.npz"
     learn_baseline(recording, CONFIG).save(path)
     return path

@@ -18,7 +18,7 @@ from rosbags.highlevel import AnyReader
 
 from gear_monitor.analysis import learn_baseline
 from gear_monitor.detector import DetectorConfig
-from gear_vibration_sim.engine import DEFAULT_SPEED_RPM, StreamingEngine
+from gear_vibration_sim.engine import DEFAULT_SAMPLE_RATE_HZ, DEFAULT_SPEED_RPM, StreamingEngine
 from gear_vibration_sim.offline import write_mcap
 from gear_vibration_sim.params import load_gear_pair
 
@@ -54,7 +54,7 @@ def start_monitor(baseline):
 def test_replay_reproduces_live_alarm_times(tmp_path):
     healthy = tmp_path / "healthy.mcap"
     seconds = (CONFIG.settle_revolutions + CONFIG.baseline_revolutions + 2) * 60.0 / DEFAULT_SPEED_RPM
-    write_mcap(StreamingEngine(load_gear_pair(), seed=1), round(seconds * 20_000), healthy)
+    write_mcap(StreamingEngine(load_gear_pair(), seed=1), round(seconds * DEFAULT_SAMPLE_RATE_HZ), healthy)
     baseline = tmp_path / "baseline.npz"
     learn_baseline(healthy, CONFIG).save(baseline)
     recording = tmp_path / "live.mcap"

@@ -10,6 +10,7 @@ SIGINT.
 
 from __future__ import annotations
 
+import math
 import signal
 import time
 
@@ -21,10 +22,11 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import PointField
 
 from gear_vibration_sim.block_msg import msg_to_block
-from gear_vibration_sim.channels import CHANNEL_NAMES
+from gear_vibration_sim.channels import CHANNEL_INDEX, CHANNEL_NAMES
 from gear_vibration_sim.crack import RootCrack
 from gear_vibration_sim.engine import StreamingEngine
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.operating import OperatingProfile
 from gear_vibration_sim.params import load_gear_pair
 from gear_vibration_sim.sim_node import (blocks_due, concatenate_blocks, crack_schedule,
                                          default_gearbox_name)
@@ -34,8 +36,10 @@ from ros_harness import ParameterClient, RosProcess, TopicRecorder
 
 NAMESPACE = "/gearbox1"
 SEED = 7
+#: The node runs at these rates here (not its defaults): the figures below are of a 20 kHz run.
 RATE = 20_000.0
 BLOCK = 1000
+RATE_ARGS = ["-p", f"sample_rate_hz:={RATE}", "-p", "dashboard_rate_hz:=1000.0"]
 SCHEDULE_SAMPLE = 40_250                  # 2.0125 s
 NODE_MODULE = "gear_vibration_sim.sim_node"
 TOPICS = {
@@ -72,7 +76,7 @@ def run():
     recorder = TopicRecorder(TOPICS)
     best_effort = TopicRecorder({BLOCKS: TOPICS[BLOCKS]}, qos="sensor_data")
     node = RosProcess.python_module(NODE_MODULE, [
-        "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", f"seed:={SEED}",
+        "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", f"seed:={SEED}", *RATE_ARGS,
         "-p", "crack_schedule_times_s:=[2.0125]", "-p", "crack_schedule_depths_mm:=[1.0]",
         # 5 s of blocks: the recorder may fall behind on a busy machine (others run tests too).
         "-p", f"qos_overrides.{BLOCKS}.publisher.depth:=100"])
@@ -330,12 +334,15 @@ def test_sigterm_ends_the_node_cleanly_and_bad_start_values_exit_with_a_message(
             RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", "__ns:=/bad1",
                                                    "-p", "crack_depth_mm:=9.0"]) as bad_depth, \
             RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", "__ns:=/bad2",
-                                                   "-p", "speed_rpm:=3000"]) as integer_speed:
+                                                   "-p", "speed_rpm:=3000"]) as integer_speed, \
+            RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", "__ns:=/bad3",
+                                                   "-p", "speed_wander_time_s:=0.001"]) as bad_profile:
         node.wait_for_output("seed", timeout_s=30.0)
         time.sleep(1.0)
         assert node.stop(signal.SIGTERM) == 0
         assert "Traceback" not in node.stderr
-        for bad, words in ((bad_depth, ["crack_depth_mm", "9"]), (integer_speed, ["speed_rpm", "DOUBLE"])):
+        for bad, words in ((bad_depth, ["crack_depth_mm", "9"]), (integer_speed, ["speed_rpm", "DOUBLE"]),
+                           (bad_profile, ["speed_wander_time_s", "0.001"])):
             bad.process.wait(30)
             assert bad.process.returncode == 2
             assert "Traceback" not in bad.stderr
@@ -349,7 +356,7 @@ def test_simulated_time_drives_the_stream():
     clock_start_ns = 1_000 * 10**9
     with TopicRecorder({topic: TOPICS[BLOCKS]}) as recorder, \
             RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", "__ns:=/simtime",
-                                                   "-p", "use_sim_time:=true"]) as node, \
+                                                   "-p", "use_sim_time:=true", *RATE_ARGS]) as node, \
             ParameterClient("/simtime/sim") as clock:
         now_ns = clock_start_ns
         wall_start = time.monotonic()
@@ -406,3 +413,28 @@ def test_gearbox_name_defaults_to_the_namespace():
     assert default_gearbox_name("/") == "gearbox"
     assert default_gearbox_name("/gearbox1") == "gearbox1"
     assert default_gearbox_name("/plant/gb2") == "plant/gb2"
+
+
+@pytest.mark.ros
+def test_operating_profile_parameters_make_the_speed_wander_within_its_band():
+    """The profile's parameters reach the engine: the speed, read from the pinion angle of the
+    blocks, varies within its band, and the blocks equal an engine run here with the same seed."""
+    topic = "/wander/vibration/block"
+    profile = dict(speed_wander_fraction=0.01, speed_wander_time_s=0.1, speed_jitter_fraction=0.001,
+                   speed_jitter_time_s=0.02, torque_band_fraction=0.05, torque_time_s=0.1)
+    arguments = [a for name, value in profile.items() for a in ("-p", f"{name}:={value!r}")]
+    with TopicRecorder({topic: TOPICS[BLOCKS]}) as recorder, \
+            RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", "__ns:=/wander", "-p", f"seed:={SEED}",
+                                                   *RATE_ARGS, *arguments]):
+        recorder.wait_until(topic, lambda r: _last_index(r) >= RATE, timeout_s=30.0)
+        blocks = [msg_to_block(m.msg) for m in recorder.messages(topic)]
+    first = _first_index(blocks[0])
+    samples = np.concatenate([b.samples for b in blocks])
+    assert np.array_equal(samples[:, 0], np.arange(first, first + len(samples)))    # contiguous
+    step = np.mod(np.diff(samples[:, CHANNEL_INDEX["pinion_angle_rad"]]), 2 * math.pi)
+    rpm = step * RATE * 30.0 / math.pi
+    band = (profile["speed_wander_fraction"] + profile["speed_jitter_fraction"]) * 2400.0
+    assert np.all(np.abs(rpm - 2400.0) <= band) and np.ptp(rpm) > 0.1 * band
+    engine = StreamingEngine(load_gear_pair(), sample_rate_hz=RATE, seed=SEED, profile=OperatingProfile(**profile))
+    engine.advance(first)
+    assert np.array_equal(engine.advance(len(samples)).columns, samples)
