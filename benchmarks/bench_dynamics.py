@@ -84,7 +84,8 @@ def peak_error(pair, **options) -> float:
     def peak(**kw):
         result = simulate.run(StreamingEngine(pair, noise_std=0.0, **kw), 0.06)
         return result.summary()["max_mesh_displacement_m"]
-    return peak(**options) / peak(internal_rate_hz=3.2e6) - 1.0
+    rate = {"sample_rate_hz": options["sample_rate_hz"]} if "sample_rate_hz" in options else {}
+    return peak(**options) / peak(internal_rate_hz=3.2e6, **rate) - 1.0
 
 
 def numpy_newmark_rtf(pair, rate=200e3, steps=4000) -> float:
@@ -118,11 +119,11 @@ def main() -> None:
     rows = [
         ("baseline: numpy Newmark loop, 200 kHz, no event splitting", baseline, None),
         ("engine, average acceleration, 204.8 kHz, 51.2 kHz output", engine_rtf(pair, sample_rate_hz=51_200.0),
-         peak_error(pair)),
+         peak_error(pair, sample_rate_hz=51_200.0)),
         ("engine, average acceleration, 204.8 kHz, 25.6 kHz output", engine_rtf(pair, sample_rate_hz=25_600.0),
          None),
         ("engine, average acceleration, 200 kHz, 20 kHz output (default)", engine_rtf(pair),
-         None),
+         peak_error(pair)),
         ("engine, Fox-Goodwin beta = 1/12, 100 kHz", engine_rtf(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN),
          peak_error(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN)),
         ("engine, average acceleration, 20 kHz output, noise off", engine_rtf(pair, noise_std=0.0), None),
