@@ -13,6 +13,7 @@ from ros_harness import ros_environment
 from rosbags.highlevel import AnyReader
 
 from gear_vibration_sim.messages.block_msg import msg_to_block
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
 
 pytestmark = pytest.mark.ros
 
@@ -54,9 +55,9 @@ def test_demo_runs_end_to_end_and_records_everything(tmp_path):
     assert alarms, stdout
     assert any(level == "ERROR" for _, level in alarms)
     samples = summary_samples(stdout, 1)
-    assert samples["gearbox1"] >= 10 * 20000
+    assert samples["gearbox1"] >= 10 * DEFAULT_SAMPLE_RATE_HZ
     # Counted from the blocks: not behind the recording (the 1 Hz diagnostics lag 20 blocks).
-    assert samples["gearbox1"] >= recorded_samples(out, 1)["gearbox1"] - 2 * 1000
+    assert samples["gearbox1"] >= recorded_samples(out, 1)["gearbox1"] - 2 * round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)
     assert f"file written: {out}" in stdout
     with AnyReader([out]) as reader:
         topics = {c.topic: c.msgcount for c in reader.connections}

@@ -40,7 +40,7 @@ from gear_vibration_sim.messages.run_writer import write_mcap
 from gear_vibration_sim.messages.topics import MessageBuilder
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
+from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
 
 SIM = "gear_vibration_sim.nodes.sim_node"
 MONITOR = "gear_monitor.nodes.monitor_node"
@@ -116,7 +116,7 @@ def baseline_file(tmp_path_factory):
     directory = tmp_path_factory.mktemp("monitor")
     recording = directory / "healthy.mcap"
     seconds = (CONFIG.settle_revolutions + CONFIG.baseline_revolutions + 2) * REVOLUTION_S
-    write_mcap(StreamingEngine(_pair(), seed=1), round(seconds * 20_000), recording)
+    write_mcap(StreamingEngine(_pair(), seed=1), round(seconds * DEFAULT_SAMPLE_RATE_HZ), recording)
     path = directory / "baseline.npz"
     learn_baseline(recording, CONFIG).save(path)
     return path

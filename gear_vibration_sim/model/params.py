@@ -14,9 +14,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from gear_vibration_sim.errors import ConfigFileError, ParameterError
-from gear_vibration_sim.model.config_file import read_yaml
 from gear_vibration_sim.resources import config_path
 from gear_vibration_sim.validation import require_int, require_range
+
+from .config_file import read_yaml
 
 DEFAULT_GEAR_CONFIG = "paper_table2.yaml"
 

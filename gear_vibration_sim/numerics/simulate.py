@@ -18,6 +18,7 @@ from gear_vibration_sim.validation import require_range
 
 from .channels import CHANNEL_INDEX
 from .engine import SimulationBlock, StreamingEngine
+from .limits import DEFAULT_BLOCK_DURATION_S
 
 #: Start-up transient excluded from the peak figures (the run starts at static equilibrium and
 #: the mesh modes decay within about a millisecond at xi = 0.07).
@@ -145,7 +146,7 @@ class SimulationResult:
         return ax
 
 
-def run(engine: StreamingEngine, duration_s: float, *, block_samples: int = 1000,
+def run(engine: StreamingEngine, duration_s: float, *, block_samples: int | None = None,
         transient_s: float = DEFAULT_TRANSIENT_S,
         on_block: Callable[[SimulationBlock], None] | None = None,
         progress: Callable[[float], None] | None = None) -> SimulationResult:
@@ -156,8 +157,9 @@ def run(engine: StreamingEngine, duration_s: float, *, block_samples: int = 1000
     engine : StreamingEngine
     duration_s : float
         Simulated duration, (0, 3600] s.
-    block_samples : int
-        Samples per engine call (the result does not depend on it).
+    block_samples : int or None
+        Samples per engine call (the result does not depend on it); ``None``: the node's block,
+        ``DEFAULT_BLOCK_DURATION_S`` of samples.
     transient_s : float
         Leading time excluded from the peak figures.
     on_block : callable, optional
@@ -167,6 +169,8 @@ def run(engine: StreamingEngine, duration_s: float, *, block_samples: int = 1000
     """
     duration_s = require_range("duration_s", duration_s, 0.0, 3600.0, low_open=True, unit="s")
     total = max(1, int(round(duration_s * engine.sample_rate)))
+    if block_samples is None:
+        block_samples = max(1, round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
     columns, velocities = [], []
     steps_before = engine.internal_steps
     start = time.perf_counter()
