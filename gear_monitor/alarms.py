@@ -1,9 +1,17 @@
 """Alarm logic on indicator z-scores: thresholds, persistence, hysteresis, severity.
 
-Each window's evidence is its **score**, the largest ``|z|`` over the monitored indicators, where
-``z = (value - healthy mean) / healthy spread`` (:meth:`gear_monitor.baseline.Baseline.evaluate`).
-Both directions count: the indicators of Ren et al. (2022, Fig. 13) do not all grow with the crack
-(the Min value falls), and any departure from the healthy spread is a change of condition.
+Each window's evidence is its **score**, the largest one-sided z-score over the monitored
+indicators, ``max(0, s z)`` with ``z = (value - healthy mean) / healthy spread``
+(:meth:`gear_monitor.baseline.Baseline.evaluate`) and ``s`` the direction in which the indicator
+moves for a crack (:data:`gear_monitor.indicators.INDICATOR_DIRECTIONS`: the Min value falls, the
+others grow, Ren et al. 2022, Fig. 13). A residual quieter than the healthy one (more load over
+the same noise floor) is a change of condition, not evidence of a crack.
+
+Before any threshold, the window must be judgeable (:meth:`AlarmConfig.inapplicability`, and the
+detector's checks from the data, :meth:`AlarmConfig.window_inapplicability`): declared and
+measured speed and torque within the baseline's tolerances, the regular amplitude (a load
+measure from the data) within its tolerance of the baseline's, and the window steady (its
+revolutions agree in speed and regular amplitude). Otherwise it is ``NOT_APPLICABLE``.
 
 Levels (:class:`AlarmLevel`):
 
@@ -16,9 +24,10 @@ Levels (:class:`AlarmLevel`):
   < ``clear_ratio * k_error`` (to OK if, over the same windows, the score was also below
   ``clear_ratio * k_warn``), ``WARN`` clears after N consecutive windows with score
   < ``clear_ratio * k_warn``.
-* ``NOT_APPLICABLE`` (not an alarm): the operating point is outside the baseline's by more than
-  the speed or torque tolerance. The thresholds mean nothing there; the persistence counters are
-  reset and monitoring restarts from ``OK`` once the operating point is back.
+* ``NOT_APPLICABLE`` (not an alarm): the window is not judgeable (see above): a transient, or an
+  operating point outside the baseline's. The thresholds mean nothing there; the persistence
+  counters are reset and monitoring restarts from ``OK`` once the windows are judgeable again, so
+  an excursion never leaves an alarm latched.
 
 The thresholds are in units of the baseline's own spread, so their false-alarm rate depends on how
 Gaussian the healthy indicator values are and on how well ``K`` healthy revolutions estimate the
@@ -30,15 +39,14 @@ Gaussian rate. Overlapping windows share revolutions, so one outlying revolution
 
 **Severity** is a heuristic crack grade 0-4 on the scale of Ren et al. (2022, section 4.3,
 grade 0 = healthy, 1-4 = growing crack depth or angle): the number of ``severity_z_edges`` the
-score reaches, at least 1 while an alarm is raised and 0 otherwise. The default edges are decades
-from ``k_warn`` (5, 50, 500, 5000) because the score grows much faster than the crack: NA4, a
-fourth moment over a fixed variance, grows with the square of the residual energy. On the
-project's simulator (default noise, 2400 rpm, pinion y acceleration, crack angle 20 deg) the
-median scores were about 1.5 (healthy and 0.5 mm), 45 (1.0 mm), 800 (1.5 mm) and 3300 (2.0 mm),
-i.e. grades 0, 1, 3, 3 for the paper's grades 1-4 of crack depth; at 45 deg, 0.5 mm already
-scored 5. A z-score is not a crack size: it depends on the noise level, the window length and the
-transfer path, so the edges must be calibrated against simulated grades before the grade is read
-as a crack depth.
+score reaches, at least 1 while an alarm is raised and 0 otherwise. The score grows much faster
+than the crack (NA4, a fourth moment over the healthy variance, grows with the square of the
+residual energy), so the default edges (5, 1e3, 5e4, 2e6) are spaced geometrically; they were
+set from the simulator's crack grades at 50 deg, default noise, measured in
+``benchmarks/bench_detection_conditions.py`` (see ``docs/monitor.md``). A z-score is not a crack
+size: it depends on the noise level, the window length and the transfer path, so the edges must
+be calibrated against simulated grades of the channel in use before the grade is read as a crack
+depth.
 """
 
 from __future__ import annotations
@@ -53,7 +61,7 @@ from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.params import require_int, require_range
 
 from .baseline import OperatingPoint
-from .indicators import INDICATOR_NAMES
+from .indicators import INDICATOR_DIRECTIONS, INDICATOR_NAMES
 
 
 class AlarmLevel(enum.Enum):
@@ -115,6 +123,23 @@ class AlarmConfig:
         only valid near the speed it was learned at.
     torque_tolerance_fraction : float
         Largest relative torque difference (of ``|baseline torque|``), in [0, 1]. Default 0.1.
+    amplitude_tolerance_fraction : float
+        Largest relative difference of a window's regular RMS from the baseline's, in [0, 1]:
+        the load seen in the data (the mesh harmonics grow with the transmitted force), checked
+        whatever the declared torque says. Default 0.15, above the torque tolerance because the
+        regular amplitude also varies with speed.
+    steady_speed_fraction : float
+        Largest relative speed difference between the revolutions of a window, in [0, 1];
+        above it the window spans a speed change (transient). Default 0.003, far above the
+        scatter of a speed measured from the shaft angle and a tenth of the 3 % tolerance.
+    steady_amplitude_fraction : float
+        Largest relative difference of the regular RMS between the revolutions of a window,
+        in [0, 1] (a load step, or a resonance crossed), or ``steady_scatter_factor`` times the
+        baseline's scatter of that RMS between healthy revolutions if larger (heavy noise).
+        Default 0.03.
+    steady_scatter_factor : float
+        See ``steady_amplitude_fraction`` (>= 0). Default 6: the range of 20 Gaussian values
+        exceeds 6 standard deviations in about 1 % of the windows.
     indicators : tuple of str
         Indicators whose z-scores are monitored (non-empty subset of ``INDICATOR_NAMES``).
     """
@@ -125,9 +150,13 @@ class AlarmConfig:
     clear_ratio: float = 0.75
     raise_windows: int = 3
     clear_windows: int = 5
-    severity_z_edges: tuple[float, float, float, float] = (5.0, 50.0, 500.0, 5000.0)
+    severity_z_edges: tuple[float, float, float, float] = (5.0, 1e3, 5e4, 2e6)
     speed_tolerance_fraction: float = 0.03
     torque_tolerance_fraction: float = 0.10
+    amplitude_tolerance_fraction: float = 0.15
+    steady_speed_fraction: float = 0.003
+    steady_amplitude_fraction: float = 0.03
+    steady_scatter_factor: float = 6.0
     indicators: tuple[str, ...] = INDICATOR_NAMES
 
     def __post_init__(self) -> None:
@@ -148,6 +177,10 @@ class AlarmConfig:
                                  "4 finite, strictly increasing scores > 0")
         require_range("speed_tolerance_fraction", self.speed_tolerance_fraction, 0.0, 1.0)
         require_range("torque_tolerance_fraction", self.torque_tolerance_fraction, 0.0, 1.0)
+        for name in ("amplitude_tolerance_fraction", "steady_speed_fraction",
+                     "steady_amplitude_fraction"):
+            require_range(name, getattr(self, name), 0.0, 1.0)
+        require_range("steady_scatter_factor", self.steady_scatter_factor, 0.0, 1e3)
         unknown = [name for name in self.indicators if name not in INDICATOR_NAMES]
         if not self.indicators or unknown or len(set(self.indicators)) != len(self.indicators):
             raise ParameterError("indicators", self.indicators,
@@ -172,6 +205,41 @@ class AlarmConfig:
                                                               * abs(baseline.torque_Nm)):
             return (f"torque {current.torque_Nm:.3g} N m outside baseline "
                     f"{baseline.torque_Nm:.3g} N m +- {100 * self.torque_tolerance_fraction:g} %")
+        return None
+
+    def window_inapplicability(self, revolution_speeds_rpm: np.ndarray,
+                               revolution_regular_rms: np.ndarray, regular_rms: float,
+                               baseline_regular_rms: float,
+                               baseline_rms_scatter: float = 0.0) -> str | None:
+        """Why a window cannot be judged from its own data, or None.
+
+        Parameters
+        ----------
+        revolution_speeds_rpm : array_like, shape (N,)
+            Mean speed over each revolution of the window.
+        revolution_regular_rms : array_like, shape (N,)
+            RMS of the regular part of each revolution (one revolution, not averaged).
+        regular_rms : float
+            RMS of the regular part of the window's synchronous average.
+        baseline_regular_rms : float
+            The baseline's (:attr:`gear_monitor.baseline.Baseline.regular_rms`).
+        baseline_rms_scatter : float
+            The baseline's :attr:`gear_monitor.baseline.Baseline.regular_rms_scatter`.
+        """
+        amplitude_tolerance = max(self.steady_amplitude_fraction,
+                                  self.steady_scatter_factor * baseline_rms_scatter)
+        for values, tolerance, what, unit in (
+                (revolution_speeds_rpm, self.steady_speed_fraction, "speed", " rpm"),
+                (revolution_regular_rms, amplitude_tolerance, "regular amplitude", "")):
+            low, high = float(np.min(values)), float(np.max(values))
+            if not high - low <= tolerance * abs(high):
+                shown = f"{low:.1f} .. {high:.1f}{unit}" if unit else f"{low:.3g} .. {high:.3g}"
+                return (f"transient: {what} {shown} within the window (steady within "
+                        f"{100 * tolerance:g} %)")
+        ratio = regular_rms / baseline_regular_rms
+        if not abs(ratio - 1.0) <= self.amplitude_tolerance_fraction:
+            return (f"regular amplitude {100 * ratio:.0f} % of the baseline's (load outside it, "
+                    f"+- {100 * self.amplitude_tolerance_fraction:g} %)")
         return None
 
     def severity(self, score: float) -> int:
@@ -208,9 +276,9 @@ class AlarmDecision:
     severity : int
         Heuristic crack grade 0-4 (0 unless ``level`` is an alarm).
     fired : tuple of str
-        Monitored indicators with ``|z| >= k_warn`` in this window.
+        Monitored indicators with a one-sided z-score ``>= k_warn`` in this window.
     score : float
-        Largest ``|z|`` over the monitored indicators (NaN when not applicable).
+        Largest one-sided z-score over the monitored indicators (NaN when not applicable).
     transition : AlarmTransition or None
         The level change this window caused, if any.
     """
@@ -238,6 +306,7 @@ class AlarmMonitor:
         self._baseline_operating_point = baseline_operating_point
         self._columns = np.array([INDICATOR_NAMES.index(name) for name in config.indicators])
         self._names = np.array(config.indicators)
+        self._directions = np.array([INDICATOR_DIRECTIONS[i] for i in self._columns], dtype=float)
         self._level = AlarmLevel.OK
         self._reset_counters()
 
@@ -251,7 +320,8 @@ class AlarmMonitor:
         return self._level
 
     def update(self, time_s: float, z_scores: np.ndarray, operating_point: OperatingPoint,
-               measured_speed_rpm: float | None = None) -> AlarmDecision:
+               measured_speed_rpm: float | None = None,
+               not_applicable_reason: str | None = None) -> AlarmDecision:
         """Judge one window.
 
         Parameters
@@ -264,16 +334,19 @@ class AlarmMonitor:
             Declared operating point during the window.
         measured_speed_rpm : float, optional
             Speed measured over the window.
+        not_applicable_reason : str, optional
+            Why the caller found the window not judgeable (e.g.
+            :meth:`AlarmConfig.window_inapplicability`); checked after the operating point.
         """
         config = self._config
         reason = config.inapplicability(self._baseline_operating_point, operating_point,
-                                        measured_speed_rpm)
+                                        measured_speed_rpm) or not_applicable_reason
         if reason is not None:
             self._reset_counters()
             return self._conclude(time_s, AlarmLevel.NOT_APPLICABLE, math.nan, (), reason)
 
-        magnitudes = np.abs(np.asarray(z_scores, dtype=np.float64)[self._columns])
-        magnitudes[np.isnan(magnitudes)] = 0.0
+        magnitudes = np.asarray(z_scores, dtype=np.float64)[self._columns] * self._directions
+        magnitudes[~(magnitudes > 0.0)] = 0.0  # NaN and the healthy direction: no evidence
         score = float(magnitudes.max())
         fired = tuple(self._names[magnitudes >= config.k_warn].tolist())
         self._above_warn = self._above_warn + 1 if score >= config.k_warn else 0

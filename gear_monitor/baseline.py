@@ -1,10 +1,16 @@
-"""The healthy reference: regular signal and indicator spread, learned from healthy revolutions.
+"""The healthy reference: indicator statistics of healthy windows, learned from revolutions.
 
-Following Ren et al. (2022, Machines 10, 664, section 4.3) the signal of the healthy gear is the
-"regular signal" that is subtracted from later signals to leave the residual in which a crack
-stands out. Here the regular signal is the synchronous average of ``K`` healthy revolutions, and
-the spread of every indicator over sliding windows of those revolutions (the window length and hop
-of the monitor) gives the scale of the alarm thresholds (:mod:`gear_monitor.alarms`).
+The residual is self-referenced (:func:`gear_monitor.indicators.normalised_residual`): every
+window's own regular meshing components are removed, so the baseline is not subtracted from the
+signal. What the baseline supplies is the healthy distribution of each indicator over sliding
+windows of ``K`` healthy revolutions (the window length and hop of the monitor), which scales the
+alarm thresholds (:mod:`gear_monitor.alarms`), the RMS of the healthy regular signal (a load
+check from the data) and the operating point it was learned at. The synchronous average of the
+healthy revolutions is kept as the paper's "regular signal" (Ren et al. 2022, section 4.3) for
+plots and comparison.
+
+Format version 2 (this one) stores the statistics of the self-referenced residual and the
+regular RMS; version 1 files held those of the baseline-subtracted residual and are refused.
 """
 
 from __future__ import annotations
@@ -22,19 +28,23 @@ from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.params import require_finite, require_int, require_range
 
 from .errors import BaselineFileError, SignalShapeError
-from .indicators import (AMPLITUDE_INDICATORS, INDICATOR_NAMES, RegularComponents,
-                         difference_signal, indicator_array)
+from .indicators import INDICATOR_NAMES, RegularComponents, indicator_array, normalised_residual
 from .synchronous import RevolutionBatch, window_ends, window_means
 
 BASELINE_FORMAT = "gear_monitor.baseline"
-BASELINE_FORMAT_VERSION = 1
+BASELINE_FORMAT_VERSION = 2
 
 #: Fields of a baseline file holding one value, and those holding arrays.
-_SCALAR_FIELDS = ("format", "format_version", "na4_reference_variance", "speed_rpm", "torque_Nm",
+_SCALAR_FIELDS = ("format", "format_version", "na4_reference_variance", "regular_rms",
+                  "regular_rms_scatter",
+                  "speed_rpm", "torque_Nm",
                   "channel", "revolution_count", "window_revolutions", "hop_revolutions",
                   "mesh_order", "shaft_orders", "mesh_sidebands")
 _ARRAY_FIELDS = ("indicator_names", "average", "indicator_mean", "indicator_std",
                  "indicator_spread")
+
+_VERSION_HINT = ("; version 1 held statistics of the baseline-subtracted residual, learn the "
+                 "baseline again from a healthy recording (gear-monitor baseline)")
 
 #: Fewest healthy windows from which an indicator's standard deviation is estimated.
 MIN_BASELINE_WINDOWS = 10
@@ -79,7 +89,12 @@ class Baseline:
     indicator_spread : ndarray, shape (9,)
         Standard deviation used for z-scores: ``indicator_std`` floored (:func:`build_baseline`).
     na4_reference_variance : float
-        Average variance of the healthy windows' difference signals, the NA4 denominator.
+        Average variance of the healthy windows' normalised residuals, the NA4 denominator.
+    regular_rms : float
+        Mean RMS of the healthy windows' regular part, in the channel's unit.
+    regular_rms_scatter : float
+        Relative standard deviation of the regular RMS of single healthy revolutions (what
+        noise alone does to the steadiness measure of :mod:`gear_monitor.alarms`).
     operating_point : OperatingPoint
         Condition the baseline was learned at.
     channel : str
@@ -90,7 +105,7 @@ class Baseline:
         Window length ``N`` and hop ``H`` of the healthy windows; the indicator spread is valid
         only for windows of the same length.
     components : RegularComponents
-        Regular meshing components removed for FM4 and NA4.
+        Regular meshing components removed to get the residual.
     """
 
     average: np.ndarray
@@ -98,6 +113,8 @@ class Baseline:
     indicator_std: np.ndarray
     indicator_spread: np.ndarray
     na4_reference_variance: float
+    regular_rms: float
+    regular_rms_scatter: float
     operating_point: OperatingPoint
     channel: str
     revolution_count: int
@@ -126,6 +143,8 @@ class Baseline:
             raise ParameterError("indicator_spread", self.indicator_spread.tolist(),
                                  "> 0 (and indicator_std >= 0)")
         require_range("na4_reference_variance", self.na4_reference_variance, 0.0, low_open=True)
+        require_range("regular_rms", self.regular_rms, 0.0, low_open=True)
+        require_range("regular_rms_scatter", self.regular_rms_scatter, 0.0)
         if self.channel not in CHANNEL_NAMES:
             raise ParameterError("channel", self.channel, "one of " + ", ".join(CHANNEL_NAMES))
         require_int("window_revolutions", self.window_revolutions, 1)
@@ -149,17 +168,16 @@ class Baseline:
         Returns
         -------
         values, z_scores : ndarray, shape (W, 9)
-            Indicators (:func:`~gear_monitor.indicators.indicator_array` of the residual
-            ``window - average`` and of the window's difference signal) and
+            Indicators (:func:`~gear_monitor.indicators.indicator_array` of each window's
+            :func:`~gear_monitor.indicators.normalised_residual`) and
             ``(values - indicator_mean) / indicator_spread``.
         """
         window_averages = np.asarray(window_averages, dtype=np.float64)
         if window_averages.ndim != 2 or window_averages.shape[1] != self.points_per_revolution:
             raise SignalShapeError(f"window_averages must have shape (W, "
                                    f"{self.points_per_revolution}), got {window_averages.shape}")
-        values = indicator_array(window_averages - self.average,
-                                 difference_signal(window_averages, self.components),
-                                 self.na4_reference_variance)
+        residual, _ = normalised_residual(window_averages, self.components)
+        values = indicator_array(residual, residual, self.na4_reference_variance)
         return values, (values - self.indicator_mean) / self.indicator_spread
 
     def save(self, path: str | os.PathLike) -> Path:
@@ -180,6 +198,8 @@ class Baseline:
             "indicator_std": self.indicator_std,
             "indicator_spread": self.indicator_spread,
             "na4_reference_variance": np.array(self.na4_reference_variance),
+            "regular_rms": np.array(self.regular_rms),
+            "regular_rms_scatter": np.array(self.regular_rms_scatter),
             "speed_rpm": np.array(self.operating_point.speed_rpm),
             "torque_Nm": np.array(self.operating_point.torque_Nm),
             "channel": np.array(self.channel),
@@ -228,6 +248,12 @@ class Baseline:
             raise BaselineFileError(name, "no such file") from None
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
             raise BaselineFileError(name, f"not a readable .npz file ({error})") from error
+        version = content.get("format_version")
+        if (version is not None and version.ndim == 0 and "format" in content
+                and content["format"].ndim == 0 and content["format"].item() == BASELINE_FORMAT
+                and version.item() != BASELINE_FORMAT_VERSION):
+            raise BaselineFileError(name, f"format version {version.item()!r} is not the "
+                                          f"supported {BASELINE_FORMAT_VERSION}" + _VERSION_HINT)
         missing = [key for key in _SCALAR_FIELDS + _ARRAY_FIELDS if key not in content]
         if missing:
             raise BaselineFileError(name, "missing fields: " + ", ".join(missing))
@@ -242,7 +268,8 @@ class Baseline:
                                           f"{BASELINE_FORMAT!r}")
         if scalars["format_version"] != BASELINE_FORMAT_VERSION:
             raise BaselineFileError(name, f"format version {scalars['format_version']!r} is "
-                                          f"not the supported {BASELINE_FORMAT_VERSION}")
+                                          f"not the supported {BASELINE_FORMAT_VERSION}"
+                                          + _VERSION_HINT)
         if content["indicator_names"].tolist() != list(INDICATOR_NAMES):
             raise BaselineFileError(name, "indicator names "
                                           f"{content['indicator_names'].tolist()} differ from "
@@ -254,6 +281,8 @@ class Baseline:
                 indicator_std=content["indicator_std"],
                 indicator_spread=content["indicator_spread"],
                 na4_reference_variance=float(scalars["na4_reference_variance"]),
+                regular_rms=float(scalars["regular_rms"]),
+                regular_rms_scatter=float(scalars["regular_rms_scatter"]),
                 operating_point=OperatingPoint(float(scalars["speed_rpm"]),
                                                float(scalars["torque_Nm"])),
                 channel=str(scalars["channel"]),
@@ -270,14 +299,14 @@ class Baseline:
 def build_baseline(revolutions: np.ndarray, operating_point: OperatingPoint, channel: str, *,
                    window_revolutions: int, hop_revolutions: int,
                    components: RegularComponents = RegularComponents(),
-                   spread_floor_fraction: float = 1e-6) -> Baseline:
+                   spread_floor_fraction: float = 1e-6,
+                   condition_spread_fraction: float = 0.0) -> Baseline:
     """Learn a baseline from ``K`` healthy resampled revolutions.
 
-    The regular signal is their mean. The indicators of every window of ``N`` revolutions (one
-    every ``H``) are taken against the mean of the *other* ``K - N`` revolutions, so that their
-    residual holds the noise of both averages, ``sigma^2 (1/N + 1/(K - N))``, like a monitored
-    window against the full baseline (``sigma^2 (1/N + 1/K)``); against the full mean, which
-    contains the window, it would be biased low by ``(1 - N/K)``.
+    The indicators of every window of ``N`` revolutions (one every ``H``) are those a monitored
+    window gets (:meth:`Baseline.evaluate`); their mean and sample standard deviation are the
+    healthy distribution. Each residual is the window's own, so no window is compared with an
+    average that contains it.
 
     Parameters
     ----------
@@ -290,14 +319,18 @@ def build_baseline(revolutions: np.ndarray, operating_point: OperatingPoint, cha
     window_revolutions, hop_revolutions : int
         Window length ``N`` and hop ``H`` of the monitor.
     components : RegularComponents
-        Regular meshing components removed for FM4 and NA4.
+        Regular meshing components removed to get the residual.
     spread_floor_fraction : float
-        Lower bound ``f`` of each indicator's spread, relative to its natural scale: ``f S`` for
-        the amplitude indicators, with ``S`` the RMS of the regular signal, ``(f S)^2`` for the
-        variance and ``f`` for the dimensionless shape factors. It only matters for (nearly)
-        noise-free signals, whose healthy windows are identical and would give infinite z-scores;
-        the default 1e-6 lets a deterministic change of one millionth of the signal count as one
-        standard deviation, far below the spread any measurement noise gives.
+        Absolute lower bound ``f`` of each indicator's spread (``f^2`` for the variance); the
+        indicators are dimensionless ratios to the regular RMS, so ``f`` is a fraction of it. It
+        only matters for (nearly) noise-free signals, whose healthy windows are identical and
+        would give infinite z-scores.
+    condition_spread_fraction : float
+        Lower bound ``c`` of each indicator's spread relative to its healthy mean, ``c |mean|``
+        (``2 c |mean|`` for the variance, a square): the healthy variation that ``K``
+        revolutions at one operating point do not show but neighbouring operating points within
+        the tolerances do (e.g. a fixed sensor noise floor over a regular part that grows with
+        load). 0 = the measured spread alone.
 
     Returns
     -------
@@ -311,29 +344,33 @@ def build_baseline(revolutions: np.ndarray, operating_point: OperatingPoint, cha
     count = samples.shape[0]
     require_int("baseline_revolutions", count, minimum_baseline_revolutions(window, hop))
     floor_fraction = require_range("spread_floor_fraction", spread_floor_fraction, 0.0, 1.0)
+    condition_fraction = require_range("condition_spread_fraction", condition_spread_fraction,
+                                       0.0, 1.0)
 
-    average = samples.mean(axis=0)
     window_averages = window_means(samples, window_ends(0, count, window, hop), window)
-    others = (count * average - window * window_averages) / (count - window)
-    difference = difference_signal(window_averages, components)
+    residual, regular_rms = normalised_residual(window_averages, components)
+    residual = np.nan_to_num(residual)
     # Floored so that signals made only of regular components still give a usable baseline.
-    reference_variance = max(float(np.mean(np.var(difference, axis=-1))), np.finfo(float).tiny)
-    values = indicator_array(window_averages - others, difference, reference_variance)
+    reference_variance = max(float(np.mean(np.var(residual, axis=-1))), np.finfo(float).tiny)
+    values = indicator_array(residual, residual, reference_variance)
 
-    signal_rms = float(np.std(average))
-    amplitude_floor = floor_fraction * signal_rms
-    floor = np.array([amplitude_floor if name in AMPLITUDE_INDICATORS else
-                      amplitude_floor ** 2 if name == "variance" else floor_fraction
+    _, revolution_rms = normalised_residual(samples, components)
+    scatter = float(np.std(revolution_rms) / max(np.mean(revolution_rms), np.finfo(float).tiny))
+    mean = np.nan_to_num(values.mean(axis=0))
+    floor = np.array([floor_fraction ** 2 if name == "variance" else floor_fraction
                       for name in INDICATOR_NAMES])
+    relative = np.array([2.0 * condition_fraction if name == "variance" else condition_fraction
+                         for name in INDICATOR_NAMES]) * np.abs(mean)
     std = np.nan_to_num(values.std(axis=0, ddof=1))
-    spread = np.maximum(std, floor)
+    spread = np.maximum(np.maximum(std, floor), relative)
     # A degenerate signal (zero scale and zero spread) still needs a positive divisor.
     spread = np.where(spread > 0.0, spread, np.finfo(float).tiny)
-    return Baseline(average=average, indicator_mean=np.nan_to_num(values.mean(axis=0)),
-                    indicator_std=std, indicator_spread=spread,
-                    na4_reference_variance=reference_variance, operating_point=operating_point,
-                    channel=channel, revolution_count=count, window_revolutions=window,
-                    hop_revolutions=hop, components=components)
+    return Baseline(average=samples.mean(axis=0), indicator_mean=mean, indicator_std=std,
+                    indicator_spread=spread, na4_reference_variance=reference_variance,
+                    regular_rms=max(float(np.mean(regular_rms)), np.finfo(float).tiny),
+                    regular_rms_scatter=scatter,
+                    operating_point=operating_point, channel=channel, revolution_count=count,
+                    window_revolutions=window, hop_revolutions=hop, components=components)
 
 
 class BaselineBuilder:
@@ -347,21 +384,22 @@ class BaselineBuilder:
         Condition of the revolutions being collected.
     channel : str
         Simulator channel they come from.
-    window_revolutions, hop_revolutions, components, spread_floor_fraction
+    window_revolutions, hop_revolutions, components, spread_floor_fraction, condition_spread_fraction
         As in :func:`build_baseline`.
     """
 
     def __init__(self, revolutions_needed: int, operating_point: OperatingPoint, channel: str, *,
                  window_revolutions: int, hop_revolutions: int,
                  components: RegularComponents = RegularComponents(),
-                 spread_floor_fraction: float = 1e-6):
+                 spread_floor_fraction: float = 1e-6, condition_spread_fraction: float = 0.0):
         self._needed = require_int(
             "baseline_revolutions", revolutions_needed,
             minimum_baseline_revolutions(window_revolutions, hop_revolutions))
         self.operating_point = operating_point
         self._settings = dict(channel=channel, window_revolutions=window_revolutions,
                               hop_revolutions=hop_revolutions, components=components,
-                              spread_floor_fraction=spread_floor_fraction)
+                              spread_floor_fraction=spread_floor_fraction,
+                              condition_spread_fraction=condition_spread_fraction)
         self._samples: np.ndarray | None = None
         self._collected = 0
 

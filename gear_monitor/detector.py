@@ -1,7 +1,13 @@
 """The crack monitor pipeline as one stateful object, fed with sample blocks.
 
 ``blocks -> RevolutionResampler -> (learning: BaselineBuilder) -> SlidingSynchronousAverage ->
-residual = window TSA - baseline TSA, difference signal -> indicators -> z-scores -> AlarmMonitor``
+operating-point and steadiness checks -> residual = window TSA minus its own regular components,
+over their RMS -> indicators -> z-scores against the healthy spread -> AlarmMonitor``
+
+A window is judged only if it is steady and at the baseline's operating point, as declared and
+as seen in the data (speed and regular amplitude of each of its revolutions, regular amplitude
+of the window, :meth:`gear_monitor.alarms.AlarmConfig.window_inapplicability`), and if it starts
+after the last change of the declared operating point; otherwise it is ``NOT_APPLICABLE``.
 
 The first ``settle_revolutions`` complete revolutions after the start and after every stream
 discontinuity are skipped (a restarted simulation starts with a transient); the next
@@ -12,6 +18,7 @@ discontinuity are skipped (a restarted simulation starts with a transient); the 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,7 +31,7 @@ from .alarms import AlarmConfig, AlarmLevel, AlarmMonitor, AlarmTransition
 from .baseline import (Baseline, BaselineBuilder, OperatingPoint,
                        minimum_baseline_revolutions)
 from .errors import BaselineMismatchError
-from .indicators import Indicators, RegularComponents
+from .indicators import Indicators, RegularComponents, normalised_residual
 from .synchronous import (RevolutionBatch, RevolutionResampler, SlidingSynchronousAverage,
                           StreamEvent)
 
@@ -59,9 +66,15 @@ class DetectorConfig:
         runs at the default noise raised no false alarm in 10 minutes, and a 0.5 mm crack is
         reported about twice as fast as with ``H = 10``.
     components : RegularComponents
-        Regular meshing components removed for FM4 and NA4 (mesh order 25, shaft orders 1-2).
+        Regular meshing components removed to get the residual: mesh order 25 with one sideband
+        on each side of every harmonic (the difference signal of Lebold et al. 2000), shaft
+        orders 1-2.
     spread_floor_fraction : float
         See :func:`gear_monitor.baseline.build_baseline`. Default 1e-6.
+    condition_spread_fraction : float
+        See :func:`gear_monitor.baseline.build_baseline`. Default 0.03: a load 10 % below the
+        baseline's (the torque tolerance) over a fixed noise floor raises the residual RMS ratio
+        by about 10 %, i.e. 3.3 such spreads, under ``k_warn``.
     sample_rate_hz : float or None
         Nominal sample rate for the gap check; ``None`` estimates it from the stream.
     gap_tolerance : float
@@ -76,8 +89,10 @@ class DetectorConfig:
     settle_revolutions: int = 10
     window_revolutions: int = 20
     hop_revolutions: int = 5
-    components: RegularComponents = field(default_factory=RegularComponents)
+    components: RegularComponents = field(
+        default_factory=lambda: RegularComponents(mesh_sidebands=1))
     spread_floor_fraction: float = 1e-6
+    condition_spread_fraction: float = 0.03
     sample_rate_hz: float | None = None
     gap_tolerance: float = 0.5
     alarm: AlarmConfig = field(default_factory=AlarmConfig)
@@ -97,6 +112,7 @@ class DetectorConfig:
                     minimum_baseline_revolutions(window, hop), 10 ** 7)
         require_int("settle_revolutions", self.settle_revolutions, 0, 10 ** 7)
         require_range("spread_floor_fraction", self.spread_floor_fraction, 0.0, 1.0)
+        require_range("condition_spread_fraction", self.condition_spread_fraction, 0.0, 1.0)
         if self.sample_rate_hz is not None:
             require_range("sample_rate_hz", self.sample_rate_hz, 0.0, low_open=True, unit="Hz")
         require_range("gap_tolerance", self.gap_tolerance, 0.0, 1e3, low_open=True)
@@ -136,13 +152,13 @@ class WindowResult:
     z_scores : Indicators
         ``(value - healthy mean) / healthy spread`` per indicator.
     score : float
-        Largest ``|z|`` of the monitored indicators (NaN when not applicable).
+        Largest one-sided z-score of the monitored indicators (NaN when not applicable).
     level : AlarmLevel
         Level after this window.
     severity : int
         Heuristic crack grade 0-4 (see :mod:`gear_monitor.alarms`).
     fired : tuple of str
-        Indicators with ``|z| >= k_warn`` in this window.
+        Indicators with a one-sided z-score ``>= k_warn`` in this window.
     """
 
     start_time_s: float
@@ -206,6 +222,10 @@ class CrackDetector:
         self._builder: BaselineBuilder | None = None
         self._baseline: Baseline | None = None
         self._alarm: AlarmMonitor | None = None
+        self._declared: OperatingPoint | None = None
+        self._declared_since_s = -math.inf
+        # Index, speed (rpm) and regular RMS of the revolutions of the windows to come.
+        self._revolution_stats = np.empty((3, 0))
         if baseline is not None:
             check_baseline(baseline, self._config)
             self._use(baseline)
@@ -264,6 +284,9 @@ class CrackDetector:
         """
         if not isinstance(operating_point, OperatingPoint):
             raise ParameterError("operating_point", operating_point, "an OperatingPoint")
+        if self._declared is not None and operating_point != self._declared and len(time_s):
+            self._declared_since_s = float(np.asarray(time_s, dtype=np.float64)[0])
+        self._declared = operating_point
         resampled = self._resampler.push(time_s, angle_rad, values, sample_index)
         events: list[Event] = list(resampled.events)
         revolutions = resampled.revolutions
@@ -277,13 +300,25 @@ class CrackDetector:
             return DetectorOutput(results, events)
 
         windows = self._windows.push(revolutions)
+        self._remember(revolutions)
         if not len(windows):
             return DetectorOutput(results, events)
         indicator_values, z_scores = self._baseline.evaluate(windows.averages)
         speeds_rpm = windows.speed_rpm
+        _, regular_rms = normalised_residual(windows.averages, self._baseline.components)
+        index, revolution_speed, revolution_rms = self._revolution_stats
+        window = self._config.window_revolutions
         for i in range(len(windows)):
+            last = windows.last_revolution_index[i]
+            mine = (index > last - window) & (index <= last)
+            reason = self._config.alarm.window_inapplicability(
+                revolution_speed[mine], revolution_rms[mine], float(regular_rms[i]),
+                self._baseline.regular_rms, self._baseline.regular_rms_scatter)
+            if reason is None and windows.start_time_s[i] <= self._declared_since_s:
+                reason = (f"operating point changed at t = {self._declared_since_s:.3f} s, "
+                          "within the window")
             decision = self._alarm.update(windows.end_time_s[i], z_scores[i], operating_point,
-                                          float(speeds_rpm[i]))
+                                          float(speeds_rpm[i]), reason)
             results.append(WindowResult(
                 float(windows.start_time_s[i]), float(windows.end_time_s[i]),
                 int(windows.last_revolution_index[i]), float(speeds_rpm[i]),
@@ -292,6 +327,19 @@ class CrackDetector:
             if decision.transition is not None:
                 events.append(decision.transition)
         return DetectorOutput(results, events)
+
+    def _remember(self, revolutions: RevolutionBatch) -> None:
+        """Keep speed and regular RMS of the last revolutions, for the steadiness check."""
+        if not len(revolutions):
+            return
+        _, rms = normalised_residual(revolutions.samples, self._config.components)
+        speed = 60.0 / (revolutions.end_time_s - revolutions.start_time_s)
+        stats = np.concatenate((self._revolution_stats,
+                                np.stack((revolutions.index.astype(np.float64), speed, rms))),
+                               axis=1)
+        # A window completed now reaches back at most N - 1 revolutions before this batch.
+        self._revolution_stats = stats[:, -(self._config.window_revolutions - 1
+                                            + len(revolutions)):]
 
     def _learn(self, revolutions: RevolutionBatch, operating_point: OperatingPoint,
                events: list[Event]) -> RevolutionBatch:
@@ -310,7 +358,8 @@ class CrackDetector:
                 config.baseline_revolutions, operating_point, config.channel,
                 window_revolutions=config.window_revolutions,
                 hop_revolutions=config.hop_revolutions, components=config.components,
-                spread_floor_fraction=config.spread_floor_fraction)
+                spread_floor_fraction=config.spread_floor_fraction,
+                condition_spread_fraction=config.condition_spread_fraction)
         used = len(revolutions)
         rest = self._builder.add(revolutions)
         if not self._builder.is_complete:

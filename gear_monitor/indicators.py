@@ -1,20 +1,27 @@
 """Condition indicators of a synchronous-averaged revolution.
 
-Two derived signals are used, both of one revolution sampled at ``P`` equal angle steps:
+The **residual** of a window is self-referenced: the window's own synchronous average (TSA) minus
+its own regular meshing components, divided by the RMS of those components
+(:func:`normalised_residual`). The regular components are the shaft orders
+``1 .. shaft_orders`` (and the mean) and every harmonic of the mesh order with ``mesh_sidebands``
+sidebands on each side, removed in the order domain (:class:`RegularComponents`). This is the
+residual signal of McFadden (1987, "Examination of a technique for the early detection of failure
+in gears by signal processing of the time domain average of the meshing vibration", Mech. Syst.
+Signal Process. 1(2)) and the "difference signal" of Stewart (1977) and Lebold et al. (2000,
+"Review of vibration analysis methods for gearbox diagnostics and prognostics", 54th MFPT
+meeting; ``mesh_sidebands = 1``); Zakrajsek, Townsend & Decker (1993) call the variant without
+sidebands the "residual signal". Ren et al. (2022, Machines 10, 664, section 4.3) take their
+residual against the regular signal of the healthy gear; removing the window's *own* regular
+part instead means that a change common to all teeth (speed, load: the mesh harmonics change
+together) leaves no residual, while a single cracked tooth's once-per-revolution event spreads
+over all orders and mostly stays. Dividing by the regular RMS makes the amplitude indicators
+ratios that do not scale with load.
 
-* the **residual** of Ren et al. (2022, Machines 10, 664, section 4.3): the signal minus the
-  regular signal of the healthy gear (in this package, window TSA minus the baseline TSA). The
-  paper's five indicators, Max, Min, Peak, RMS and Variance, plus kurtosis and crest factor are
-  taken on it.
-* the **difference signal** used by FM4 and NA4: the TSA minus its regular meshing components,
-  i.e. with the shaft orders ``1 .. shaft_orders`` (and the mean) and every harmonic of the mesh
-  order, optionally with ``mesh_sidebands`` sidebands on each side, removed in the order domain
-  (:class:`RegularComponents`). With ``mesh_sidebands = 0`` this is the "residual signal" of
-  Zakrajsek, Townsend & Decker (1993); Lebold et al. (2000, "Review of vibration analysis methods
-  for gearbox diagnostics and prognostics", 54th MFPT meeting) call "difference signal" the
-  variant that also removes the first-order sidebands (``mesh_sidebands = 1``). In a one-revolution
-  TSA every order is a shaft harmonic, so "shaft frequency and harmonics" is read as the low
-  orders carrying run-out and misalignment.
+Max, Min, Peak, RMS and Variance (the paper's five), kurtosis and crest factor are taken on the
+normalised residual; FM4 is its kurtosis (so equal to ``kurtosis`` here) and NA4 its fourth
+moment over the squared mean variance of the healthy windows. In a one-revolution TSA every order
+is a shaft harmonic, so "shaft frequency and harmonics" is read as the low orders carrying
+run-out and misalignment.
 
 All functions reduce along the last axis, so a stack of windows of shape ``(W, P)`` is evaluated
 in one vectorised call.
@@ -35,9 +42,10 @@ from .errors import SignalShapeError
 INDICATOR_NAMES: tuple[str, ...] = ("max_value", "min_value", "peak", "rms", "variance",
                                     "kurtosis", "crest_factor", "fm4", "na4")
 
-#: Indicators that scale with the signal amplitude (the others are dimensionless shape factors,
-#: ``variance`` scales with its square).
-AMPLITUDE_INDICATORS: tuple[str, ...] = ("max_value", "min_value", "peak", "rms")
+#: Direction in which each indicator moves when a tooth cracks: +1 grows, -1 falls (the minimum
+#: of the residual gets more negative). Only a move in this direction is evidence of a crack; a
+#: quieter residual (e.g. under more load, where the regular part grows) is not.
+INDICATOR_DIRECTIONS: tuple[int, ...] = (1, -1, 1, 1, 1, 1, 1, 1, 1)
 
 
 @dataclass(frozen=True)
@@ -156,6 +164,32 @@ def difference_signal(tsa: np.ndarray, components: RegularComponents) -> np.ndar
     return np.fft.irfft(spectrum, n=points, axis=-1)
 
 
+def normalised_residual(tsa: np.ndarray,
+                        components: RegularComponents) -> tuple[np.ndarray, np.ndarray]:
+    """Self-referenced residual of window TSA(s) and the RMS of their regular part.
+
+    ``r = d / rms(tsa - d)`` with ``d`` = :func:`difference_signal` (see the module docstring).
+
+    Parameters
+    ----------
+    tsa : ndarray, shape (..., P)
+        Synchronous average(s) of one revolution.
+    components : RegularComponents
+        What counts as regular.
+
+    Returns
+    -------
+    residual : ndarray, shape (..., P)
+        Dimensionless residual (NaN where the regular part is zero).
+    regular_rms : ndarray, shape (...)
+        RMS of the regular part (mean removed), in the signal's unit.
+    """
+    difference = difference_signal(tsa, components)
+    regular_rms = np.std(tsa - difference, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return difference / regular_rms[..., None], regular_rms
+
+
 def _central_moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Second and fourth central moments along the last axis."""
     centred = x - x.mean(axis=-1, keepdims=True)
@@ -217,10 +251,10 @@ def indicator_array(residual: np.ndarray, difference: np.ndarray | None = None,
     Parameters
     ----------
     residual : array_like, shape (..., P)
-        Residual signal(s): window TSA minus the healthy regular signal (Ren et al. 2022).
+        Residual signal(s), e.g. :func:`normalised_residual`.
     difference : array_like, shape (..., P), optional
         Difference signal(s) for FM4 and NA4; ``None`` takes ``residual`` (when it already is
-        free of regular meshing components).
+        free of regular meshing components, as the self-referenced residual is).
     na4_reference_variance : float or ndarray or None
         See :func:`na4`.
 

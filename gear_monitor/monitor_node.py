@@ -43,7 +43,7 @@ from .alarms import AlarmConfig, AlarmLevel, AlarmTransition
 from .baseline import Baseline, OperatingPoint, minimum_baseline_revolutions
 from .detector import (CrackDetector, DetectorConfig, DetectorEvent, Event, WindowResult,
                        check_baseline)
-from .indicators import INDICATOR_NAMES, RegularComponents
+from .indicators import INDICATOR_NAMES
 from .synchronous import StreamEvent, StreamEventKind
 
 NODE_NAME = "monitor"
@@ -508,7 +508,6 @@ class MonitorNode(Node):
             settle_revolutions=self._value("settle_revolutions"),
             window_revolutions=self._value("window_revolutions"),
             hop_revolutions=self._value("hop_revolutions"),
-            components=RegularComponents(),
             alarm=self._alarm_config(changes))
 
     def _parameter_operating_point(self, changes: Mapping[str, Any]) -> OperatingPoint | None:

@@ -12,6 +12,7 @@ from gear_monitor.baseline import Baseline, OperatingPoint, build_baseline
 from gear_monitor.detector import (CrackDetector, DetectorConfig, DetectorEvent,
                                    DetectorEventKind)
 from gear_monitor.errors import BaselineFileError, BaselineMismatchError
+from gear_monitor.indicators import difference_signal, normalised_residual
 from gear_monitor.synchronous import StreamEvent, StreamEventKind, resample_revolutions
 
 SAMPLE_RATE_HZ = 20_000.0
@@ -98,27 +99,35 @@ def test_growing_impact_once_per_revolution_gives_warn_then_error(baseline):
     after_error = [r for r in results if r.end_time_s >= error.time_s]
     assert all(r.level is AlarmLevel.ERROR for r in after_error)
     last = after_error[-1]  # impact about 3 times the sample noise
-    assert last.severity >= 2 and last.z_scores.kurtosis > 10 and last.z_scores.fm4 > 10
+    assert last.score > 3 * CONFIG.alarm.k_error
+    assert last.z_scores.kurtosis > 10 and last.z_scores.fm4 > 10
 
 
-def test_residual_of_a_healthy_gear_is_only_the_averaged_noise():
+def test_residual_of_a_healthy_gear_is_only_the_window_noise_outside_the_regular_orders():
     window, count = 10, 200
     time, angle, values, _ = gear_signal(0, 400, seed=4)
     noise = NOISE * np.random.default_rng(4).standard_normal(time.size)  # gear_signal's noise
     healthy, noise_only = (resample_revolutions(time, angle, signal).revolutions.samples
                            for signal in (values, noise))
     reference = build_baseline(healthy[:count], POINT, CONFIG.channel,
-                               window_revolutions=window, hop_revolutions=5)
+                               window_revolutions=window, hop_revolutions=5,
+                               components=CONFIG.components)
     monitored = healthy[count:count + 190].reshape(19, window, -1).mean(axis=1)
-    noise_residual = (noise_only[count:count + 190].reshape(19, window, -1).mean(axis=1)
-                      - noise_only[:count].mean(axis=0))
-    # The mesh harmonics cancel exactly: what is left is the noise of both averages ...
-    np.testing.assert_allclose(monitored - reference.average, noise_residual, atol=1e-9)
+    residual, regular_rms = normalised_residual(monitored, CONFIG.components)
+    # The mesh harmonics are the window's own: what is left is the window's noise without the
+    # regular orders, relative to the regular RMS (that of the three harmonics, 0.77) ...
+    np.testing.assert_allclose(regular_rms, math.sqrt((1 + 0.4 ** 2 + 0.1 ** 2) / 2), rtol=0.02)
+    noise_windows = noise_only[count:count + 190].reshape(19, window, -1).mean(axis=1)
+    np.testing.assert_allclose(residual * regular_rms[:, None],
+                               difference_signal(noise_windows, CONFIG.components), atol=1e-4)
     values, z_scores = reference.evaluate(monitored)
-    # ... whose RMS is that of the resampled noise times sqrt(1/N + 1/K).
-    expected = np.std(noise_only) * math.sqrt(1 / window + 1 / count)
+    # ... whose RMS is that of the window-averaged noise in the orders kept.
+    removed = CONFIG.components.removed_orders(healthy.shape[1])
+    kept = 1 - (2 * np.count_nonzero(removed) - 1) / healthy.shape[1]
+    expected = np.std(noise_only) / math.sqrt(window) * math.sqrt(kept) / np.mean(regular_rms)
     assert np.mean(values[:, 3]) == pytest.approx(expected, rel=0.05)
-    assert reference.indicator_mean[3] == pytest.approx(expected, rel=0.05)  # unbiased spread
+    assert reference.indicator_mean[3] == pytest.approx(expected, rel=0.05)
+    assert reference.regular_rms == pytest.approx(np.mean(regular_rms), rel=0.01)
     assert abs(np.mean(z_scores[:, 3])) < 1.0
 
 
@@ -156,7 +165,7 @@ def test_baseline_save_load_round_trip(baseline, tmp_path):
     loaded = Baseline.load(path)
     for name in ("average", "indicator_mean", "indicator_std", "indicator_spread"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(baseline, name))
-    for name in ("na4_reference_variance", "operating_point", "channel", "revolution_count",
+    for name in ("na4_reference_variance", "regular_rms", "operating_point", "channel", "revolution_count",
                  "window_revolutions", "hop_revolutions", "components"):
         assert getattr(loaded, name) == getattr(baseline, name)
     windows = np.random.default_rng(9).standard_normal((3, baseline.points_per_revolution))
@@ -191,7 +200,7 @@ def test_corrupted_or_foreign_baseline_files_are_rejected(baseline, tmp_path):
 @pytest.mark.parametrize("field, value, message", [
     ("average", np.zeros(40), "invalid content"),  # 40 points cannot resolve mesh order 25
     ("indicator_std", -np.ones(9), "invalid content"),
-    ("format_version", np.array(2), "format version 2"),
+    ("format_version", np.array(1), "format version 1 .* learn the baseline again"),
     ("speed_rpm", np.array([2400.0, 2400.0]), "not a scalar"),
     ("indicator_names", np.array(["peak"]), "indicator names"),
 ])
