@@ -130,8 +130,9 @@ class AlarmConfig:
         regular amplitude also varies with speed.
     steady_speed_fraction : float
         Largest relative speed difference between the revolutions of a window, in [0, 1];
-        above it the window spans a speed change (transient). Default 0.003, far above the
-        scatter of a speed measured from the shaft angle and a tenth of the 3 % tolerance.
+        above it the window spans a speed change (transient). Default 0.01, a third of the
+        speed tolerance: a slow wander of the speed (the TSA is taken in the angle domain, so it
+        only smears the regular part slightly) is judged, a step or a run-up is not.
     steady_amplitude_fraction : float
         Largest relative difference of the regular RMS between the revolutions of a window,
         in [0, 1] (a load step, or a resonance crossed), or ``steady_scatter_factor`` times the
@@ -154,7 +155,7 @@ class AlarmConfig:
     speed_tolerance_fraction: float = 0.03
     torque_tolerance_fraction: float = 0.10
     amplitude_tolerance_fraction: float = 0.15
-    steady_speed_fraction: float = 0.003
+    steady_speed_fraction: float = 0.01
     steady_amplitude_fraction: float = 0.03
     steady_scatter_factor: float = 6.0
     indicators: tuple[str, ...] = INDICATOR_NAMES
@@ -206,6 +207,15 @@ class AlarmConfig:
             return (f"torque {current.torque_Nm:.3g} N m outside baseline "
                     f"{baseline.torque_Nm:.3g} N m +- {100 * self.torque_tolerance_fraction:g} %")
         return None
+
+    def is_step(self, before: OperatingPoint, after: OperatingPoint) -> bool:
+        """Whether a declared change is a step: speed by more than ``steady_speed_fraction``,
+        or torque by more than ``steady_amplitude_fraction`` (relative to the larger)."""
+        return not (abs(after.speed_rpm - before.speed_rpm)
+                    <= self.steady_speed_fraction * max(before.speed_rpm, after.speed_rpm)
+                    and abs(after.torque_Nm - before.torque_Nm)
+                    <= self.steady_amplitude_fraction * max(abs(before.torque_Nm),
+                                                            abs(after.torque_Nm)))
 
     def window_inapplicability(self, revolution_speeds_rpm: np.ndarray,
                                revolution_regular_rms: np.ndarray, regular_rms: float,

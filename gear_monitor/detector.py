@@ -7,7 +7,8 @@ over their RMS -> indicators -> z-scores against the healthy spread -> AlarmMoni
 A window is judged only if it is steady and at the baseline's operating point, as declared and
 as seen in the data (speed and regular amplitude of each of its revolutions, regular amplitude
 of the window, :meth:`gear_monitor.alarms.AlarmConfig.window_inapplicability`), and if it starts
-after the last change of the declared operating point; otherwise it is ``NOT_APPLICABLE``.
+after the last step of the declared operating point (a change beyond the steadiness tolerances,
+:meth:`gear_monitor.alarms.AlarmConfig.is_step`); otherwise it is ``NOT_APPLICABLE``.
 
 The first ``settle_revolutions`` complete revolutions after the start and after every stream
 discontinuity are skipped (a restarted simulation starts with a transient); the next
@@ -222,6 +223,7 @@ class CrackDetector:
         self._builder: BaselineBuilder | None = None
         self._baseline: Baseline | None = None
         self._alarm: AlarmMonitor | None = None
+        # The declared operating point at its last step, and the time of that step.
         self._declared: OperatingPoint | None = None
         self._declared_since_s = -math.inf
         # Index, speed (rpm) and regular RMS of the revolutions of the windows to come.
@@ -284,9 +286,11 @@ class CrackDetector:
         """
         if not isinstance(operating_point, OperatingPoint):
             raise ParameterError("operating_point", operating_point, "an OperatingPoint")
-        if self._declared is not None and operating_point != self._declared and len(time_s):
-            self._declared_since_s = float(np.asarray(time_s, dtype=np.float64)[0])
-        self._declared = operating_point
+        if len(time_s) and (self._declared is None
+                            or self._config.alarm.is_step(self._declared, operating_point)):
+            if self._declared is not None:
+                self._declared_since_s = float(np.asarray(time_s, dtype=np.float64)[0])
+            self._declared = operating_point
         resampled = self._resampler.push(time_s, angle_rad, values, sample_index)
         events: list[Event] = list(resampled.events)
         revolutions = resampled.revolutions

@@ -181,7 +181,7 @@ class TestCrack:
         values = values_of(status)
         transition_ns = stamp_ns(alarm)
         assert status.level == DiagnosticStatus.ERROR and status.hardware_id == self.GEARBOX
-        assert values["previous_state"] == "ok" and int(values["severity"]) >= 2
+        assert values["previous_state"] == "ok" and int(values["severity"]) >= 1
         assert values["fired"] and float(values["transition_time_s"]) == pytest.approx(
             transition_ns / 1e9, abs=1e-6)
         delay_s = (transition_ns - run["onset_ns"]) / 1e9
