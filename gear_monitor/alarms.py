@@ -98,15 +98,14 @@ class AlarmConfig:
         WARN threshold in baseline standard deviations (> 0). Default 5: on synthetic signals
         (K = 400, N = 20, H = 10, M = 3), 24 healthy runs of 10 min, each with its own learned
         baseline, raised no false alarm at 5 (nor at 4.5), while 4 gave one false WARN every
-        30 min (about one every 15 min with H = 5); on the simulator at the detector's defaults
-        (H = 5), no false alarm in 10 minutes at 1, 5 or 20 % noise
-        (``benchmarks/bench_detection.py``).
+        30 min (about one every 15 min with H = 5); on the simulator's mesh deflection, with
+        the speed wandering and the load stepping, no false alarm in 10 minutes
+        (``benchmarks/bench_detection_conditions.py``, docs/monitor.md).
     k_error : float
         ERROR threshold (> ``k_warn``). Default 10, twice the WARN threshold.
     k_immediate : float
         Score at which one window raises ERROR without persistence (>= ``k_error``). Default 50:
-        healthy windows of the simulator stay below 2, with tails reaching 5 about once per
-        10 minutes of synthetic data.
+        judged healthy windows of the simulator stay below 5, ten times lower.
     clear_ratio : float
         Clear thresholds as a fraction of the raise thresholds, in (0, 1). Default 0.75.
     raise_windows : int
