@@ -130,3 +130,45 @@ def test_invalid_alarm_parameters_name_the_parameter(changes, name):
     with pytest.raises(ParameterError) as raised:
         AlarmConfig(**changes)
     assert raised.value.name == name
+
+
+def test_only_the_crack_direction_is_evidence():
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    # A far quieter residual (every z very negative) and a Min that rises are no evidence ...
+    quiet = np.full(len(INDICATOR_NAMES), -100.0)
+    quiet[INDICATOR_NAMES.index("min_value")] = 100.0
+    decisions = [monitor.update(float(i), quiet, BASELINE_POINT) for i in range(5)]
+    assert levels(decisions) == [OK] * 5 and all(d.score == 0.0 for d in decisions)
+    # ... a Min that falls is.
+    falling = z_with(-9.0, "min_value")
+    decision = monitor.update(5.0, falling, BASELINE_POINT)
+    assert decision.score == 9.0 and decision.fired == ("min_value",)
+
+
+def test_window_checks_from_the_data():
+    config = AlarmConfig()
+    steady = np.full(20, 2400.0), np.full(20, 1.0)
+    assert config.window_inapplicability(*steady, 1.0, 1.0) is None
+    assert config.window_inapplicability(*steady, 1.1, 1.0) is None  # within 15 %
+    assert "regular amplitude 120 %" in config.window_inapplicability(*steady, 1.2, 1.0)
+    ramp = np.linspace(2400.0, 2430.0, 20)
+    assert "transient: speed" in config.window_inapplicability(ramp, steady[1], 1.0, 1.0)
+    step = np.r_[np.ones(19), 1.05]
+    assert "transient: regular amplitude" in config.window_inapplicability(steady[0], step,
+                                                                          1.0, 1.0)
+    # Heavy noise: 6 times the healthy revolution-to-revolution scatter is still steady.
+    assert config.window_inapplicability(steady[0], step, 1.0, 1.0, 0.01) is None
+
+
+def test_declared_steps_and_a_caller_reason_make_a_window_not_applicable():
+    config = AlarmConfig()
+    assert not config.is_step(OperatingPoint(2400.0, 0.68), OperatingPoint(2410.0, 0.69))
+    assert config.is_step(OperatingPoint(2400.0, 0.68), OperatingPoint(2430.0, 0.68))
+    assert config.is_step(OperatingPoint(2400.0, 0.68), OperatingPoint(2400.0, 0.72))
+    monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
+    run(monitor, [9.0, 9.0])
+    decision = monitor.update(2.0, z_with(9.0), BASELINE_POINT, 2400.0, "transient: test")
+    assert decision.level is AlarmLevel.NOT_APPLICABLE and decision.transition.reason == \
+        "transient: test"
+    # The persistence restarted: two more windows above k_warn do not raise yet.
+    assert levels(run(monitor, [9.0, 9.0])) == [OK, OK]
