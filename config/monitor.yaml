@@ -29,4 +29,4 @@
     clear_windows: 5
     speed_tolerance_fraction: 0.03
     torque_tolerance_fraction: 0.1
-    indicators: [max_value, min_value, peak, rms, variance, kurtosis, crest_factor, fm4, na4]
+    indicators: [rms, variance, kurtosis, fm4, na4]

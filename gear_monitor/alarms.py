@@ -64,6 +64,10 @@ from .baseline import OperatingPoint
 from .indicators import INDICATOR_DIRECTIONS, INDICATOR_NAMES
 
 
+#: Indicators monitored by default (see :class:`AlarmConfig`).
+MONITORED_INDICATORS: tuple[str, ...] = ("rms", "variance", "kurtosis", "fm4", "na4")
+
+
 class AlarmLevel(enum.Enum):
     """Monitor level of one window."""
 
@@ -142,6 +146,11 @@ class AlarmConfig:
         exceeds 6 standard deviations in about 1 % of the windows.
     indicators : tuple of str
         Indicators whose z-scores are monitored (non-empty subset of ``INDICATOR_NAMES``).
+        Default :data:`MONITORED_INDICATORS`: the energy and shape indicators. The extreme
+        values (Max, Min, Peak, crest factor) are still computed and reported; their healthy
+        tails are Gumbel-like (the largest of ``P`` samples), so on the simulator they reached
+        one-sided z-scores of 5-6 in healthy windows within minutes, while a crack moves RMS,
+        kurtosis and NA4 as early.
     """
 
     k_warn: float = 5.0
@@ -157,7 +166,7 @@ class AlarmConfig:
     steady_speed_fraction: float = 0.01
     steady_amplitude_fraction: float = 0.03
     steady_scatter_factor: float = 6.0
-    indicators: tuple[str, ...] = INDICATOR_NAMES
+    indicators: tuple[str, ...] = MONITORED_INDICATORS
 
     def __post_init__(self) -> None:
         require_range("k_warn", self.k_warn, 0.0, 1e6, low_open=True)

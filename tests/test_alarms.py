@@ -10,7 +10,8 @@ from gear_monitor.indicators import INDICATOR_NAMES
 
 BASELINE_POINT = OperatingPoint(speed_rpm=2400.0, torque_Nm=50.0)
 CONFIG = AlarmConfig(k_warn=4.0, k_error=8.0, clear_ratio=0.75, raise_windows=3,
-                     clear_windows=5, severity_z_edges=(4.0, 8.0, 16.0, 32.0))
+                     clear_windows=5, severity_z_edges=(4.0, 8.0, 16.0, 32.0),
+                     indicators=INDICATOR_NAMES)
 
 
 def z_with(score, name="peak"):
@@ -58,7 +59,8 @@ def test_error_is_raised_directly_and_steps_down_through_warn():
 
 
 def test_overwhelming_evidence_raises_error_at_once():
-    monitor = AlarmMonitor(AlarmConfig(k_warn=4.0, k_error=8.0, k_immediate=40.0), BASELINE_POINT)
+    monitor = AlarmMonitor(AlarmConfig(k_warn=4.0, k_error=8.0, k_immediate=40.0,
+                                       indicators=INDICATOR_NAMES), BASELINE_POINT)
     decisions = run(monitor, [1.0, 39.0, 1.0, 41.0])
     assert levels(decisions) == [OK, OK, OK, ERROR]
     assert "k_immediate" in decisions[-1].transition.reason
@@ -172,3 +174,10 @@ def test_declared_steps_and_a_caller_reason_make_a_window_not_applicable():
         "transient: test"
     # The persistence restarted: two more windows above k_warn do not raise yet.
     assert levels(run(monitor, [9.0, 9.0])) == [OK, OK]
+
+
+def test_extreme_values_are_reported_but_not_monitored_by_default():
+    monitor = AlarmMonitor(AlarmConfig(), BASELINE_POINT)
+    decisions = [monitor.update(float(i), z_with(60.0, "peak"), BASELINE_POINT) for i in range(5)]
+    assert levels(decisions) == [OK] * 5
+    assert monitor.update(5.0, z_with(60.0, "na4"), BASELINE_POINT).level is ERROR
