@@ -33,7 +33,7 @@ from std_msgs.msg import Header
 from gear_monitor.detection.alarms import AlarmConfig, AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint, minimum_baseline_revolutions
 from gear_monitor.detection.detector import DetectorConfig, DetectorEvent, Event, WindowResult, check_baseline
-from gear_monitor.detection.indicators import INDICATOR_NAMES, RegularComponents
+from gear_monitor.detection.indicators import INDICATOR_NAMES
 from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor, monitor_state, window_values
 from gear_monitor.detection.stream_events import StreamEvent
 from gear_monitor.messages.status import reported_operating_point, status_name
@@ -225,7 +225,6 @@ class MonitorNode(Node):
             settle_revolutions=self._value("settle_revolutions"),
             window_revolutions=self._value("window_revolutions"),
             hop_revolutions=self._value("hop_revolutions"),
-            components=RegularComponents(),
             alarm=self._alarm_config(changes))
 
     def _parameter_operating_point(self, changes: Mapping[str, Any]) -> OperatingPoint | None:
