@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 import pytest
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from ros_harness import ParameterClient, RosProcess, TopicRecorder
 
@@ -41,6 +42,7 @@ from gear_vibration_sim.messages.topics import MessageBuilder
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
+from gear_vibration_sim.resources import config_path
 
 SIM = "gear_vibration_sim.nodes.sim_node"
 MONITOR = "gear_monitor.nodes.monitor_node"
@@ -246,6 +248,39 @@ class TestCrack:
 
 
 # --- restart scenario ---------------------------------------------------------------------------
+
+@pytest.mark.ros
+def test_another_gear_pair_is_monitored_with_its_own_mesh_order(tmp_path):
+    """A 30/45-tooth pair end to end: simulator and monitor read the same gear_config; the monitor
+    learns its baseline live, removes the 30th-order mesh harmonics and finds a 2 mm crack."""
+    table = yaml.safe_load(config_path("paper_table2.yaml").read_text())
+    table["pinion"]["teeth"], table["gear"]["teeth"] = 30, 45
+    gear_config = tmp_path / "pair_30_45.yaml"
+    gear_config.write_text(yaml.safe_dump(table))
+    namespace, gearbox = "/gb_pair", "gb_pair"
+    alarm = f"{namespace}/monitor/alarm"
+    recorder = TopicRecorder({"/diagnostics": ARRAY, alarm: ARRAY})
+    monitor = RosProcess.python_module(MONITOR, [
+        "--ros-args", "-r", f"__ns:={namespace}", "-p", f"gear_config:={gear_config}",
+        "-p", "window_revolutions:=10", "-p", "hop_revolutions:=5",
+        "-p", "baseline_revolutions:=60"])
+    sim = start_sim(namespace, 3, "-p", f"gear_config:={gear_config}",
+                    "-p", "crack_schedule_times_s:=[6.0]", "-p", "crack_schedule_depths_mm:=[2.0]")
+    try:
+        recorder.wait_until(alarm, lambda r: any(
+            values_of(m.msg.status[0])["state"] == "error" for m in r), timeout_s=60.0)
+        states = [values_of(m.msg.status[0])["state"] for m in recorder.messages(alarm)]
+        statuses = [values_of(status) for _, status in
+                    monitor_statuses(recorder.messages("/diagnostics"), gearbox)]
+    finally:
+        sim.close()
+        monitor.close()
+        recorder.close()
+    assert statuses and all(values["mesh_order"] == "30" for values in statuses)
+    # Learning, then healthy windows judged OK, then the crack: no alarm before it.
+    assert states[0] == "learning" and "ok" in states
+    assert states.index("error") > states.index("ok") and "warn" not in states[:states.index("ok")]
+
 
 @pytest.mark.ros
 def test_simulator_restart_resets_the_windows_without_an_alarm(baseline_file):

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import replace
 from typing import Any, Iterable, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -42,6 +43,7 @@ from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.diagnostics import LEVELS, diagnostic_name, key_values
 from gear_vibration_sim.messages.stamps import time_msg
 from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
+from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
 from gear_vibration_sim.nodes.runner import default_gearbox_name, publishing_until_shutdown, spin_node
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
@@ -88,6 +90,9 @@ class MonitorNode(Node):
         super().__init__(NODE_NAME, **node_options)
         self._declare_parameters()
         self.gearbox_name = self._value("gearbox_name")
+        gear_config = self._value("gear_config")
+        # The mesh order of the regular signal is the monitored pinion's tooth count.
+        self._mesh_order = load_gear_pair(gear_config or None).pinion.teeth
         config = self._detector_config({})
         baseline = self._load_baseline(config)
         self._monitor = StreamMonitor(config, baseline,
@@ -142,6 +147,10 @@ class MonitorNode(Node):
              descriptor("The simulator's gearbox_name (its diagnostics hardware_id and blocks' "
                          "frame_id); default: the namespace, or 'gearbox', as the simulator's."
                          + fixed, read_only=True)),
+            ("gear_config", "",
+             descriptor("Gear-pair YAML of the monitored gearbox (its pinion's tooth count is the "
+                         "mesh order of the regular signal); empty = the paper's Table 2, as the "
+                         "simulator's gear_config." + fixed, read_only=True)),
             ("baseline_file", "",
              descriptor("Baseline .npz to monitor against (gear-monitor baseline); empty = learn "
                          "one from the first baseline_revolutions revolutions." + fixed,
@@ -225,6 +234,7 @@ class MonitorNode(Node):
             settle_revolutions=self._value("settle_revolutions"),
             window_revolutions=self._value("window_revolutions"),
             hop_revolutions=self._value("hop_revolutions"),
+            components=replace(DetectorConfig().components, mesh_order=self._mesh_order),
             alarm=self._alarm_config(changes))
 
     def _parameter_operating_point(self, changes: Mapping[str, Any]) -> OperatingPoint | None:
@@ -360,6 +370,7 @@ class MonitorNode(Node):
         return {"learning_progress": collected / needed, "baseline_revolutions": collected,
                 "speed_rpm": math.nan if operating_point is None else operating_point.speed_rpm,
                 "torque_Nm": math.nan if operating_point is None else operating_point.torque_Nm,
+                "mesh_order": self._mesh_order,
                 "windows": self.windows_published, "stream_events": self.stream_events,
                 "blocks_dropped": self._monitor.blocks_dropped}
 
