@@ -50,8 +50,8 @@ setup(
     },
     entry_points={
         "console_scripts": [
-            "gear-sim = gear_vibration_sim.cli:main",
-            "gear-monitor = gear_monitor.cli:main",
+            "gear-sim = gear_vibration_sim.cli.main:main",
+            "gear-monitor = gear_monitor.cli.main:main",
         ],
     },
     zip_safe=False,

@@ -6,6 +6,11 @@ tvms
     Time-varying mesh stiffness and load-sharing ratio of the pair, healthy or cracked.
 simulate
     Offline run of the 6-DOF dynamics, faster than real time.
+run
+    The ROS 2 simulator node (:mod:`gear_vibration_sim.cli.run`).
+
+The parser is built from light modules only; each command imports what it needs (numpy for
+``tvms``; scipy and numba through the engine for ``simulate``; rclpy for ``run``) when it runs.
 """
 
 from __future__ import annotations
@@ -14,12 +19,33 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from gear_vibration_sim.errors import GearSimError, ParameterError
-from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.model.params import GearPair, load_gear_pair
-from gear_vibration_sim.model.stiffness import MeshStiffness, MeshStiffnessModel
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_NOISE_STD,
+    DEFAULT_SAMPLE_RATE_HZ,
+    DEFAULT_SPEED_RPM,
+    DEFAULT_TORQUE_NM,
+)
+
+from . import run as node_command
+from .commands import Command, run_command_line
+from .commands import build_parser as build_program_parser
+
+if TYPE_CHECKING:
+    from gear_vibration_sim.model.crack import RootCrack
+    from gear_vibration_sim.model.params import GearPair
+    from gear_vibration_sim.model.stiffness import MeshStiffness
+
+PROG = "gear-sim"
+DESCRIPTION = """Spur-gear pair with a tooth-root crack (after Ren et al., Machines 2022, 10, 664): mesh
+stiffness, offline dynamics and the real-time ROS 2 simulator node."""
+EPILOG = """'gear-sim COMMAND --help' shows a command's options and examples.
+
+examples:
+  gear-sim tvms --crack-depth-mm 1.0 --json
+  gear-sim run --ros-args -r __ns:=/gearbox1 -p speed_rpm:=3000.0"""
 
 
 def _add_config(parser: argparse.ArgumentParser) -> None:
@@ -49,6 +75,7 @@ def _save_figure(fig, path: Path) -> None:
 
 
 def _tvms_cases(args: argparse.Namespace) -> list[RootCrack]:
+    from gear_vibration_sim.model.crack import RootCrack
     depths, angles = args.crack_depth_mm, args.crack_angle_deg
     if len(depths) > 1 and len(angles) > 1:
         raise ParameterError("--crack-depth-mm/--crack-angle-deg", f"{depths} / {angles}",
@@ -77,8 +104,11 @@ def _write_tvms_csv(path: Path, results: list[tuple[RootCrack, MeshStiffness]]) 
                comments="", fmt="%.9g")
 
 
-def cmd_tvms(args: argparse.Namespace) -> int:
+def cmd_tvms(args: argparse.Namespace, argv: Sequence[str]) -> int:
     """``gear-sim tvms``: TVMS, LSR and summary figures."""
+    from gear_vibration_sim.model.params import load_gear_pair
+    from gear_vibration_sim.model.stiffness import MeshStiffnessModel
+
     pair = load_gear_pair(args.config)
     cases = _tvms_cases(args)
     if args.plot:
@@ -142,8 +172,10 @@ class ProgressBar:
         sys.stderr.flush()
 
 
-def cmd_simulate(args: argparse.Namespace) -> int:
+def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     """``gear-sim simulate``: offline run, summary, figure and MCAP file."""
+    from gear_vibration_sim.model.crack import RootCrack
+    from gear_vibration_sim.model.params import load_gear_pair
     from gear_vibration_sim.numerics import simulate
     from gear_vibration_sim.numerics.engine import StreamingEngine
 
@@ -186,13 +218,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``gear-sim`` argument parser."""
-    parser = argparse.ArgumentParser(prog="gear-sim", description=__doc__.splitlines()[0])
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    tvms = commands.add_parser("tvms", help="time-varying mesh stiffness and load-sharing ratio",
-                               description="TVMS by the potential-energy method (paper section 2).")
+def _add_tvms_arguments(tvms: argparse.ArgumentParser) -> None:
     _add_config(tvms)
     tvms.add_argument("--crack-depth-mm", type=float, nargs="+", default=[0.0], metavar="MM",
                       help="crack depth q_c; several values overlay (default 0 = healthy)")
@@ -205,16 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     tvms.add_argument("--json", action="store_true", help="print one JSON object")
     tvms.add_argument("--csv", type=Path, metavar="FILE", help="write angle, TVMS and LSR per pair")
     tvms.add_argument("--plot", type=Path, metavar="FILE.png", help="draw TVMS and LSR")
-    tvms.set_defaults(handler=cmd_tvms)
 
-    from gear_vibration_sim.numerics.limits import (
-        DEFAULT_NOISE_STD,
-        DEFAULT_SAMPLE_RATE_HZ,
-        DEFAULT_SPEED_RPM,
-        DEFAULT_TORQUE_NM,
-    )
-    sim = commands.add_parser("simulate", help="offline run of the 6-DOF dynamics",
-                              description="Offline run of the 6-DOF model (paper section 4), faster than real time.")
+
+def _add_simulate_arguments(sim: argparse.ArgumentParser) -> None:
     _add_config(sim)
     sim.add_argument("--duration-s", type=float, default=0.1, metavar="S", help="simulated time (default 0.1)")
     sim.add_argument("--crack-depth-mm", type=float, default=0.0, metavar="MM", help="crack depth (default 0)")
@@ -235,20 +254,33 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print one JSON object")
     sim.add_argument("--plot", type=Path, metavar="FILE.png", help="draw delta and pinion acceleration")
     sim.add_argument("--progress", action="store_true", help="draw the progress bar even when not a terminal")
-    sim.set_defaults(handler=cmd_simulate)
-    return parser
+
+
+COMMANDS: dict[str, Command] = {
+    "tvms": Command(
+        "time-varying mesh stiffness and load-sharing ratio", _add_tvms_arguments, cmd_tvms,
+        description="TVMS by the potential-energy method (paper section 2).",
+        epilog="examples:\n"
+               "  gear-sim tvms --json\n"
+               "  gear-sim tvms --crack-depth-mm 0.5 1.0 2.0 --csv tvms.csv --plot tvms.png"),
+    "simulate": Command(
+        "offline run of the 6-DOF dynamics", _add_simulate_arguments, cmd_simulate,
+        description="Offline run of the 6-DOF model (paper section 4), faster than real time.",
+        epilog="examples:\n"
+               "  gear-sim simulate --duration-s 1 --crack-depth-mm 1.0 --json\n"
+               "  gear-sim simulate --duration-s 10 --out run.mcap --plot run.png"),
+    "run": node_command.COMMAND,
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``gear-sim`` argument parser, one subparser per :data:`COMMANDS` entry."""
+    return build_program_parser(PROG, DESCRIPTION, COMMANDS, EPILOG)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``gear-sim``; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    handler: Callable[[argparse.Namespace], int] = args.handler
-    try:
-        return handler(args)
-    except GearSimError as exc:
-        print(f"gear-sim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    return run_command_line(PROG, build_parser(), COMMANDS, argv)
 
 
 if __name__ == "__main__":

@@ -373,8 +373,15 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the node until Ctrl-C or SIGTERM; returns the exit status (0, or 2 on a bad setting)."""
-    return spin_node(SimNode, NODE_NAME, args)
+    """Run the node until Ctrl-C or SIGTERM; returns the exit status (0, or 2 on a bad setting).
+
+    ``args`` is the command line after the program name (default ``sys.argv[1:]``): ROS
+    arguments only; ``--help`` prints the parameters instead of starting the node.
+    """
+    from gear_vibration_sim.cli.run import parse_node_command_line
+    argv = list(sys.argv[1:] if args is None else args)
+    parse_node_command_line(NODE_NAME, argv)
+    return spin_node(SimNode, NODE_NAME, [NODE_NAME, *argv])
 
 
 if __name__ == "__main__":

@@ -1,0 +1,85 @@
+"""``gear-sim run``: the simulator node, started the way ``ros2 run gear_vibration_sim sim`` starts it.
+
+The command line is the node's: no options of its own, ROS arguments after ``--ros-args``
+(namespace, parameters, parameter files). The help texts here are also those of
+``python -m gear_vibration_sim.nodes.sim_node --help`` and ``ros2 run gear_vibration_sim sim
+--help``, which print them instead of starting the node (:func:`parse_node_command_line`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Sequence
+
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_NOISE_STD,
+    DEFAULT_SAMPLE_RATE_HZ,
+    DEFAULT_SPEED_RPM,
+    DEFAULT_TORQUE_NM,
+    MAX_SAMPLE_RATE_HZ,
+    MAX_SPEED_RPM,
+    MAX_TORQUE_NM,
+    MIN_SAMPLE_RATE_HZ,
+)
+
+from . import commands
+from .commands import NODE_USAGE
+from .ros_args import ROS_ARGS_USAGE, check_ros_args
+
+PROG = "gear-sim run"
+HELP = "start the ROS 2 simulator node, publishing the vibration in real time"
+DESCRIPTION = (
+    "The ROS 2 node 'sim': the 6-DOF model run in real time, publishing <ns>/vibration/block\n"
+    "(every channel, 20 blocks/s of 1000 samples), <ns>/dashboard/*, <ns>/tach and /diagnostics.\n"
+    "Ctrl-C or SIGTERM stop it (exit 0); a bad start-up parameter stops it with one line (exit 2).")
+
+#: The node's parameters in brief; the full table is docs/ros_interface.md. The defaults not
+#: taken from numerics.limits are checked against a running node by tests/test_cli_run.py.
+PARAMETERS = f"""\
+parameters (-p NAME:=VALUE; the full table: docs/ros_interface.md):
+  changeable at run time (ros2 param set /sim speed_rpm 3000.0):
+    speed_rpm          pinion speed, rpm, (0, {MAX_SPEED_RPM:g}] (default {DEFAULT_SPEED_RPM!r})
+    torque_Nm          pinion torque, N m, [0, {MAX_TORQUE_NM:g}], ramped (default {DEFAULT_TORQUE_NM!r})
+    noise_std          measurement noise, fraction of the healthy RMS (default {DEFAULT_NOISE_STD!r})
+    crack_depth_mm     root crack depth, mm (default 0.0 = healthy)
+    crack_angle_deg    crack angle to the tooth centre line, deg, (0, 90] (default 50.0)
+    cracked_tooth      index of the cracked pinion tooth (default 0)
+    crack_schedule_times_s, crack_schedule_depths_mm, crack_schedule_angles_deg
+                       crack growth: from each simulated time (s) on, that depth and angle
+  fixed for the run:
+    sample_rate_hz     output sample rate, Hz, [{MIN_SAMPLE_RATE_HZ:g}, {MAX_SAMPLE_RATE_HZ:g}] \
+(default {DEFAULT_SAMPLE_RATE_HZ!r})
+    block_duration_s   duration of one vibration/block message, s (default 0.05)
+    dashboard_rate_hz  rate of the dashboard/* streams, Hz (default 1000.0)
+    seed               noise seed (default -1 = random, logged)
+    gear_config        gear-pair YAML (default "" = the paper's Table 2)
+    gearbox_name       frame_id and diagnostics name (default: the namespace, or gearbox)"""
+
+EXAMPLES = """\
+examples:
+  gear-sim run --ros-args -r __ns:=/gearbox1 -p speed_rpm:=3000.0
+  ros2 run gear_vibration_sim sim --ros-args --params-file config/sim.yaml -p seed:=7"""
+
+EPILOG = f"{PARAMETERS}\n\n{ROS_ARGS_USAGE}\n\n{EXAMPLES}"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``gear-sim run`` has no options of its own: everything is a ROS argument."""
+    parser.usage = NODE_USAGE
+
+
+def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
+    """The node executable's ``--help`` and argument check (see
+    :func:`gear_vibration_sim.cli.commands.parse_node_command_line`)."""
+    commands.parse_node_command_line(prog, argv, DESCRIPTION, EPILOG)
+
+
+def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
+    """Spin the node until Ctrl-C or SIGTERM; ``argv`` goes to ``rclpy.init``."""
+    check_ros_args(argv)
+    from gear_vibration_sim.nodes.runner import spin_node
+    from gear_vibration_sim.nodes.sim_node import SimNode
+    return spin_node(SimNode, PROG, argv)
+
+
+COMMAND = commands.Command(HELP, add_arguments, run, EPILOG, DESCRIPTION, ros_args=True)
