@@ -30,8 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+from gear_vibration_sim.cli.commands import Command
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.nodes.runner import stop_on_signals
 from gear_vibration_sim.validation import require_int, require_range
 
 #: Depths (mm) of the growing crack of scenarios 1 and 4.
@@ -216,6 +216,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(options: argparse.Namespace) -> int:
     """Run the demo; returns the exit status."""
+    from gear_vibration_sim.nodes.runner import stop_on_signals
     duration = require_range("--duration-s", options.duration_s, 1.0, 86400.0, unit="s")
     gearboxes = require_int("--gearboxes", options.gearboxes, 1, 16)
     onset = require_range("--crack-onset-s", options.crack_onset_s, 0.0, unit="s")
@@ -288,3 +289,11 @@ def run(options: argparse.Namespace) -> int:
     if bad:
         print(f"  nodes that did not exit cleanly: {bad}", file=sys.stderr)
     return 1 if bad or never_started else 0
+
+
+COMMAND = Command(
+    "simulator, monitor and recorder together, with a crack-growth scenario", add_arguments,
+    lambda options, argv: run(options),
+    epilog="examples:\n"
+           "  gear-monitor demo\n"
+           "  gear-monitor demo --gearboxes 4 --duration-s 60 --crack-onset-s 20 -o fleet.mcap")

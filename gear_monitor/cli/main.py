@@ -3,72 +3,59 @@
 Commands
 --------
 record
-    Record topics to an MCAP file (:mod:`gear_monitor.recorder`).
+    Record topics to an MCAP file (:mod:`gear_monitor.cli.record`).
 replay
-    Republish a recording with its timing (:mod:`gear_monitor.player`).
+    Republish a recording with its timing (:mod:`gear_monitor.cli.replay`).
 info
     Topics, types, message counts and time span of a recording (``--recover`` for a file whose
     recorder was killed).
 monitor, analyze, baseline, fig13
     The crack monitor node, its offline analysis of a recording, a baseline file from a healthy
-    recording, and the paper's Fig. 13 (:mod:`gear_monitor.monitor_cli`).
+    recording, and the paper's Fig. 13 (:mod:`gear_monitor.cli.monitor`).
 demo
     Simulator, monitor and recorder together, with a crack-growth scenario
-    (:mod:`gear_monitor.launcher`).
+    (:mod:`gear_monitor.cli.demo`).
 
-A command is one :class:`Command` entry of :data:`COMMANDS`: a function adding its options to
-its subparser and one running it with the parsed options and the full command line (for
-``rclpy.init``, which takes the ``--ros-args`` part).
+A command is one :class:`~gear_vibration_sim.cli.commands.Command` entry of :data:`COMMANDS`: a
+function adding its options to its subparser (light modules only: ``--help`` imports neither
+numpy nor rclpy nor mcap) and one running it, which imports the node or the analysis it needs,
+with the parsed options and the full command line (for ``rclpy.init``, which takes the
+``--ros-args`` part).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Sequence
 
-from rclpy.utilities import remove_ros_args
+from gear_vibration_sim.cli.commands import Command, run_command_line
+from gear_vibration_sim.cli.commands import build_parser as build_program_parser
 
-from gear_monitor.nodes import player, recorder
-from gear_vibration_sim.bag.errors import BagTruncatedError
-from gear_vibration_sim.bag.reader import BagReader
-from gear_vibration_sim.errors import GearSimError
-
-from . import demo as launcher
-from . import monitor as monitor_cli
+from . import demo, monitor, record, replay
 
 PROG = "gear-monitor"
+DESCRIPTION = """\
+Crack monitor for the gear vibration simulator: the monitor node, offline analysis of a
+recording, and MCAP recording and replay of the ROS 2 topics."""
+EPILOG = """\
+'gear-monitor COMMAND --help' shows a command's options and examples.
 
-
-@dataclass(frozen=True)
-class Command:
-    """One subcommand.
-
-    Parameters
-    ----------
-    help : str
-        One line for ``gear-monitor --help``.
-    add_arguments : callable
-        Adds the command's options to its subparser.
-    run : callable
-        ``run(options, argv) -> exit status``; ``argv`` is the whole command line, ROS
-        arguments included.
-    """
-
-    help: str
-    add_arguments: Callable[[argparse.ArgumentParser], None]
-    run: Callable[[argparse.Namespace, Sequence[str]], int]
+examples:
+  gear-monitor demo --gearboxes 2 --duration-s 30
+  gear-monitor analyze run.mcap --baseline healthy.mcap --plot z.png"""
 
 
 def _add_info_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("file", metavar="FILE.mcap")
+    parser.add_argument("file", metavar="FILE.mcap", help="recording to describe")
     parser.add_argument("--recover", action="store_true",
                         help="read a file without summary/footer (recorder killed) up to its "
                              "first incomplete chunk")
 
 
 def _run_info(options: argparse.Namespace, argv: Sequence[str]) -> int:
+    from gear_vibration_sim.bag.errors import BagTruncatedError
+    from gear_vibration_sim.bag.reader import BagReader
     try:
         reader = BagReader(options.file, recover=options.recover)
     except BagTruncatedError as error:
@@ -89,37 +76,24 @@ def _run_info(options: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 COMMANDS: dict[str, Command] = {
-    "record": Command("record topics to an MCAP file (rosbag2-compatible)",
-                      recorder.add_arguments, recorder.run),
-    "replay": Command("republish a recording with its recorded timing",
-                      player.add_arguments, player.run),
-    "info": Command("topics, counts and time span of a recording",
-                    _add_info_arguments, _run_info),
-    "demo": Command("simulator, monitor and recorder together, with a crack-growth scenario",
-                    launcher.add_arguments, lambda options, argv: launcher.run(options)),
+    "record": record.COMMAND,
+    "replay": replay.COMMAND,
+    "info": Command("topics, counts and time span of a recording", _add_info_arguments, _run_info,
+                    epilog="examples:\n  gear-monitor info run.mcap\n"
+                           "  gear-monitor info --recover killed.mcap"),
+    "demo": demo.COMMAND,
+    **monitor.COMMANDS,
 }
-COMMANDS.update({name: Command(*spec) for name, spec in monitor_cli.SUBCOMMANDS.items()})
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``gear-monitor`` argument parser, one subparser per :data:`COMMANDS` entry."""
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
-    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, command in COMMANDS.items():
-        sub = subparsers.add_parser(name, help=command.help, description=command.help)
-        command.add_arguments(sub)
-    return parser
+    return build_program_parser(PROG, DESCRIPTION, COMMANDS, EPILOG)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``gear-monitor``; returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    options = build_parser().parse_args(remove_ros_args(argv))
-    try:
-        return COMMANDS[options.command].run(options, [PROG, *argv])
-    except GearSimError as error:
-        print(f"{PROG} {options.command}: error: {error}", file=sys.stderr)
-        return 2
+    return run_command_line(PROG, build_parser(), COMMANDS, argv)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,11 @@
 """Crack-monitor subcommands of ``gear-monitor``: ``monitor``, ``analyze``, ``baseline``, ``fig13``.
 
-:data:`SUBCOMMANDS` maps each name to ``(help, add_arguments, run)``, the shape of
-``gear_monitor.cli``'s commands, which include them: ``run(options, argv) -> exit status`` takes
-the parsed options and the whole command line (``rclpy.init`` reads its ``--ros-args`` part) and
-raises :class:`~gear_vibration_sim.errors.GearSimError` for the CLI to print.
+:data:`COMMANDS` maps each name to its :class:`~gear_vibration_sim.cli.commands.Command`, which
+``gear_monitor.cli.main`` includes: ``run(options, argv) -> exit status`` takes the parsed
+options and the whole command line (``rclpy.init`` reads its ``--ros-args`` part) and raises
+:class:`~gear_vibration_sim.errors.GearSimError` for the CLI to print. The options are added from
+light modules only; the node, the detector and the analysis (numpy, scipy, numba, rclpy) are
+imported by the command that runs.
 
 monitor
     The ``monitor`` node (:mod:`gear_monitor.monitor_node`).
@@ -21,25 +23,21 @@ import argparse
 import contextlib
 import json
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Iterator, Sequence
 
-from rclpy.parameter import Parameter
-
-from gear_monitor.detection.alarms import AlarmConfig
-from gear_monitor.detection.baseline import Baseline, OperatingPoint
-from gear_monitor.detection.detector import DetectorConfig
 from gear_vibration_sim.bag.errors import BagTruncatedError
+from gear_vibration_sim.cli import commands
+from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, check_ros_args
 from gear_vibration_sim.errors import GearSimError, ParameterError
-from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.validation import require_int
 
-# The node, the analysis and Fig. 13 import the simulator's engine (scipy, numba: seconds), so
-# they are imported by the commands that need them, not by ``gear-monitor --help``.
+if TYPE_CHECKING:
+    from gear_monitor.detection.baseline import Baseline, OperatingPoint
+    from gear_monitor.detection.detector import DetectorConfig
 
 PROG = "gear-monitor"
-
-Run = Callable[[argparse.Namespace, Sequence[str]], int]
 
 
 def _require_matplotlib() -> None:
@@ -53,17 +51,48 @@ def _require_matplotlib() -> None:
 
 # -- monitor ------------------------------------------------------------------------------------
 
+MONITOR_DESCRIPTION = (
+    "The ROS 2 node 'monitor': the crack detector on <ns>/vibration/block, publishing\n"
+    "<ns>/monitor/indicators, <ns>/monitor/alarm (latched) and its status on /diagnostics.\n"
+    "It learns a baseline from the first healthy revolutions unless given a baseline file.")
+MONITOR_PARAMETERS = """\
+parameters (-p NAME:=VALUE; defaults and ranges: docs/monitor.md):
+  fixed for the run: gearbox_name, baseline_file, channel, points_per_revolution,
+    window_revolutions, hop_revolutions, baseline_revolutions, settle_revolutions, queue_depth
+  changeable at run time: speed_rpm, torque_Nm (0 = the simulator's reported operating point),
+    stale_timeout_s, k_warn, k_error, k_immediate, clear_ratio, raise_windows, clear_windows,
+    speed_tolerance_fraction, torque_tolerance_fraction"""
+MONITOR_EPILOG = f"""\
+{MONITOR_PARAMETERS}
+
+{ROS_ARGS_USAGE}
+
+examples:
+  gear-monitor monitor --ros-args -r __ns:=/gearbox1 -p baseline_revolutions:=200
+  gear-monitor monitor --baseline-file baseline.npz --ros-args -r __ns:=/gearbox1"""
+
+
 def _add_monitor_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baseline-file", metavar="FILE.npz",
                         help="baseline to monitor against (parameter baseline_file; default: "
                              "learn one from the stream)")
 
 
+def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
+    """``--help`` and the argument check of the ``monitor`` executable, before ``rclpy.init``
+    (see :func:`gear_vibration_sim.cli.commands.parse_node_command_line`)."""
+    commands.parse_node_command_line(prog, argv, MONITOR_DESCRIPTION, MONITOR_EPILOG)
+
+
 def _run_monitor(options: argparse.Namespace, argv: Sequence[str]) -> int:
-    from gear_monitor.nodes.monitor_node import run
+    check_ros_args(argv)
+    from rclpy.parameter import Parameter
+
+    from gear_monitor.nodes.monitor_node import MonitorNode
+    from gear_vibration_sim.nodes.runner import spin_node
     overrides = ([] if options.baseline_file is None
                  else [Parameter("baseline_file", value=options.baseline_file)])
-    return run(list(argv), overrides)
+    return spin_node(lambda: MonitorNode(parameter_overrides=overrides), f"{PROG} monitor", argv)
 
 
 # -- analyze and baseline -----------------------------------------------------------------------
@@ -74,9 +103,12 @@ def _add_detector_arguments(parser: argparse.ArgumentParser) -> None:
                     "node's defaults")
     group.add_argument("--channel", choices=CHANNEL_NAMES, metavar="CHANNEL",
                        help="block channel monitored (default pinion_y_acc_m_s2)")
-    group.add_argument("--points-per-revolution", type=int, metavar="P")
-    group.add_argument("--window-revolutions", type=int, metavar="N")
-    group.add_argument("--hop-revolutions", type=int, metavar="H")
+    group.add_argument("--points-per-revolution", type=int, metavar="P",
+                       help="samples per pinion revolution after angular resampling")
+    group.add_argument("--window-revolutions", type=int, metavar="N",
+                       help="revolutions averaged per analysis window")
+    group.add_argument("--hop-revolutions", type=int, metavar="H",
+                       help="revolutions between the starts of consecutive windows")
     group.add_argument("--baseline-revolutions", type=int, metavar="K",
                        help="healthy revolutions learned into a baseline")
     group.add_argument("--settle-revolutions", type=int, metavar="S",
@@ -85,7 +117,8 @@ def _add_detector_arguments(parser: argparse.ArgumentParser) -> None:
     recording.add_argument("--speed-rpm", type=float, metavar="RPM",
                            help="operating point of the whole recording, with --torque-Nm "
                                 "(default: the simulator's statuses on /diagnostics)")
-    recording.add_argument("--torque-Nm", type=float, metavar="NM")
+    recording.add_argument("--torque-Nm", type=float, metavar="NM",
+                           help="pinion torque of the whole recording, with --speed-rpm")
     recording.add_argument("--topic", help="block topic (default: the only .../vibration/block)")
     recording.add_argument("--gearbox",
                            help="gearbox whose status gives the operating point (default: the "
@@ -97,6 +130,8 @@ def _add_detector_arguments(parser: argparse.ArgumentParser) -> None:
 def _detector_config(options: argparse.Namespace, baseline: Baseline | None = None
                      ) -> DetectorConfig:
     """DetectorConfig from the options; unset ones from ``baseline``, then the defaults."""
+    from gear_monitor.detection.alarms import AlarmConfig
+    from gear_monitor.detection.detector import DetectorConfig
     given = {"channel": options.channel, "points_per_revolution": options.points_per_revolution,
              "window_revolutions": options.window_revolutions,
              "hop_revolutions": options.hop_revolutions,
@@ -116,6 +151,7 @@ def _detector_config(options: argparse.Namespace, baseline: Baseline | None = No
 
 
 def _operating_point(options: argparse.Namespace) -> OperatingPoint | None:
+    from gear_monitor.detection.baseline import OperatingPoint
     if options.speed_rpm is None and options.torque_Nm is None:
         return None
     if options.speed_rpm is None or options.torque_Nm is None:
@@ -157,6 +193,7 @@ def _add_analyze_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
+    from gear_monitor.detection.baseline import Baseline
     from gear_monitor.offline.analysis import analyze_recording, learn_baseline
     if options.plot:
         _require_matplotlib()
@@ -229,6 +266,7 @@ def _add_fig13_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _run_fig13(options: argparse.Namespace, argv: Sequence[str]) -> int:
     from gear_monitor.offline.fig13 import PAPER_INDICATORS, fig13
+    from gear_vibration_sim.model.params import load_gear_pair
     from gear_vibration_sim.numerics.limits import check_noise_std
     require_int("--revolutions", options.revolutions, 1)
     check_noise_std(options.noise_std)
@@ -249,14 +287,25 @@ def _run_fig13(options: argparse.Namespace, argv: Sequence[str]) -> int:
     return 0
 
 
-#: Name -> (help, add_arguments, run).
-SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Run]] = {
-    "monitor": ("run the crack monitor node on a live block stream",
-                _add_monitor_arguments, _run_monitor),
-    "analyze": ("run the crack monitor over a recording",
-                _add_analyze_arguments, _run_analyze),
-    "baseline": ("learn a baseline from a healthy recording, for the node's baseline_file",
-                 _add_baseline_arguments, _run_baseline),
-    "fig13": ("the paper's Fig. 13: residual indicators against crack grade",
-              _add_fig13_arguments, _run_fig13),
+COMMANDS: dict[str, Command] = {
+    "monitor": Command(
+        "run the crack monitor node on a live block stream", _add_monitor_arguments, _run_monitor,
+        MONITOR_EPILOG, MONITOR_DESCRIPTION, ros_args=True),
+    "analyze": Command(
+        "run the crack monitor over a recording", _add_analyze_arguments, _run_analyze,
+        "examples:\n"
+        "  gear-monitor analyze cracked.mcap --baseline healthy.mcap --plot z.png\n"
+        "  gear-monitor analyze run.mcap --baseline baseline.npz --json"),
+    "baseline": Command(
+        "learn a baseline from a healthy recording, for the node's baseline_file",
+        _add_baseline_arguments, _run_baseline,
+        "examples:\n"
+        "  gear-monitor baseline healthy.mcap -o baseline.npz\n"
+        "  gear-monitor baseline healthy.mcap -o baseline.npz --window-revolutions 10 --overwrite"),
+    "fig13": Command(
+        "the paper's Fig. 13: residual indicators against crack grade", _add_fig13_arguments,
+        _run_fig13,
+        "examples:\n"
+        "  gear-monitor fig13 --plot fig13.png\n"
+        "  gear-monitor fig13 --channel pinion_y_acc_m_s2 --noise-std 0.05 --json"),
 }

@@ -37,6 +37,12 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
+from gear_monitor.cli.replay import (
+    COMMAND,
+    DEFAULT_DELAY_S,
+    DEFAULT_QUEUE_DEPTH,
+    add_arguments,
+)
 from gear_vibration_sim.bag.errors import BagError, BagTruncatedError
 from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
 from gear_vibration_sim.bag.reader import BagMessage, BagReader
@@ -46,12 +52,6 @@ from gear_vibration_sim.nodes.runner import stop_on_signals
 from gear_vibration_sim.units import NS_PER_S
 
 CLOCK_TOPIC = "/clock"
-#: ``--clock`` given without a rate.
-DEFAULT_CLOCK_HZ = 100.0
-#: Writer history depth of the player's publishers.
-DEFAULT_QUEUE_DEPTH = 100
-#: Wait after creating the publishers, so that subscribers are matched before the first message.
-DEFAULT_DELAY_S = 0.5
 #: Longest wait for reliable subscribers to acknowledge the last messages: a little more than
 #: Fast DDS's 3 s heartbeat period, after which a reader acknowledges at the latest.
 ACK_TIMEOUT_S = 4.0
@@ -374,31 +374,6 @@ def _open(path: str, recover: bool) -> BagReader:
                                 error.readable_bytes) from None
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The player's command-line options (shared by ``gear-monitor replay`` and ``replay``)."""
-    parser.add_argument("files", nargs="+", metavar="FILE.mcap",
-                        help="recording(s); split parts are merged by log time")
-    parser.add_argument("--rate", type=float, help="speed factor (default 1)")
-    parser.add_argument("--loop", action="store_true", help="start again at the end")
-    parser.add_argument("--start-offset", type=float, metavar="S",
-                        help="skip the first S seconds of the recording")
-    parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
-    parser.add_argument("--clock", type=float, nargs="?", const=DEFAULT_CLOCK_HZ, metavar="HZ",
-                        help=f"publish /clock at HZ (default {DEFAULT_CLOCK_HZ:g}) and at every "
-                             f"message, for use_sim_time nodes")
-    parser.add_argument("--recover", action="store_true",
-                        help="play what a killed recorder left (file without summary/footer)")
-    parser.add_argument("--delay", type=float, metavar="S",
-                        help=f"wait S seconds for subscribers before the first message "
-                             f"(default {DEFAULT_DELAY_S:g})")
-    parser.add_argument("--wait-for-subscribers", type=int, metavar="N",
-                        help="before playing, wait until every played topic has N subscribers")
-    parser.add_argument("--queue-depth", type=int, metavar="N",
-                        help=f"publisher history depth (default {DEFAULT_QUEUE_DEPTH})")
-    parser.add_argument("--progress", action="store_true",
-                        help="show progress on stderr even if it is not a terminal")
-
-
 def _overrides(options: argparse.Namespace) -> list[Parameter]:
     """Command-line options as parameter overrides (they win over ``--ros-args -p``)."""
     pairs = [("files", [str(Path(f)) for f in options.files]), ("rate", options.rate),
@@ -447,7 +422,9 @@ def _play(options: argparse.Namespace, ros_args: Sequence[str], stop: list[bool]
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run gear_monitor replay FILE.mcap [options] [--ros-args ...]``."""
     argv = list(sys.argv[1:] if args is None else args)
-    parser = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0],
+                                     epilog=COMMAND.epilog,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
     options = parser.parse_args(remove_ros_args(argv))
     return run(options, [parser.prog, *argv])

@@ -45,6 +45,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from gear_monitor.cli.record import COMMAND, DEFAULT_QUEUE_DEPTH, add_arguments
 from gear_vibration_sim.bag.errors import BagExistsError, MessageTypeError
 from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
 from gear_vibration_sim.bag.schema import message_class
@@ -54,9 +55,6 @@ from gear_vibration_sim.nodes.runner import stop_on_signals
 
 #: Topic recorded besides the namespace's topics when no list is given (aggregated diagnostics).
 DIAGNOSTICS_TOPIC = "/diagnostics"
-#: Default subscription history depth: 1 s of a 1 kHz topic, the burst the simulator's own
-#: publishers keep. Memory is used only while messages wait, up to depth x message size.
-DEFAULT_QUEUE_DEPTH = 1000
 #: rosbag2's default topic polling interval.
 DEFAULT_DISCOVERY_PERIOD_S = 0.1
 #: How long the executor may block before the stop flag is looked at again.
@@ -302,26 +300,6 @@ class RecorderNode(Node):
         return receive
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The recorder's command-line options (shared by ``gear-monitor record`` and ``record``)."""
-    parser.add_argument("-o", "--output", metavar="FILE",
-                        help="MCAP file, or a directory for the default name "
-                             "(default: recording_<UTC time>.mcap here)")
-    parser.add_argument("--topics", nargs="+", metavar="TOPIC",
-                        help="topics to record (default: every topic of the node's namespace "
-                             "plus /diagnostics)")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing file")
-    parser.add_argument("--max-bytes", type=int, metavar="N",
-                        help="split into FILE_0.mcap, FILE_1.mcap... of at most N bytes")
-    parser.add_argument("--max-duration", type=float, metavar="S",
-                        help="split into files of at most S seconds")
-    parser.add_argument("--chunk-size", type=int, metavar="BYTES",
-                        help=f"uncompressed bytes per chunk, the most a killed recorder loses "
-                             f"(default {DEFAULT_CHUNK_SIZE})")
-    parser.add_argument("--queue-depth", type=int, metavar="N",
-                        help=f"subscription history depth (default {DEFAULT_QUEUE_DEPTH})")
-
-
 def _overrides(options: argparse.Namespace) -> list[Parameter]:
     """Command-line options as parameter overrides (they win over ``--ros-args -p``)."""
     pairs = [("output", options.output), ("topics", options.topics),
@@ -372,7 +350,9 @@ def _record(options: argparse.Namespace, ros_args: Sequence[str], stop: list[boo
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run gear_monitor record [options] [--ros-args ...]``."""
     argv = list(sys.argv[1:] if args is None else args)
-    parser = argparse.ArgumentParser(prog="record", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="record", description=__doc__.splitlines()[0],
+                                     epilog=COMMAND.epilog,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
     options = parser.parse_args(remove_ros_args(argv))
     return run(options, [parser.prog, *argv])

@@ -1,0 +1,62 @@
+"""``gear-monitor replay`` and ``ros2 run gear_monitor replay``: the player node's command line.
+
+Light: the node (:mod:`gear_monitor.nodes.player`, rclpy and mcap) is imported when it runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Sequence
+
+from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE
+
+#: ``--clock`` given without a rate.
+DEFAULT_CLOCK_HZ = 100.0
+#: Writer history depth of the player's publishers.
+DEFAULT_QUEUE_DEPTH = 100
+#: Wait after creating the publishers, so that subscribers are matched before the first message.
+DEFAULT_DELAY_S = 0.5
+
+HELP = "republish a recording with its recorded timing"
+EPILOG = f"""\
+{ROS_ARGS_USAGE}
+
+examples:
+  gear-monitor replay run.mcap --rate 2 --loop
+  gear-monitor replay run_0.mcap run_1.mcap --clock --ros-args -r /gearbox1/tach:=/tach"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The player's command-line options (``gear-monitor replay`` and the ``replay`` executable)."""
+    parser.add_argument("files", nargs="+", metavar="FILE.mcap",
+                        help="recording(s); split parts are merged by log time")
+    parser.add_argument("--rate", type=float, help="speed factor (default 1)")
+    parser.add_argument("--loop", action="store_true", help="start again at the end")
+    parser.add_argument("--start-offset", type=float, metavar="S",
+                        help="skip the first S seconds of the recording")
+    parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
+    parser.add_argument("--clock", type=float, nargs="?", const=DEFAULT_CLOCK_HZ, metavar="HZ",
+                        help=f"publish /clock at HZ (default {DEFAULT_CLOCK_HZ:g}) and at every "
+                             f"message, for use_sim_time nodes")
+    parser.add_argument("--recover", action="store_true",
+                        help="play what a killed recorder left (file without summary/footer)")
+    parser.add_argument("--delay", type=float, metavar="S",
+                        help=f"wait S seconds for subscribers before the first message "
+                             f"(default {DEFAULT_DELAY_S:g})")
+    parser.add_argument("--wait-for-subscribers", type=int, metavar="N",
+                        help="before playing, wait until every played topic has N subscribers")
+    parser.add_argument("--queue-depth", type=int, metavar="N",
+                        help=f"publisher history depth (default {DEFAULT_QUEUE_DEPTH})")
+    parser.add_argument("--progress", action="store_true",
+                        help="show progress on stderr even if it is not a terminal")
+
+
+
+def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
+    """Play the recording (:func:`gear_monitor.nodes.player.run`)."""
+    from gear_monitor.nodes import player
+    return player.run(options, argv)
+
+
+COMMAND = Command(HELP, add_arguments, run, EPILOG, ros_args=True)
