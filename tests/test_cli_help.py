@@ -68,7 +68,8 @@ def test_ros_args_are_removed_as_rcl_removes_them(argv):
 
 @pytest.mark.parametrize("args, message", [
     (["tvms", "--bogus"], "gear-sim tvms: error: unrecognized arguments: --bogus"),
-    (["tvms", "--ros-args", "-p", "a:=1.0"], "gear-sim tvms: error: --ros-args: this command starts no ROS node"),
+    (["tvms", "--ros-args", "-p", "a:=1.0"],
+     "gear-sim tvms: error: --ros-args: this command starts no ROS node"),
     (["run", "-p", "speed_rpm:=3000.0"], "gear-sim run: error: unrecognized arguments: -p speed_rpm:=3000.0 "
                                          "(ROS arguments go after --ros-args)"),
     (["tvms", "--points-per-mesh", "0"], "gear-sim tvms: error: points_per_mesh"),

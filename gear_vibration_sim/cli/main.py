@@ -39,9 +39,11 @@ if TYPE_CHECKING:
     from gear_vibration_sim.model.stiffness import MeshStiffness
 
 PROG = "gear-sim"
-DESCRIPTION = """Spur-gear pair with a tooth-root crack (after Ren et al., Machines 2022, 10, 664): mesh
+DESCRIPTION = """\
+Spur-gear pair with a tooth-root crack (after Ren et al., Machines 2022, 10, 664): mesh
 stiffness, offline dynamics and the real-time ROS 2 simulator node."""
-EPILOG = """'gear-sim COMMAND --help' shows a command's options and examples.
+EPILOG = """\
+'gear-sim COMMAND --help' shows a command's options and examples.
 
 examples:
   gear-sim tvms --crack-depth-mm 1.0 --json
