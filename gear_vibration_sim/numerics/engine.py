@@ -61,7 +61,8 @@ from .limits import (
     check_torque_nm,
 )
 from .mesh_tables import MeshTables
-from .operating import UPDATE_INTERVAL_S, OperatingProcess, OperatingProfile
+from .operating import UPDATE_INTERVAL_S, OperatingProfile
+from .operating_process import OperatingProcess
 
 #: Anti-aliasing filter: pass band edge as a fraction of the output rate (the usable band), its
 #: largest deviation from 0 dB in the pass band, and its least attenuation from ``1 - PASS_FRACTION``

@@ -9,17 +9,14 @@ time ``tau`` (``E[z(t) z(t + s)] = exp(-|s| / tau)``), sampled exactly on the en
     speed  = nominal speed  (1 + speed_wander_fraction tanh(z_w) + speed_jitter_fraction tanh(z_j))
     torque = nominal torque (1 + torque_band_fraction tanh(z_t))
 
-The processes start at 0 (the run starts at the set point) and are drawn from their own seeded
-generator, one deviate per process and update in a fixed order, so a run is reproducible and does
-not depend on how it is cut into blocks.
+The processes start at 0 (the run starts at the set point); they run in
+:class:`~gear_vibration_sim.numerics.operating_process.OperatingProcess`. This module is pure
+Python, so that the command lines' ``--help`` can state the profile's defaults.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-
-import numpy as np
 
 from gear_vibration_sim.validation import require_range
 
@@ -84,33 +81,3 @@ class OperatingProfile:
 DEMO_PROFILE = OperatingProfile(speed_wander_fraction=0.005, speed_wander_time_s=2.0,
                                 speed_jitter_fraction=0.0005, speed_jitter_time_s=0.05,
                                 torque_band_fraction=0.01, torque_time_s=1.0)
-
-
-class OperatingProcess:
-    """The three processes of a profile, advanced one update at a time.
-
-    Parameters
-    ----------
-    profile : OperatingProfile
-    seed : int or None
-        Seed of the processes' generator (independent of the engine's noise).
-    """
-
-    def __init__(self, profile: OperatingProfile, seed: int | None):
-        self.profile = profile
-        self._rng = np.random.default_rng(None if seed is None else [seed, 1])
-        self._z = np.zeros(3)
-        times = (profile.speed_wander_time_s, profile.speed_jitter_time_s, profile.torque_time_s)
-        self._a = np.array([math.exp(-UPDATE_INTERVAL_S / tau) for tau in times])
-        self._b = np.sqrt(1.0 - self._a ** 2)
-
-    def factors(self) -> tuple[float, float]:
-        """(speed factor, torque factor) of the current update."""
-        p = self.profile
-        wander, jitter, torque = np.tanh(self._z)
-        return (1.0 + p.speed_wander_fraction * wander + p.speed_jitter_fraction * jitter,
-                1.0 + p.torque_band_fraction * torque)
-
-    def step(self) -> None:
-        """Advance to the next update."""
-        self._z = self._a * self._z + self._b * self._rng.standard_normal(3)
