@@ -134,7 +134,7 @@ def live(seconds: float) -> dict:
     namespace = ["--ros-args", "-r", "__ns:=/bench_monitor"]
     log = tempfile.TemporaryFile()
     processes = {
-        "sim": subprocess.Popen([sys.executable, "-m", "gear_vibration_sim.nodes.sim_node", *namespace,
+        "sim": subprocess.Popen([sys.executable, "-m", "gear_vibration_sim.cli.run", *namespace,
                                  "-p", "seed:=1"], env=env, stderr=subprocess.DEVNULL),
         "monitor": subprocess.Popen([sys.executable, "-m", "gear_monitor.nodes.monitor_node",
                                      *namespace], env=env, stderr=log),

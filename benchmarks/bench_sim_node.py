@@ -90,7 +90,7 @@ def measure_node(sample_rate_hz: float, duration_s: float) -> dict[str, float]:
     topics["/diagnostics"] = "diagnostic_msgs/msg/DiagnosticArray"
     block_topic = f"{NAMESPACE}/vibration/block"
     with TopicRecorder(topics) as subscriber:
-        node = RosProcess.python_module("gear_vibration_sim.nodes.sim_node", [
+        node = RosProcess.python_module("gear_vibration_sim.cli.run", [
             "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", f"sample_rate_hz:={sample_rate_hz:.1f}",
             "-p", "seed:=1"])
         try:

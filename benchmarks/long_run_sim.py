@@ -33,7 +33,7 @@ def main() -> None:
     parser.add_argument("--duration-s", type=float, default=600.0)
     args = parser.parse_args()
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    sim = subprocess.Popen([sys.executable, "-m", "gear_vibration_sim.nodes.sim_node", "--ros-args",
+    sim = subprocess.Popen([sys.executable, "-m", "gear_vibration_sim.cli.run", "--ros-args",
                             "-r", "__ns:=/long_run", "-p", "seed:=1"], env=env)
     rclpy.init()
     node = rclpy.create_node("long_run_counter")

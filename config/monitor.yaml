@@ -7,9 +7,10 @@
   ros__parameters:
     # Fixed for the run (read-only once the node runs).
     # gearbox_name: gearbox1    # default: the namespace without '/', or "gearbox" (as the sim)
+    gear_config: ""             # gear-pair YAML (mesh order = pinion teeth); "" = paper Table 2
     baseline_file: ""           # .npz from `gear-monitor baseline`; "" = learn from the stream
     channel: pinion_y_acc_m_s2  # block channel monitored
-    points_per_revolution: 512
+    points_per_revolution: 1024
     window_revolutions: 20      # revolutions per window (must match a baseline file's)
     hop_revolutions: 5          # revolutions between verdicts
     baseline_revolutions: 400   # healthy revolutions learned (>= window + 9 hops)

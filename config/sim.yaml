@@ -7,9 +7,9 @@
     # Fixed for the run (read-only once the node runs).
     gear_config: ""             # gear-pair YAML; "" = the paper's Table 2
     # gearbox_name: gearbox1    # default: the namespace without '/', or "gearbox"
-    sample_rate_hz: 20000.0     # Hz
+    sample_rate_hz: 25600.0     # Hz
     block_duration_s: 0.05      # s per vibration/block message (1000 samples)
-    dashboard_rate_hz: 1000.0   # Hz; must divide sample_rate_hz
+    dashboard_rate_hz: 800.0    # Hz; must divide sample_rate_hz
     seed: -1                    # noise and profile seed; -1 = random (the seed used is logged)
     # Operating profile (docs/dynamics.md, "Operating conditions"): speed and torque vary about
     # their set points; fractions are half widths of the band, 0 = off (the default).

@@ -44,7 +44,7 @@ from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
 from gear_vibration_sim.resources import config_path
 
-SIM = "gear_vibration_sim.nodes.sim_node"
+SIM = "gear_vibration_sim.cli.run"
 MONITOR = "gear_monitor.nodes.monitor_node"
 CONFIG = DetectorConfig(window_revolutions=10, hop_revolutions=5)
 REVOLUTION_S = 60.0 / DEFAULT_SPEED_RPM

@@ -339,13 +339,13 @@ def test_refuses_to_overwrite_unless_told(tmp_path):
 # --- the real simulator --------------------------------------------------------------------------
 
 def test_records_the_simulator_node(tmp_path):
-    pytest.importorskip("gear_vibration_sim.nodes.sim_node")
+    pytest.importorskip("gear_vibration_sim.cli.run")
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     namespace = "/rec_sim"
     path = tmp_path / "sim.mcap"
-    with RosProcess.python_module("gear_vibration_sim.nodes.sim_node",
+    with RosProcess.python_module("gear_vibration_sim.cli.run",
                                   ["--ros-args", "-r", f"__ns:={namespace}"]) as sim, \
             start_recorder("-o", str(path), "--ros-args", "-r", f"__ns:={namespace}") as recorder:
         recorder.wait_for_output(f"subscribed to {namespace}/vibration/block", 30.0)

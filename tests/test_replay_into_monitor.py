@@ -59,11 +59,11 @@ def test_replay_reproduces_live_alarm_times(tmp_path):
     learn_baseline(healthy, CONFIG).save(baseline)
     recording = tmp_path / "live.mcap"
 
-    recorder = RosProcess.python_module("gear_monitor.nodes.recorder", [
+    recorder = RosProcess.python_module("gear_monitor.cli.record", [
         "--output", str(recording), "--topics", BLOCKS, "/diagnostics", ALARM])
     live_alarms = TopicRecorder({ALARM: ARRAY})
     monitor = start_monitor(baseline)
-    sim = RosProcess.python_module("gear_vibration_sim.nodes.sim_node", [
+    sim = RosProcess.python_module("gear_vibration_sim.cli.run", [
         "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", "seed:=5",
         "-p", "crack_schedule_times_s:=[4.0]", "-p", "crack_schedule_depths_mm:=[1.5]"])
     try:
@@ -82,7 +82,7 @@ def test_replay_reproduces_live_alarm_times(tmp_path):
 
     replayed_alarms = TopicRecorder({ALARM: ARRAY})
     monitor = start_monitor(baseline)
-    player = RosProcess.python_module("gear_monitor.nodes.player", [
+    player = RosProcess.python_module("gear_monitor.cli.replay", [
         str(recording), "--topics", BLOCKS, "/diagnostics", "--wait-for-subscribers", "1"])
     try:
         replayed_alarms.wait_until(ALARM, lambda r: transitions(m.msg.status[0] for m in r),

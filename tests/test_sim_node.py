@@ -41,7 +41,7 @@ RATE = 20_000.0
 BLOCK = 1000
 RATE_ARGS = ["-p", f"sample_rate_hz:={RATE}", "-p", "dashboard_rate_hz:=1000.0"]
 SCHEDULE_SAMPLE = 40_250                  # 2.0125 s
-NODE_MODULE = "gear_vibration_sim.nodes.sim_node"
+NODE_MODULE = "gear_vibration_sim.cli.run"
 TOPICS = {
     f"{NAMESPACE}/vibration/block": "sensor_msgs/msg/PointCloud2",
     f"{NAMESPACE}/dashboard/pinion_accel": "geometry_msgs/msg/AccelStamped",

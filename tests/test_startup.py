@@ -83,7 +83,7 @@ def test_node_executables_print_help_without_importing_the_node(executable):
 
 def test_sim_node_module_prints_help_instead_of_starting():
     # Imports the node (seconds), but must exit at once with the help, not spin.
-    result = subprocess.run([sys.executable, "-m", "gear_vibration_sim.nodes.sim_node", "--help"],
+    result = subprocess.run([sys.executable, "-m", "gear_vibration_sim.cli.run", "--help"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("usage: sim [-h] [--ros-args ...]")

@@ -101,7 +101,7 @@ def demo_processes(gearboxes: int, onset_s: float, step_s: float, output: Path, 
         "vibration/block", "tach", "dashboard/pinion_accel", "dashboard/gear_accel",
         "dashboard/pinion_displacement", "dashboard/gear_displacement", "dashboard/mesh",
         "monitor/indicators", "monitor/alarm")]
-    record = [python, "-m", "gear_monitor.nodes.recorder", "--output", str(output), "--topics", *topics]
+    record = [python, "-m", "gear_monitor.cli.record", "--output", str(output), "--topics", *topics]
     if overwrite:
         record.append("--overwrite")
     specs = [ProcessSpec("recorder", tuple(record))]
@@ -112,7 +112,7 @@ def demo_processes(gearboxes: int, onset_s: float, step_s: float, output: Path, 
             monitor += ["-p", f"baseline_revolutions:={baseline_revolutions}"]
         specs.append(ProcessSpec(f"monitor{k}", tuple(monitor)))
     for k, ns in enumerate(namespaces, start=1):
-        sim = [python, "-m", "gear_vibration_sim.nodes.sim_node", "--ros-args", "-r", f"__ns:={ns}",
+        sim = [python, "-m", "gear_vibration_sim.cli.run", "--ros-args", "-r", f"__ns:={ns}",
                "-p", f"gearbox_name:=gearbox{k}", "-p", f"seed:={seed + k}",
                *scenario_schedule(k, onset_s, step_s).ros_arguments(), *profile_arguments(DEMO_PROFILE)]
         specs.append(ProcessSpec(f"sim{k}", tuple(sim)))

@@ -6,15 +6,13 @@ Light: the node (:mod:`gear_monitor.nodes.recorder`, rclpy and mcap) is imported
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Sequence
 
+from gear_monitor.nodes.defaults import RECORDER_QUEUE_DEPTH
 from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
 from gear_vibration_sim.cli.commands import Command
-from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE
-
-#: Default subscription history depth: 1 s of a 1 kHz topic, the burst the simulator's own
-#: publishers keep. Memory is used only while messages wait, up to depth x message size.
-DEFAULT_QUEUE_DEPTH = 1000
+from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, remove_ros_args
 
 HELP = "record topics to an MCAP file (rosbag2-compatible)"
 EPILOG = f"""\
@@ -42,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"uncompressed bytes per chunk, the most a killed recorder loses "
                              f"(default {DEFAULT_CHUNK_SIZE})")
     parser.add_argument("--queue-depth", type=int, metavar="N",
-                        help=f"subscription history depth (default {DEFAULT_QUEUE_DEPTH})")
+                        help=f"subscription history depth (default {RECORDER_QUEUE_DEPTH})")
 
 
 
@@ -53,3 +51,18 @@ def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 COMMAND = Command(HELP, add_arguments, run, EPILOG, ros_args=True)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run gear_monitor record [options] [--ros-args ...]``."""
+    argv = list(sys.argv[1:] if args is None else args)
+    parser = argparse.ArgumentParser(prog="record", description=HELP,
+                                     epilog=COMMAND.epilog,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    options = parser.parse_args(remove_ros_args(argv))
+    return run(options, [parser.prog, *argv])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

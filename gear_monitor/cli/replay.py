@@ -6,17 +6,12 @@ Light: the node (:mod:`gear_monitor.nodes.player`, rclpy and mcap) is imported w
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Sequence
 
+from gear_monitor.nodes.defaults import PLAYER_CLOCK_HZ, PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH
 from gear_vibration_sim.cli.commands import Command
-from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE
-
-#: ``--clock`` given without a rate.
-DEFAULT_CLOCK_HZ = 100.0
-#: Writer history depth of the player's publishers.
-DEFAULT_QUEUE_DEPTH = 100
-#: Wait after creating the publishers, so that subscribers are matched before the first message.
-DEFAULT_DELAY_S = 0.5
+from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, remove_ros_args
 
 HELP = "republish a recording with its recorded timing"
 EPILOG = f"""\
@@ -36,18 +31,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start-offset", type=float, metavar="S",
                         help="skip the first S seconds of the recording")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
-    parser.add_argument("--clock", type=float, nargs="?", const=DEFAULT_CLOCK_HZ, metavar="HZ",
-                        help=f"publish /clock at HZ (default {DEFAULT_CLOCK_HZ:g}) and at every "
+    parser.add_argument("--clock", type=float, nargs="?", const=PLAYER_CLOCK_HZ, metavar="HZ",
+                        help=f"publish /clock at HZ (default {PLAYER_CLOCK_HZ:g}) and at every "
                              f"message, for use_sim_time nodes")
     parser.add_argument("--recover", action="store_true",
                         help="play what a killed recorder left (file without summary/footer)")
     parser.add_argument("--delay", type=float, metavar="S",
                         help=f"wait S seconds for subscribers before the first message "
-                             f"(default {DEFAULT_DELAY_S:g})")
+                             f"(default {PLAYER_DELAY_S:g})")
     parser.add_argument("--wait-for-subscribers", type=int, metavar="N",
                         help="before playing, wait until every played topic has N subscribers")
     parser.add_argument("--queue-depth", type=int, metavar="N",
-                        help=f"publisher history depth (default {DEFAULT_QUEUE_DEPTH})")
+                        help=f"publisher history depth (default {PLAYER_QUEUE_DEPTH})")
     parser.add_argument("--progress", action="store_true",
                         help="show progress on stderr even if it is not a terminal")
 
@@ -60,3 +55,18 @@ def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 COMMAND = Command(HELP, add_arguments, run, EPILOG, ros_args=True)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run gear_monitor replay FILE.mcap [options] [--ros-args ...]``."""
+    argv = list(sys.argv[1:] if args is None else args)
+    parser = argparse.ArgumentParser(prog="replay", description=HELP,
+                                     epilog=COMMAND.epilog,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    options = parser.parse_args(remove_ros_args(argv))
+    return run(options, [parser.prog, *argv])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

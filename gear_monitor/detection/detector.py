@@ -32,7 +32,7 @@ from gear_vibration_sim.validation import require_int, require_range
 from .alarms import AlarmConfig, AlarmLevel, AlarmMonitor, AlarmTransition
 from .baseline import Baseline, BaselineBuilder, OperatingPoint, minimum_baseline_revolutions
 from .indicators import Indicators, RegularComponents, normalised_residual
-from .resampling import RevolutionBatch, RevolutionResampler
+from .resampling import DEFAULT_POINTS_PER_REVOLUTION, RevolutionBatch, RevolutionResampler
 from .stream_events import StreamEvent
 from .synchronous_average import SlidingSynchronousAverage
 
@@ -85,7 +85,7 @@ class DetectorConfig:
     """
 
     channel: str = "pinion_y_acc_m_s2"
-    points_per_revolution: int = 512
+    points_per_revolution: int = DEFAULT_POINTS_PER_REVOLUTION
     baseline_revolutions: int = 400
     settle_revolutions: int = 10
     window_revolutions: int = 20

@@ -37,6 +37,10 @@ from .stream_events import EVENT_CODES, KIND_CODES, StreamEvent, StreamEventKind
 
 TWO_PI = 2.0 * math.pi
 
+#: Angle points per resampled revolution: at least the samples per revolution of the default
+#: stream (640 at 25.6 kHz and 2400 rpm), so that no order of its usable band aliases.
+DEFAULT_POINTS_PER_REVOLUTION = 1024
+
 #: A valid step of the wrapped angle advances by more than 0 and less than this (rad); anything
 #: else (standstill, reversal, a jump) breaks the revolution being collected.
 MAX_ANGLE_STEP_RAD = math.pi
@@ -149,7 +153,7 @@ class RevolutionResampler:
         ``sample_index`` jumps are detected exactly whatever this value.
     """
 
-    def __init__(self, points_per_revolution: int = 512, *, sample_rate_hz: float | None = None,
+    def __init__(self, points_per_revolution: int = DEFAULT_POINTS_PER_REVOLUTION, *, sample_rate_hz: float | None = None,
                  gap_tolerance: float = 0.5):
         self._points = require_int("points_per_revolution", points_per_revolution, 8, 1 << 20)
         self._gap_tolerance = require_range("gap_tolerance", gap_tolerance, 0.0, 1e3,
@@ -380,7 +384,7 @@ class RevolutionResampler:
 
 
 def resample_revolutions(time_s: np.ndarray, angle_rad: np.ndarray, values: np.ndarray,
-                         points_per_revolution: int = 512,
+                         points_per_revolution: int = DEFAULT_POINTS_PER_REVOLUTION,
                          sample_index: np.ndarray | None = None,
                          sample_rate_hz: float | None = None) -> ResampleResult:
     """Resample a whole recording at once (offline use of :class:`RevolutionResampler`).

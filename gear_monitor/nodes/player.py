@@ -34,10 +34,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
-from gear_monitor.cli.replay import COMMAND, DEFAULT_DELAY_S, DEFAULT_QUEUE_DEPTH, add_arguments
 from gear_vibration_sim.bag.errors import BagError, BagTruncatedError
 from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
 from gear_vibration_sim.bag.reader import BagMessage, BagReader
@@ -45,6 +43,8 @@ from gear_vibration_sim.bag.schema import message_class
 from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.nodes.runner import stop_on_signals
 from gear_vibration_sim.units import NS_PER_S
+
+from .defaults import PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH
 
 CLOCK_TOPIC = "/clock"
 #: Longest wait for reliable subscribers to acknowledge the last messages: a little more than
@@ -60,7 +60,7 @@ class PlaybackError(BagError):
     """The recording cannot be played as asked (no messages, unknown topic, mixed types)."""
 
 
-def publisher_qos(offered: Sequence[QoSProfile], depth: int = DEFAULT_QUEUE_DEPTH) -> QoSProfile:
+def publisher_qos(offered: Sequence[QoSProfile], depth: int = PLAYER_QUEUE_DEPTH) -> QoSProfile:
     """QoS the player offers on a topic, from the recorded publishers' profiles.
 
     Reliable if any recorded publisher was reliable, transient local if any was: a reliable or
@@ -173,8 +173,8 @@ class PlayerNode(Node):
         topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or []
         self._clock_hz = self.declare_parameter("clock_hz", 0.0).value
         recover = self.declare_parameter("recover", False).value
-        self._delay_s = self.declare_parameter("delay_s", DEFAULT_DELAY_S).value
-        depth = self.declare_parameter("queue_depth", DEFAULT_QUEUE_DEPTH).value
+        self._delay_s = self.declare_parameter("delay_s", PLAYER_DELAY_S).value
+        depth = self.declare_parameter("queue_depth", PLAYER_QUEUE_DEPTH).value
         progress = self.declare_parameter("progress", False).value
         self._wait_for_subscribers = self.declare_parameter("wait_for_subscribers", 0).value
         _require("files", files, bool(files), "at least one file")
@@ -412,18 +412,3 @@ def _play(options: argparse.Namespace, ros_args: Sequence[str], stop: list[bool]
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
-
-
-def main(args: Sequence[str] | None = None) -> int:
-    """``ros2 run gear_monitor replay FILE.mcap [options] [--ros-args ...]``."""
-    argv = list(sys.argv[1:] if args is None else args)
-    parser = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0],
-                                     epilog=COMMAND.epilog,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(parser)
-    options = parser.parse_args(remove_ros_args(argv))
-    return run(options, [parser.prog, *argv])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -43,15 +43,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import remove_ros_args
 
-from gear_monitor.cli.record import COMMAND, DEFAULT_QUEUE_DEPTH, add_arguments
 from gear_vibration_sim.bag.errors import BagExistsError, MessageTypeError
 from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
 from gear_vibration_sim.bag.schema import message_class
 from gear_vibration_sim.bag.writer import BagWriter
 from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.nodes.runner import stop_on_signals
+
+from .defaults import RECORDER_QUEUE_DEPTH
 
 #: Topic recorded besides the namespace's topics when no list is given (aggregated diagnostics).
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -61,7 +61,7 @@ DEFAULT_DISCOVERY_PERIOD_S = 0.1
 _SPIN_TIMEOUT_S = 0.1
 
 
-def subscription_qos(offered: Sequence[QoSProfile], depth: int = DEFAULT_QUEUE_DEPTH) -> QoSProfile:
+def subscription_qos(offered: Sequence[QoSProfile], depth: int = RECORDER_QUEUE_DEPTH) -> QoSProfile:
     """The QoS to subscribe with so that every offered profile matches (rosbag2's rule).
 
     Reliable if every publisher is reliable, else best effort (a reliable request does not match a
@@ -151,7 +151,7 @@ class RecorderNode(Node):
         max_bytes = self.declare_parameter("max_bytes", 0).value
         max_duration_s = self.declare_parameter("max_duration_s", 0.0).value
         chunk_size = self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE).value
-        self._depth = self.declare_parameter("queue_depth", DEFAULT_QUEUE_DEPTH).value
+        self._depth = self.declare_parameter("queue_depth", RECORDER_QUEUE_DEPTH).value
         period = self.declare_parameter("discovery_period_s", DEFAULT_DISCOVERY_PERIOD_S).value
         if self._depth < 1:
             raise ParameterError("queue_depth", self._depth, "an integer >= 1")
@@ -345,18 +345,3 @@ def _record(options: argparse.Namespace, ros_args: Sequence[str], stop: list[boo
             node.close()  # also after an unexpected exception: the file stays readable
             node.destroy_node()
         rclpy.try_shutdown()
-
-
-def main(args: Sequence[str] | None = None) -> int:
-    """``ros2 run gear_monitor record [options] [--ros-args ...]``."""
-    argv = list(sys.argv[1:] if args is None else args)
-    parser = argparse.ArgumentParser(prog="record", description=__doc__.splitlines()[0],
-                                     epilog=COMMAND.epilog,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(parser)
-    options = parser.parse_args(remove_ros_args(argv))
-    return run(options, [parser.prog, *argv])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

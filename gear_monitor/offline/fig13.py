@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear_monitor.detection.indicators import compute_indicators
-from gear_monitor.detection.resampling import RevolutionResampler
+from gear_monitor.detection.resampling import DEFAULT_POINTS_PER_REVOLUTION, RevolutionResampler
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import GearPair
 from gear_vibration_sim.numerics.engine import StreamingEngine
@@ -76,7 +76,7 @@ class Fig13Result:
 
 
 def synchronous_average(pair: GearPair, crack: RootCrack | None, channel: str, revolutions: int,
-                        noise_std: float, seed: int, points_per_revolution: int = 512) -> np.ndarray:
+                        noise_std: float, seed: int, points_per_revolution: int = DEFAULT_POINTS_PER_REVOLUTION) -> np.ndarray:
     """Time-synchronous average of ``channel`` over ``revolutions`` revolutions of an offline run."""
     engine = StreamingEngine(pair, crack=crack, noise_std=noise_std, seed=seed)
     resampler = RevolutionResampler(points_per_revolution, sample_rate_hz=engine.sample_rate)

@@ -2,13 +2,14 @@
 
 The command line is the node's: no options of its own, ROS arguments after ``--ros-args``
 (namespace, parameters, parameter files). The help texts here are also those of
-``python -m gear_vibration_sim.nodes.sim_node --help`` and ``ros2 run gear_vibration_sim sim
+``python -m gear_vibration_sim.cli.run --help`` and ``ros2 run gear_vibration_sim sim
 --help``, which print them instead of starting the node (:func:`parse_node_command_line`).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Sequence
 
 from gear_vibration_sim.numerics.limits import (
@@ -83,3 +84,21 @@ def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 COMMAND = commands.Command(HELP, add_arguments, run, EPILOG, DESCRIPTION, ros_args=True)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until Ctrl-C or SIGTERM; returns the exit status (0, or 2 on a bad setting).
+
+    ``args`` is the command line after the program name (default ``sys.argv[1:]``): ROS
+    arguments only; ``--help`` prints the parameters instead of starting the node. This is
+    ``ros2 run gear_vibration_sim sim`` and ``python -m gear_vibration_sim.cli.run``.
+    """
+    argv = list(sys.argv[1:] if args is None else args)
+    parse_node_command_line("sim", argv)
+    from gear_vibration_sim.nodes.runner import spin_node
+    from gear_vibration_sim.nodes.sim_node import NODE_NAME, SimNode
+    return spin_node(SimNode, NODE_NAME, [NODE_NAME, *argv])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -78,7 +78,7 @@ TACH_TOPIC = "tach"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
 TACH_SOURCE = "pinion"
-DEFAULT_DASHBOARD_RATE_HZ = 1000.0
+DEFAULT_DASHBOARD_RATE_HZ = 800.0
 #: Longest burst of messages the node publishes in one timer tick, in simulated seconds; every
 #: history depth covers it.
 BURST_S = 1.0

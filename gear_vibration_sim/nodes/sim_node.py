@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 import secrets
-import sys
 import time
 from dataclasses import dataclass
 from fractions import Fraction
@@ -70,7 +69,7 @@ from gear_vibration_sim.numerics.operating import OperatingProfile
 from gear_vibration_sim.units import NS_PER_S
 
 from .parameters import descriptor, integers_as_doubles
-from .runner import default_gearbox_name, publishing_until_shutdown, spin_node
+from .runner import default_gearbox_name, publishing_until_shutdown
 
 NODE_NAME = "sim"
 #: Read-only parameters of the operating profile (``operating.OperatingProfile``'s fields).
@@ -390,19 +389,3 @@ class SimNode(Node):
         with publishing_until_shutdown(self.context):
             self._topic_publishers[DIAGNOSTICS_TOPIC].publish(
                 diagnostics_message(now_ns, self.gearbox_name, level, message, values))
-
-
-def main(args: list[str] | None = None) -> int:
-    """Run the node until Ctrl-C or SIGTERM; returns the exit status (0, or 2 on a bad setting).
-
-    ``args`` is the command line after the program name (default ``sys.argv[1:]``): ROS
-    arguments only; ``--help`` prints the parameters instead of starting the node.
-    """
-    from gear_vibration_sim.cli.run import parse_node_command_line
-    argv = list(sys.argv[1:] if args is None else args)
-    parse_node_command_line(NODE_NAME, argv)
-    return spin_node(SimNode, NODE_NAME, [NODE_NAME, *argv])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

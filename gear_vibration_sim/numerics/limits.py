@@ -10,10 +10,13 @@ from __future__ import annotations
 from gear_vibration_sim.validation import require_range
 
 DEFAULT_SPEED_RPM = 2400.0
-#: Pinion torque that gives the paper's healthy peak delta of about 1.25e-7 m at 2400 rpm
-#: (section 4.2; the paper does not state its torque). See README, "Dynamics".
-DEFAULT_TORQUE_NM = 0.68
-DEFAULT_SAMPLE_RATE_HZ = 20_000.0
+#: Pinion torque that gives the paper's healthy peak delta of 1.25e-7 m at 2400 rpm in the raw
+#: model response (the integrator's own samples, no output filter), as the paper's Newmark
+#: solution is (section 4.2; the paper does not state its torque). See README, "Dynamics".
+DEFAULT_TORQUE_NM = 0.62
+#: Output rate: a standard vibration-acquisition rate whose usable band (fs / 2.56 = 10 kHz)
+#: holds the first ten mesh harmonics at the default speed (docs/dynamics.md, "Output rate").
+DEFAULT_SAMPLE_RATE_HZ = 25_600.0
 DEFAULT_INTERNAL_RATE_HZ = 200_000.0
 #: Duration of one block of the simulator node's stream (and of the offline writers' blocks).
 DEFAULT_BLOCK_DURATION_S = 0.05

@@ -1,0 +1,12 @@
+"""Defaults of the recorder and player nodes, pure Python (their command lines' ``--help`` states
+them without importing rclpy)."""
+
+#: Recorder subscription history depth: 1 s of a 1 kHz topic, the burst the simulator's own
+#: publishers keep. Memory is used only while messages wait, up to depth x message size.
+RECORDER_QUEUE_DEPTH = 1000
+#: ``--clock`` given without a rate.
+PLAYER_CLOCK_HZ = 100.0
+#: Writer history depth of the player's publishers.
+PLAYER_QUEUE_DEPTH = 100
+#: Wait after creating the publishers, so that subscribers are matched before the first message.
+PLAYER_DELAY_S = 0.5
