@@ -19,8 +19,8 @@ start-up learning), but every run wanders:
 
 False alarms are counted per hour of healthy running (WARN or ERROR transitions), with the share
 of windows reported "baseline not applicable" (not judged). Channels: the mesh deflection delta
-and the pinion y acceleration, at ``--sample-rate-hz`` (default 51.2 kHz: the rate the simulator
-moves to; at 20 kHz the acceleration aliases).
+and the pinion y acceleration, at ``--sample-rate-hz`` (default: the simulator's default output
+rate).
 
     python benchmarks/bench_detection_conditions.py            # the docs/monitor.md table
     python benchmarks/bench_detection_conditions.py --quick    # about a minute
@@ -39,6 +39,7 @@ from gear_monitor.detection.detector import CrackDetector, DetectorConfig
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
 
 GRADES = {1: 0.5, 2: 1.0, 3: 1.5, 4: 2.0}
 CRACK_ANGLE_DEG = 50.0
@@ -119,7 +120,7 @@ def main() -> None:
     parser.add_argument("--horizon-s", type=float, default=5.0)
     parser.add_argument("--healthy-minutes", type=float, default=10.0)
     parser.add_argument("--noise-std", type=float, default=0.05)
-    parser.add_argument("--sample-rate-hz", type=float, default=51200.0)
+    parser.add_argument("--sample-rate-hz", type=float, default=DEFAULT_SAMPLE_RATE_HZ)
     parser.add_argument("--channel", choices=CHANNELS, action="append",
                         help="channel(s) to run (default: both)")
     parser.add_argument("--baseline-wander", action="store_true",
