@@ -5,7 +5,7 @@ sends by default: 20 kHz x 18 float64 channels in 50 ms PointCloud2 blocks (20 m
 144 kB) and five dashboard topics at 1 kHz (AccelStamped x 2, Vector3Stamped x 3), all reliable
 with 1 s of history.
 For one and for four gearboxes (namespaces ``/bench_gb<i>``) the recorder
-(``python -m gear_monitor.cli record``) records them; the run prints messages published versus
+(``python -m gear_monitor.cli.main record``) records them; the run prints messages published versus
 recorded, the recorder's CPU share (process CPU time / wall time while the publishers publish)
 and the file's bytes per simulated second. The one-gearbox file is then replayed into a listener
 process (``listen`` mode), and achieved inter-message times are compared with the recorded ones.

@@ -1,6 +1,6 @@
 """CPU share of the ``sim`` node at the default rate, and the highest sample rate it keeps up with.
 
-For each sample rate the node runs as its own process (``python -m gear_vibration_sim.sim_node``,
+For each sample rate the node runs as its own process (``python -m gear_vibration_sim.cli.run``,
 dashboard at its default 1 kHz) with one subscriber process receiving the block stream and every
 dashboard and tach topic, as a monitor and a dashboard would. After a warm-up it is measured for
 ``--duration`` seconds:

@@ -1,4 +1,4 @@
-"""Alarm thresholds, persistence, hysteresis, severity and applicability (gear_monitor.alarms)."""
+"""Alarm thresholds, persistence, hysteresis, severity and applicability (gear_monitor.detection.alarms)."""
 
 import numpy as np
 import pytest

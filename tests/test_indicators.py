@@ -1,4 +1,4 @@
-"""Condition indicators (gear_monitor.indicators)."""
+"""Condition indicators (gear_monitor.detection.indicators)."""
 
 import math
 

@@ -1,6 +1,6 @@
 """The ``monitor`` node as a real process on a real ``sim`` process, and its stream logic.
 
-Both scenarios monitor against a baseline file learned here, by :mod:`gear_monitor.analysis`,
+Both scenarios monitor against a baseline file learned here, by :mod:`gear_monitor.offline.analysis`,
 from an offline healthy run (seed 1) written by :func:`gear_vibration_sim.messages.run_writer.write_mcap`;
 the live simulator runs other seeds, so the baseline never saw the noise it judges. Window 10 and
 hop 5 revolutions (0.25 s and 0.125 s at 2400 rpm) keep the runs short.

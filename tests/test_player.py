@@ -1,6 +1,6 @@
 """The MCAP player against a subscriber in another process, over real DDS.
 
-Recordings with known log times are written with ``BagWriter``; ``python -m gear_monitor.cli
+Recordings with known log times are written with ``BagWriter``; ``python -m gear_monitor.cli.main
 replay`` plays them to a listener process (this file run as a script) that notes the monotonic
 receive time of every message and of every ``/clock``.
 """

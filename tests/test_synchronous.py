@@ -1,4 +1,4 @@
-"""Revolution resampling and sliding synchronous averages (gear_monitor.synchronous)."""
+"""Revolution resampling and sliding synchronous averages (gear_monitor.detection.resampling)."""
 
 import math
 

@@ -8,13 +8,13 @@ light modules only; the node, the detector and the analysis (numpy, scipy, numba
 imported by the command that runs.
 
 monitor
-    The ``monitor`` node (:mod:`gear_monitor.monitor_node`).
+    The ``monitor`` node (:mod:`gear_monitor.nodes.monitor_node`).
 analyze
-    The crack detector over a recording (:mod:`gear_monitor.analysis`).
+    The crack detector over a recording (:mod:`gear_monitor.offline.analysis`).
 baseline
     Learn a baseline from a healthy recording and save it for the node (``baseline_file``).
 fig13
-    The paper's Fig. 13, residual indicators against crack grade (:mod:`gear_monitor.paper_fig13`).
+    The paper's Fig. 13, residual indicators against crack grade (:mod:`gear_monitor.offline.fig13`).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ The residual is self-referenced (:func:`gear_monitor.indicators.normalised_resid
 window's own regular meshing components are removed, so the baseline is not subtracted from the
 signal. What the baseline supplies is the healthy distribution of each indicator over sliding
 windows of ``K`` healthy revolutions (the window length and hop of the monitor), which scales the
-alarm thresholds (:mod:`gear_monitor.alarms`), the RMS of the healthy regular signal (a load
+alarm thresholds (:mod:`gear_monitor.detection.alarms`), the RMS of the healthy regular signal (a load
 check from the data) and the operating point it was learned at. The synchronous average of the
 healthy revolutions is kept as the paper's "regular signal" (Ren et al. 2022, section 4.3) for
 plots and comparison.
@@ -95,7 +95,7 @@ class Baseline:
         Mean RMS of the healthy windows' regular part, in the channel's unit.
     regular_rms_scatter : float
         Relative standard deviation of the regular RMS of single healthy revolutions (what
-        noise alone does to the steadiness measure of :mod:`gear_monitor.alarms`).
+        noise alone does to the steadiness measure of :mod:`gear_monitor.detection.alarms`).
     operating_point : OperatingPoint
         Condition the baseline was learned at.
     channel : str

@@ -157,7 +157,7 @@ class WindowResult:
     level : AlarmLevel
         Level after this window.
     severity : int
-        Heuristic crack grade 0-4 (see :mod:`gear_monitor.alarms`).
+        Heuristic crack grade 0-4 (see :mod:`gear_monitor.detection.alarms`).
     fired : tuple of str
         Indicators with a one-sided z-score ``>= k_warn`` in this window.
     """

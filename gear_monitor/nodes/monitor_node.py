@@ -1,12 +1,12 @@
 """ROS 2 node ``monitor``: the crack detector on the simulator's live block stream.
 
 Run with ``ros2 run gear_monitor monitor [--ros-args --params-file config/monitor.yaml
--r __ns:=/gearbox1 -p baseline_file:=baseline.npz]`` or ``python -m gear_monitor.monitor_node``;
+-r __ns:=/gearbox1 -p baseline_file:=baseline.npz]`` or ``python -m gear_monitor.nodes.monitor_node``;
 topics, QoS, parameters and states are described in ``docs/monitor.md``.
 
 The module has two layers. :class:`StreamMonitor` holds everything between decoded messages and
 the detector's verdicts (operating point, held blocks, stream time) and imports no node API, so
-the offline analysis (:mod:`gear_monitor.analysis`) runs exactly the same code on a recording.
+the offline analysis (:mod:`gear_monitor.offline.analysis`) runs exactly the same code on a recording.
 :class:`MonitorNode` only subscribes, publishes and maps parameters.
 
 Time. The detector is fed ROS time: sample ``k`` of a block is at ``header.stamp + time_s[k] -

@@ -2,7 +2,7 @@
 
 One message carries ``n`` consecutive samples of ``k`` channels: ``height = 1``, ``width = n``, one
 ``FLOAT64`` :class:`~sensor_msgs.msg.PointField` per channel (the field name carries the unit
-suffix, see :mod:`gear_vibration_sim.channels`), little-endian, ``point_step = 8 k``,
+suffix, see :mod:`gear_vibration_sim.numerics.channels`), little-endian, ``point_step = 8 k``,
 ``row_step = point_step * width``, ``is_dense = True``. The data is the row-major
 ``(samples x channels)`` table, which is the interleaved layout PointCloud2 prescribes.
 ``header.stamp`` is the acquisition time of the first sample and ``header.frame_id`` names the

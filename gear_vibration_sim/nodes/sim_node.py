@@ -1,8 +1,8 @@
 """ROS 2 node ``sim``: the gear pair's vibration, published in real time by a StreamingEngine.
 
 Run with ``ros2 run gear_vibration_sim sim [--ros-args --params-file config/sim.yaml
--r __ns:=/gearbox1 -p speed_rpm:=3000.0]`` or ``python -m gear_vibration_sim.sim_node``. Topics
-and messages: :mod:`gear_vibration_sim.topics`; parameters, QoS and diagnostics:
+-r __ns:=/gearbox1 -p speed_rpm:=3000.0]`` or ``python -m gear_vibration_sim.cli.run``. Topics
+and messages: :mod:`gear_vibration_sim.messages.topics`; parameters, QoS and diagnostics:
 ``docs/ros_interface.md``.
 
 Pacing. Sample ``k`` is stamped ``start + k / sample_rate`` on the ROS clock (system time, or
