@@ -179,8 +179,14 @@ def test_rate_topics_offset_and_clock(recording):
     assert abs(drift_ms(got[TOPIC_A], played, 2.0)) < 10.0
     assert np.percentile(np.abs(timing_errors_ms(got[TOPIC_A], played, 2.0)), 50) < 5.0
     clock = got["/clock"][:, 1].astype(np.int64)
-    # 100 Hz ticks plus one before each message, holding recording time from the offset on.
-    assert len(clock) >= 0.8 * 100 * span_ms / 1e3 + len(played)
+    # One /clock before each message, and ticks between them on the 100 Hz grid (20 ms of
+    # recording time at rate 2), holding recording time from the offset on. A busy machine makes
+    # the player oversleep and skip grid points, so their count is checked only loosely.
+    assert set(played.tolist()) <= set(clock.tolist())
+    ticks = clock[~np.isin(clock, played)]
+    assert len(ticks) >= 0.5 * 100 * span_ms / 1e3
+    phase = (ticks - ticks[0]) % 20_000_000
+    assert np.all((phase < 1_000) | (phase > 20_000_000 - 1_000)), phase
     assert np.all(np.diff(clock) >= 0)
     assert START_NS + 1_000_000_000 <= clock[0] and clock[-1] == a[-1]
     # Recording time advances at twice the wall-clock rate: the median over pairs of ticks half
