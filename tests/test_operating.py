@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.numerics.channels import CHANNEL_INDEX
-from gear_vibration_sim.numerics.engine import NOISY_CHANNELS, StreamingEngine
+from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, MEASURED_CHANNELS
+from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.operating import DEMO_PROFILE, UPDATE_INTERVAL_S, OperatingProfile
 
-QUIET = dict(noise_std=0.0, noise_reference=np.zeros(len(NOISY_CHANNELS)))
+QUIET = dict(noise_std=0.0, noise_reference=np.zeros(len(MEASURED_CHANNELS)))
 #: Wide enough to see in 2 s; correlation times short enough to wander within the run.
 PROFILE = OperatingProfile(speed_wander_fraction=0.02, speed_wander_time_s=0.2, speed_jitter_fraction=0.002,
                            speed_jitter_time_s=0.02, torque_band_fraction=0.1, torque_time_s=0.2)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from gear_vibration_sim.numerics import engine as engine_module
+from gear_vibration_sim.numerics.channels import MEASURED_CHANNELS
 from gear_vibration_sim.numerics.engine import (
     PASS_FRACTION,
     PASS_RIPPLE_DB,
@@ -19,7 +19,7 @@ from gear_vibration_sim.numerics.engine import (
 )
 from gear_vibration_sim.numerics.limits import DEFAULT_INTERNAL_RATE_HZ, DEFAULT_SAMPLE_RATE_HZ
 
-QUIET = dict(noise_std=0.0, noise_reference=np.zeros(len(engine_module.NOISY_CHANNELS)))
+QUIET = dict(noise_std=0.0, noise_reference=np.zeros(len(MEASURED_CHANNELS)))
 
 
 def _band_rms(x: np.ndarray, rate: float, band_hz: float) -> float:

@@ -43,6 +43,21 @@ CHANNELS: tuple[Channel, ...] = (
 )
 
 CHANNEL_NAMES: tuple[str, ...] = tuple(c.name for c in CHANNELS)
+
+#: Velocities of the six coordinates: the engine returns them beside the block's channels
+#: (``SimulationBlock.velocities``); a block message does not carry them.
+VELOCITY_NAMES: tuple[str, ...] = (
+    "pinion_x_vel_m_s", "pinion_y_vel_m_s", "pinion_theta_vel_rad_s",
+    "gear_x_vel_m_s", "gear_y_vel_m_s", "gear_theta_vel_rad_s")
+
+#: What the output stage measures (anti-aliased, with noise), in the order the compiled
+#: ``kernel.measure`` produces them and ``StreamingEngine.noise_reference`` holds them: every
+#: channel but the index, the time, the angle and the stiffness (model state, sampled exactly),
+#: then the velocities.
+MEASURED_CHANNELS: tuple[str, ...] = tuple(
+    name for name in CHANNEL_NAMES
+    if name not in ("sample_index", "time_s", "pinion_angle_rad", "mesh_stiffness_N_m")
+) + VELOCITY_NAMES
 CHANNEL_INDEX: dict[str, int] = {name: i for i, name in enumerate(CHANNEL_NAMES)}
 
 

@@ -48,7 +48,7 @@ from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 from gear_vibration_sim.validation import require_int, require_range
 
 from . import kernel
-from .channels import CHANNEL_INDEX, CHANNEL_NAMES
+from .channels import CHANNEL_INDEX, CHANNEL_NAMES, MEASURED_CHANNELS, VELOCITY_NAMES
 from .limits import (
     DEFAULT_INTERNAL_RATE_HZ,
     DEFAULT_NOISE_STD,
@@ -74,21 +74,12 @@ STOP_ATTENUATION_DB = 90.0
 # (same pass-band ripple as stop-band, so far flatter) instead.
 _REMEZ_MAX_TAPS = 601
 
-# The measured channels, in the order of kernel.MEASURED; the velocities follow them.
-_MEASURED_CHANNELS = ("pinion_x_m", "pinion_y_m", "pinion_theta_rad", "gear_x_m", "gear_y_m", "gear_theta_rad",
-                      "pinion_x_acc_m_s2", "pinion_y_acc_m_s2", "pinion_theta_acc_rad_s2",
-                      "gear_x_acc_m_s2", "gear_y_acc_m_s2", "gear_theta_acc_rad_s2",
-                      "mesh_deflection_m", "mesh_force_N")
-VELOCITY_NAMES = ("pinion_x_vel_m_s", "pinion_y_vel_m_s", "pinion_theta_vel_rad_s",
-                  "gear_x_vel_m_s", "gear_y_vel_m_s", "gear_theta_vel_rad_s")
-#: The measured channels, which carry noise, in the order of ``StreamingEngine.noise_reference``.
-NOISY_CHANNELS = _MEASURED_CHANNELS + VELOCITY_NAMES
-_NOISY = len(NOISY_CHANNELS)
-assert _NOISY == len(kernel.MEASURED)
+_NOISY = len(MEASURED_CHANNELS)
 # Where kernel.measure writes into the buffer behind a block (the channels, then the velocities):
 # the measured channels, then the stiffness and the angle.
-_RECORD_COLUMNS = np.array([CHANNEL_INDEX[name] for name in _MEASURED_CHANNELS]
-                           + [len(CHANNEL_NAMES) + i for i in range(len(VELOCITY_NAMES))]
+_RECORD_COLUMNS = np.array([CHANNEL_INDEX[name] if name in CHANNEL_INDEX
+                            else len(CHANNEL_NAMES) + VELOCITY_NAMES.index(name)
+                            for name in MEASURED_CHANNELS]
                            + [CHANNEL_INDEX["mesh_stiffness_N_m"], CHANNEL_INDEX["pinion_angle_rad"]])
 
 
@@ -460,7 +451,7 @@ class StreamingEngine:
 
     def _advance_raw(self, n: int, out: np.ndarray, columns: np.ndarray) -> None:
         """The next ``n`` output samples (see ``kernel.measure``): the measured channels
-        (``NOISY_CHANNELS``, noise added), the stiffness and the angle into ``out[:, columns]``."""
+        (``channels.MEASURED_CHANNELS``, noise added), the stiffness and the angle into ``out[:, columns]``."""
         first = self._emitted * self.decimation                 # internal index of the first sample
         last_needed = (self._emitted + n - 1) * self.decimation + self._lead
         new = last_needed - self._steps if n > 0 else 0

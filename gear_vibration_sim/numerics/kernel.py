@@ -45,6 +45,8 @@ from numba import njit
 
 from gear_vibration_sim.errors import GearSimError
 
+from .channels import MEASURED_CHANNELS
+
 if TYPE_CHECKING:
     from gear_vibration_sim.model.dynamics import GearDynamics
 
@@ -73,16 +75,31 @@ OUTPUT_ROWS = ("x_p", "y_p", "theta_p", "x_g", "y_g",
                "vx_p", "vy_p", "vtheta_p", "vx_g", "vy_g",
                "stiffness", "angle")
 
-#: The measured channels ``measure`` produces, in order, and the row each is filtered from
-#: (-1: derived from the filtered rows).
-MEASURED = ("x_p", "y_p", "theta_p", "x_g", "y_g", "theta_g",
-            "ax_p", "ay_p", "atheta_p", "ax_g", "ay_g", "atheta_g", "delta", "force",
-            "vx_p", "vy_p", "vtheta_p", "vx_g", "vy_g", "vtheta_g")
-_MEASURED_SOURCE = (0, 1, 2, 3, 4, -1, 5, -1, 6, -1, -1, -1, -1, 7, 8, 9, 10, 11, 12, -1)
-# Positions in MEASURED of the channels the derived ones are combined from (numba reads module
+#: The channels ``measure`` produces, in order (``channels.MEASURED_CHANNELS``).
+MEASURED = MEASURED_CHANNELS
+#: The stored row each measured channel is filtered from; the others are derived from the
+#: filtered rows (see ``measure``).
+_STORED_ROW = {"pinion_x_m": "x_p", "pinion_y_m": "y_p", "pinion_theta_rad": "theta_p",
+               "gear_x_m": "x_g", "gear_y_m": "y_g", "pinion_x_acc_m_s2": "ax_p",
+               "pinion_theta_acc_rad_s2": "atheta_p", "mesh_force_N": "force",
+               "pinion_x_vel_m_s": "vx_p", "pinion_y_vel_m_s": "vy_p",
+               "pinion_theta_vel_rad_s": "vtheta_p", "gear_x_vel_m_s": "vx_g",
+               "gear_y_vel_m_s": "vy_g"}
+_MEASURED_SOURCE = tuple(OUTPUT_ROWS.index(_STORED_ROW[name]) if name in _STORED_ROW else -1
+                         for name in MEASURED)
+# Positions in MEASURED of the channels ``measure`` reads or combines (numba reads module
 # constants as compile-time values).
-(_X_P, _Y_P, _THETA_P, _X_G, _Y_G, _THETA_G, _AX_P, _AY_P, _ATHETA_P, _AX_G, _AY_G, _ATHETA_G, _DELTA, _FORCE,
- _VX_P, _VY_P, _VTHETA_P, _VX_G, _VY_G, _VTHETA_G) = range(len(MEASURED))
+_X_P, _Y_P, _THETA_P = (MEASURED.index(n) for n in ("pinion_x_m", "pinion_y_m", "pinion_theta_rad"))
+_X_G, _Y_G, _THETA_G = (MEASURED.index(n) for n in ("gear_x_m", "gear_y_m", "gear_theta_rad"))
+_AX_P, _AY_P, _ATHETA_P = (MEASURED.index(n) for n in (
+    "pinion_x_acc_m_s2", "pinion_y_acc_m_s2", "pinion_theta_acc_rad_s2"))
+_AX_G, _AY_G, _ATHETA_G = (MEASURED.index(n) for n in (
+    "gear_x_acc_m_s2", "gear_y_acc_m_s2", "gear_theta_acc_rad_s2"))
+_DELTA, _FORCE = MEASURED.index("mesh_deflection_m"), MEASURED.index("mesh_force_N")
+_VX_P, _VY_P, _VTHETA_P = (MEASURED.index(n) for n in (
+    "pinion_x_vel_m_s", "pinion_y_vel_m_s", "pinion_theta_vel_rad_s"))
+_VX_G, _VY_G, _VTHETA_G = (MEASURED.index(n) for n in (
+    "gear_x_vel_m_s", "gear_y_vel_m_s", "gear_theta_vel_rad_s"))
 _STIFFNESS_ROW = OUTPUT_ROWS.index("stiffness")
 _ANGLE_ROW = OUTPUT_ROWS.index("angle")
 
