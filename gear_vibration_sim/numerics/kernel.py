@@ -66,6 +66,9 @@ PHASE_TABLE_POINTS = 257
 
 GEOMETRY_FIELDS = ("teeth", "mesh_period_angle", "contact_start", "contact_end", "r_bp", "r_bg",
                    "pitch_point", "tangent_length", "friction", "slots")
+# Positions in GEOMETRY_FIELDS (numba reads module constants as compile-time values).
+(_TEETH, _PERIOD, _CONTACT_START, _CONTACT_END, _R_BP, _R_BG, _PITCH_POINT, _TANGENT_LENGTH,
+ _FRICTION, _SLOTS) = range(len(GEOMETRY_FIELDS))
 
 #: Rows of the kernel's output, one column per internal step (channel-major, so that the
 #: decimating filter reads each channel contiguously). The gear's rotation, three accelerations
@@ -102,6 +105,7 @@ _VX_G, _VY_G, _VTHETA_G = (MEASURED.index(n) for n in (
     "gear_x_vel_m_s", "gear_y_vel_m_s", "gear_theta_vel_rad_s"))
 _STIFFNESS_ROW = OUTPUT_ROWS.index("stiffness")
 _ANGLE_ROW = OUTPUT_ROWS.index("angle")
+_AX_P_ROW, _ATHETA_P_ROW, _FORCE_ROW, _VX_P_ROW = (OUTPUT_ROWS.index(n) for n in ("ax_p", "atheta_p", "force", "vx_p"))
 
 
 def pack_geometry(dynamics: GearDynamics) -> np.ndarray:
@@ -115,12 +119,12 @@ def pack_geometry(dynamics: GearDynamics) -> np.ndarray:
 def _mesh(phase, newest, geometry, positions, healthy, cracked, cracked_tooth, u):
     """Mesh stiffness for the pair that entered last being pinion tooth ``newest`` at ``phase``
     (rad, [0, mesh period)) past its entry; fills ``u`` (see dynamics.py)."""
-    teeth = int(geometry[0])
-    period = geometry[1]
-    start, end = geometry[2], geometry[3]
-    r_bp, r_bg = geometry[4], geometry[5]
-    pitch, tangent, friction = geometry[6], geometry[7], geometry[8]
-    slots = int(geometry[9])
+    teeth = int(geometry[_TEETH])
+    period = geometry[_PERIOD]
+    start, end = geometry[_CONTACT_START], geometry[_CONTACT_END]
+    r_bp, r_bg = geometry[_R_BP], geometry[_R_BG]
+    pitch, tangent, friction = geometry[_PITCH_POINT], geometry[_TANGENT_LENGTH], geometry[_FRICTION]
+    slots = int(geometry[_SLOTS])
     inv_spacing = 1.0 / (positions[1] - positions[0])
     last = positions.shape[0] - 2
     # A pair is in contact for s in [start, end): right-continuous at entry and exit alike.
@@ -172,7 +176,7 @@ def mesh_state(angle, geometry, positions, healthy, cracked, cracked_tooth, u):
 
     Right-continuous: at an event angle the state after the event is returned.
     """
-    phase, newest = split_angle(angle, geometry[1], int(geometry[0]))
+    phase, newest = split_angle(angle, geometry[_PERIOD], int(geometry[_TEETH]))
     return _mesh(phase, newest, geometry, positions, healthy, cracked, cracked_tooth, u)
 
 
@@ -228,7 +232,7 @@ def phase_table(geometry, events, positions, healthy, cracked, cracked_tooth, po
     ``j + 1`` has the cracked tooth in the ``j``-th pair (the one that entered ``j`` mesh periods
     earlier).
     """
-    teeth, period, slots = int(geometry[0]), geometry[1], int(geometry[9])
+    teeth, period, slots = int(geometry[_TEETH]), geometry[_PERIOD], int(geometry[_SLOTS])
     variant_of = np.zeros(teeth, dtype=np.int64)
     tooth_of_variant = [(cracked_tooth + slots) % teeth if cracked_tooth >= 0 else 0]
     if cracked_tooth >= 0:
@@ -253,7 +257,7 @@ def step_table(table, h, beta, model, geometry):
     for row in range(table.shape[0]):
         for i in range(table.shape[1]):
             mesh = (table[row, i, 0], table[row, i, 1], table[row, i, 2], table[row, i, 3])
-            coefficients = _coefficients(mesh, h, beta, inv, c_m, geometry[4], geometry[5], rigid)
+            coefficients = _coefficients(mesh, h, beta, inv, c_m, geometry[_R_BP], geometry[_R_BG], rigid)
             for c in range(6):
                 steps[row, i, c] = coefficients[c]
     return steps
@@ -400,7 +404,7 @@ def new_clock(angle, geometry, events):
     """Mesh clock at pinion angle ``angle``: [phase, newest tooth, index of the next event,
     rotation left until it]. The integrator carries it across calls, so that the result does
     not depend on how a run is cut into calls."""
-    period, teeth = geometry[1], int(geometry[0])
+    period, teeth = geometry[_PERIOD], int(geometry[_TEETH])
     phase, newest = split_angle(angle, period, teeth)
     upcoming = int(np.searchsorted(events, phase + 1e-9 * period, side="right"))
     ahead = (events[upcoming] if upcoming < len(events) else events[0] + period) - phase
@@ -414,7 +418,7 @@ def initial_acceleration(d, v, a, clock, torque, model, geometry, events, table,
     from :func:`phase_table`."""
     mass, k_s, c_s, c_m, gear_ratio, rigid = _unpack(model)
     n_seg = events.shape[0]
-    first, last = _segment_bounds(events, geometry[1])
+    first, last = _segment_bounds(events, geometry[_PERIOD])
     seg = int(clock[2]) - 1
     row = table[variant_of[int(clock[1])] * n_seg + seg]
     mesh = _lookup(row, clock[0], first[seg], (row.shape[0] - 1) / (last[seg] - first[seg]))
@@ -422,9 +426,9 @@ def initial_acceleration(d, v, a, clock, torque, model, geometry, events, table,
     position = (d[0], d[1], d[2], d[3], d[4])
     inv = _inverse_diagonal(0.0, 0.0, mass, c_s, k_s)
     _, _, acc, _ = _newmark(position, (v[0], v[1], v[2], v[3], v[4]), position, 0.0, 0.0, inv, c_s, k_s, c_m,
-                            geometry[4] - rho * geometry[5],
-                            _coefficients(mesh, 0.0, 0.0, inv, c_m, geometry[4], geometry[5], rigid),
-                            _drive(torque, gear_ratio, mass, geometry[4], geometry[5], rigid))
+                            geometry[_R_BP] - rho * geometry[_R_BG],
+                            _coefficients(mesh, 0.0, 0.0, inv, c_m, geometry[_R_BP], geometry[_R_BG], rigid),
+                            _drive(torque, gear_ratio, mass, geometry[_R_BP], geometry[_R_BG], rigid))
     _store(acc, rho, a)
 
 
@@ -441,8 +445,8 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
     events.
     """
     mass, k_s, c_s, c_m, gear_ratio, rigid = _unpack(model)
-    teeth = int(geometry[0])
-    period, r_bp, r_bg = geometry[1], geometry[4], geometry[5]
+    teeth = int(geometry[_TEETH])
+    period, r_bp, r_bg = geometry[_PERIOD], geometry[_R_BP], geometry[_R_BG]
     n_seg = events.shape[0]
     first, last = _segment_bounds(events, period)
     scale = (table.shape[1] - 1) / (last - first)
@@ -517,14 +521,14 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
                 d, v, a, force = _newmark(d, v, a, hs, beta, inv, c_s, k_s, c_m, lever, coefficients, drive)
                 stiffness = coefficients[0]
                 break
-        for i in range(5):
+        for i in range(5):                    # x_p .. y_g and vx_p .. vy_g
             out[i, n] = d[i]
-            out[8 + i, n] = v[i]
-        out[5, n] = a[0]
-        out[6, n] = a[2]
-        out[7, n] = force
-        out[13, n] = stiffness
-        out[14, n] = newest * period + phase
+            out[_VX_P_ROW + i, n] = v[i]
+        out[_AX_P_ROW, n] = a[0]
+        out[_ATHETA_P_ROW, n] = a[2]
+        out[_FORCE_ROW, n] = force
+        out[_STIFFNESS_ROW, n] = stiffness
+        out[_ANGLE_ROW, n] = newest * period + phase
     _store(d, rho, d_in)
     _store(v, rho, v_in)
     _store(a, rho, a_in)
@@ -556,7 +560,7 @@ def measure(history, taps, first, step, n_out, model, geometry, noise_scale, rng
     non-zero.
     """
     mass, k_s, c_s, _, _, rigid = _unpack(model)
-    r_bp, r_bg = geometry[4], geometry[5]
+    r_bp, r_bg = geometry[_R_BP], geometry[_R_BG]
     rho = _gear_per_pinion(rigid)
     n_taps = taps.shape[0]
     n_measured = len(_MEASURED_SOURCE)
