@@ -90,11 +90,7 @@ def run_command_line(prog: str, parser: ProgramParser, commands: Mapping[str, Co
     if len(own) != len(argv) and not command.ros_args:
         command_parser.error("--ros-args: this command starts no ROS node (those that do: "
                              + ", ".join(name for name, c in commands.items() if c.ros_args) + ")")
-    try:
-        return command.run(options, [prog, *argv])
-    except GearSimError as error:
-        print(f"{prog} {options.command}: error: {error}", file=sys.stderr)
-        return USAGE_ERROR
+    return _run(f"{prog} {options.command}", command, options, argv)
 
 
 #: Usage line of a node's command line, which has no options of its own.
@@ -108,3 +104,24 @@ def parse_node_command_line(prog: str, argv: Sequence[str], description: str, ep
     parser = argparse.ArgumentParser(prog=prog, usage=NODE_USAGE, description=description,
                                      epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.parse_args(remove_ros_args(argv))
+
+
+def run_single_command(prog: str, command: Command, argv: Sequence[str] | None = None) -> int:
+    """A program of one command (a node executable such as ``ros2 run gear_monitor record``):
+    its options, ``--help``, ROS arguments and errors as :func:`run_command_line` treats them."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(prog=prog, description=command.description or command.help,
+                                     epilog=command.epilog,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    command.add_arguments(parser)
+    options = parser.parse_args(remove_ros_args(argv))
+    return _run(prog, command, options, argv)
+
+
+def _run(label: str, command: Command, options: argparse.Namespace, argv: Sequence[str]) -> int:
+    """Run ``command``; a project error is one line ``<label>: error: ...`` and exit status 2."""
+    try:
+        return command.run(options, [label.split()[0], *argv])
+    except GearSimError as error:
+        print(f"{label}: error: {error}", file=sys.stderr)
+        return USAGE_ERROR
