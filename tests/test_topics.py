@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -31,21 +32,31 @@ from gear_vibration_sim.messages.topics import (
     BlockSequenceError,
     MessageBuilder,
     StampedVectorsCdr,
+    DEFAULT_DASHBOARD_RATE_HZ,
     dashboard_decimation,
     topic_layout,
 )
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
 
-RATE = 20_000.0
+RATE = DEFAULT_SAMPLE_RATE_HZ                     # the engine's, as the node's, default output rate
+DASHBOARD_RATE = DEFAULT_DASHBOARD_RATE_HZ
+BLOCK = round(RATE * DEFAULT_BLOCK_DURATION_S)   # samples per 50 ms block
+GROUP = round(RATE / DASHBOARD_RATE)             # samples averaged into one dashboard message
 START_NS = 1_700_000_000_123_456_789
 DASHBOARD_TOPICS = (PINION_ACCEL_TOPIC, GEAR_ACCEL_TOPIC, PINION_DISPLACEMENT_TOPIC,
                     GEAR_DISPLACEMENT_TOPIC, MESH_TOPIC)
 R_BP, R_BG = 0.0235, 0.0282
 
 
-def _builder(rate: float = RATE, dashboard_rate: float = 1000.0, start_ns: int = START_NS) -> MessageBuilder:
+def _stamp_ns(samples: float) -> int:
+    """START_NS plus the instant ``samples`` samples (at RATE) into the run, rounded half up to the ns."""
+    return START_NS + math.floor(Fraction(samples) * 10**9 / Fraction(RATE) + Fraction(1, 2))
+
+
+def _builder(rate: float = RATE, dashboard_rate: float = DASHBOARD_RATE, start_ns: int = START_NS) -> MessageBuilder:
     return MessageBuilder("gb7", dashboard_rate, start_ns, sample_rate_hz=rate,
                           pinion_base_radius_m=R_BP, gear_base_radius_m=R_BG)
 
@@ -54,7 +65,7 @@ def _synthetic_block(start: int, columns: np.ndarray, rate: float = RATE) -> Sim
     return SimulationBlock(start, rate, columns, np.zeros((len(columns), 6)))
 
 
-_TYPES = {spec.name: spec.msg_type for spec in topic_layout(RATE, 1000, 1000.0)}
+_TYPES = {spec.name: spec.msg_type for spec in topic_layout(RATE, BLOCK, DASHBOARD_RATE)}
 
 
 def _by_topic(messages, topic):
@@ -65,13 +76,14 @@ def _by_topic(messages, topic):
 
 @pytest.fixture(scope="module")
 def engine_blocks(paper_pair):
-    """0.2 s of a cracked engine at 20 kHz, in 50 ms blocks."""
+    """0.2 s of a cracked engine at the default rate, in 50 ms blocks."""
     engine = StreamingEngine(paper_pair, seed=11, crack=RootCrack.from_mm_deg(1.0, 50.0))
-    return [engine.advance(1000) for _ in range(4)]
+    assert engine.sample_rate == RATE
+    return [engine.advance(BLOCK) for _ in range(4)]
 
 
 def test_topics_are_relative_except_diagnostics_and_qos_is_reliable_with_one_second_of_history():
-    layout = {spec.name: spec for spec in topic_layout(RATE, 1000, 1000.0)}
+    layout = {spec.name: spec for spec in topic_layout(RATE, BLOCK, DASHBOARD_RATE)}
     assert {name: spec.msg_type for name, spec in layout.items()} == {
         "vibration/block": PointCloud2, "dashboard/pinion_accel": AccelStamped,
         "dashboard/gear_accel": AccelStamped, "dashboard/pinion_displacement": Vector3Stamped,
@@ -82,7 +94,7 @@ def test_topics_are_relative_except_diagnostics_and_qos_is_reliable_with_one_sec
         assert spec.qos.history == HistoryPolicy.KEEP_LAST
         assert spec.qos.durability == DurabilityPolicy.VOLATILE
     assert layout[BLOCK_TOPIC].qos.depth == 20              # 1 s of 50 ms blocks
-    assert layout[MESH_TOPIC].qos.depth == 1000             # 1 s at 1 kHz
+    assert layout[MESH_TOPIC].qos.depth == DASHBOARD_RATE   # 1 s of dashboard messages
     assert layout[TACH_TOPIC].qos.depth == 334              # 1 s at 20 000 rpm
 
 
@@ -93,7 +105,7 @@ def test_block_message_holds_the_block_stamped_at_its_first_sample(engine_blocks
         decoded = msg_to_block(msg)
         assert decoded.channel_names == CHANNEL_NAMES
         np.testing.assert_array_equal(decoded.samples, block.columns)
-        assert stamp == decoded.stamp_ns == START_NS + block.start_index * 50_000
+        assert stamp == decoded.stamp_ns == _stamp_ns(block.start_index)
         assert decoded.frame_id == "gb7"
 
 
@@ -106,17 +118,18 @@ def test_stamps_are_exact_over_long_runs():
 
 def test_dashboard_is_the_mean_of_each_group_stamped_at_its_centre():
     rng = np.random.default_rng(3)
-    columns = rng.standard_normal((100, len(CHANNEL_NAMES)))
-    columns[:, CHANNEL_INDEX["pinion_angle_rad"]] = np.linspace(0.1, 0.2, 100)
+    columns = rng.standard_normal((5 * GROUP, len(CHANNEL_NAMES)))
+    columns[:, CHANNEL_INDEX["pinion_angle_rad"]] = np.linspace(0.1, 0.2, 5 * GROUP)
     builder = _builder()
-    messages = builder.build(_synthetic_block(40, columns))
-    groups = columns.reshape(5, 20, -1).mean(axis=1)
+    start = 2 * GROUP                                 # groups are counted from sample 0
+    messages = builder.build(_synthetic_block(start, columns))
+    groups = columns.reshape(5, GROUP, -1).mean(axis=1)
     col = CHANNEL_INDEX
 
     pinion_accel = _by_topic(messages, PINION_ACCEL_TOPIC)
     assert len(pinion_accel) == 5
     for g, (msg, stamp) in enumerate(pinion_accel):
-        assert stamp == START_NS + (40 + 20 * g) * 50_000 + 475_000     # centre: 9.5 samples in
+        assert stamp == _stamp_ns(start + GROUP * g + Fraction(GROUP - 1, 2))   # its centre
         assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10**9)
         assert msg.header.frame_id == "gb7"
         assert msg.accel.linear.x == pytest.approx(groups[g, col["pinion_x_acc_m_s2"]], abs=1e-15)
@@ -138,12 +151,13 @@ def test_dashboard_and_tach_do_not_depend_on_how_the_run_is_cut_into_blocks(engi
     whole = np.concatenate([b.columns for b in engine_blocks])
     in_one = _builder().build(_synthetic_block(0, whole))
     cut_builder, in_pieces, start = _builder(), [], 0
-    for size in (7, 993, 1, 1, 1998, 13, 987):      # groups straddle blocks, wraps fall anywhere
+    # Groups straddle blocks, wraps fall anywhere.
+    for size in (7, BLOCK - 7, 1, 1, 2 * BLOCK - 2, 13, BLOCK - 13):
         in_pieces += cut_builder.build(_synthetic_block(start, whole[start:start + size]))
         start += size
     for topic in DASHBOARD_TOPICS:
         one, pieces = _by_topic(in_one, topic), _by_topic(in_pieces, topic)
-        assert len(one) == len(pieces) == 200
+        assert len(one) == len(pieces) == round(0.2 * DASHBOARD_RATE)
         assert [stamp for _, stamp in one] == [stamp for _, stamp in pieces]
         assert [msg for msg, _ in one] == [msg for msg, _ in pieces]
     one = [msg.time_ref for msg, _ in _by_topic(in_one, TACH_TOPIC)]
@@ -164,8 +178,8 @@ def test_a_wrap_exactly_at_a_block_boundary_gives_exactly_one_pulse():
     assert _by_topic(builder.build(_angle_block(0, first)), TACH_TOPIC) == []
     second = [0.0, 0.5, 1.0]                                        # sample 10 is exactly at 0
     (msg, stamp), = _by_topic(builder.build(_angle_block(10, second)), TACH_TOPIC)
-    assert (msg.time_ref.sec, msg.time_ref.nanosec) == divmod(START_NS + 10 * 50_000, 10**9)
-    assert stamp == START_NS + 13 * 50_000                          # published with its block
+    assert (msg.time_ref.sec, msg.time_ref.nanosec) == divmod(_stamp_ns(10), 10**9)
+    assert stamp == _stamp_ns(13)                                   # published with its block
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10**9)
     assert (msg.source, msg.header.frame_id) == ("pinion", "gb7")
     assert _by_topic(builder.build(_angle_block(13, [1.5, 2.0])), TACH_TOPIC) == []
@@ -173,13 +187,14 @@ def test_a_wrap_exactly_at_a_block_boundary_gives_exactly_one_pulse():
 
 def test_pulse_instant_is_interpolated_between_the_samples_around_the_wrap():
     omega, phase = 2 * math.pi * 37.3, 0.3          # rad/s, rad at sample 0
-    k = np.arange(2000)
+    n = round(0.1 * RATE)                            # 0.1 s: 3.73 revolutions
+    k = np.arange(n)
     angles = np.mod(phase + omega * k / RATE, 2 * math.pi)
     builder = _builder(start_ns=0)
     pulses = []
-    for start in range(0, 2000, 500):
+    for start in range(0, n, n // 4):
         pulses += [msg.time_ref for msg, _ in _by_topic(
-            builder.build(_angle_block(start, angles[start:start + 500].tolist())), TACH_TOPIC)]
+            builder.build(_angle_block(start, angles[start:start + n // 4].tolist())), TACH_TOPIC)]
     expected_s = (2 * math.pi * np.arange(1, 4) - phase) / omega
     assert len(pulses) == 3                          # the run does not start at 0 here
     got_s = np.array([t.sec + t.nanosec * 1e-9 for t in pulses])
@@ -223,18 +238,19 @@ def test_dashboard_rate_must_divide_the_sample_rate(dashboard_rate, message):
     with pytest.raises(ParameterError, match=message) as error:
         dashboard_decimation(RATE, dashboard_rate)
     assert error.value.name == "dashboard_rate_hz"
-    assert dashboard_decimation(RATE, 2000.0) == 10
+    assert dashboard_decimation(RATE, RATE / 10) == 10
+    assert dashboard_decimation(RATE, DASHBOARD_RATE) == GROUP     # the default divides it
 
 
 def test_blocks_must_be_contiguous_and_of_the_builders_rate(engine_blocks):
     builder = _builder()
     builder.build(engine_blocks[0])
     # A project error, so that every command line reports it in one line.
-    with pytest.raises(BlockSequenceError, match="expected 1000") as error:
+    with pytest.raises(BlockSequenceError, match=f"expected {BLOCK}") as error:
         builder.build(engine_blocks[2])
     assert isinstance(error.value, GearSimError)
     with pytest.raises(BlockSequenceError, match="sample rate"):
-        builder.build(_synthetic_block(1000, engine_blocks[1].columns, rate=10_000.0))
+        builder.build(_synthetic_block(BLOCK, engine_blocks[1].columns, rate=10_000.0))
 
 
 # --- offline recordings ------------------------------------------------------------------------
@@ -245,11 +261,11 @@ def recording(paper_pair, tmp_path_factory):
     and the progress reported."""
     path = tmp_path_factory.mktemp("offline") / "run.mcap"
     fractions = []
-    write_mcap(StreamingEngine(paper_pair, seed=5), 50_000, path, frame_id="gb3",
+    write_mcap(StreamingEngine(paper_pair, seed=5), round(2.5 * RATE), path, frame_id="gb3",
                namespace="/gearbox3", start_stamp_ns=START_NS, progress=fractions.append)
     twin = StreamingEngine(paper_pair, seed=5)
-    builder = MessageBuilder.for_engine(twin, "gb3", 1000.0, START_NS)
-    return path, [twin.advance(1000) for _ in range(50)], builder, fractions
+    builder = MessageBuilder.for_engine(twin, "gb3", DASHBOARD_RATE, START_NS)
+    return path, [twin.advance(BLOCK) for _ in range(50)], builder, fractions
 
 
 def test_offline_file_has_the_node_topics_types_and_qos(recording):
@@ -267,7 +283,7 @@ def test_offline_file_has_the_node_topics_types_and_qos(recording):
         "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
     counts = {name: info.message_count for name, info in topics.items()}
     assert counts["/gearbox3/vibration/block"] == 50
-    assert counts["/gearbox3/dashboard/mesh"] == 2500
+    assert counts["/gearbox3/dashboard/mesh"] == round(2.5 * DASHBOARD_RATE)
     assert counts["/gearbox3/tach"] == 100           # revolutions starting in [0, 2.5 s)
     assert counts["/diagnostics"] == 2               # at 1 s and 2 s
     block_qos, = qos_profiles_from_yaml(topics["/gearbox3/vibration/block"].offered_qos_profiles)
@@ -303,7 +319,7 @@ def test_offline_diagnostics_carry_the_operating_point(recording):
     _, status = statuses[1]
     values = {kv.key: kv.value for kv in status.values}
     assert status.level == DiagnosticStatus.OK and status.hardware_id == "gb3"
-    assert values["samples_published"] == "40000" and values["speed_rpm"] == "2400"
+    assert values["samples_published"] == str(round(2 * RATE)) and values["speed_rpm"] == "2400"
     assert values["crack_depth_mm"] == "0" and values["cracked_tooth"] == "-1"
     assert "lag_s" not in values                    # a live-only figure
 
@@ -333,7 +349,7 @@ def test_writer_refuses_an_existing_file_unless_told(paper_pair, tmp_path):
 
 def test_run_writer_writes_block_by_block(paper_pair, tmp_path):
     engine = StreamingEngine(paper_pair, seed=2)
-    with McapRunWriter(tmp_path / "run.mcap", engine, frame_id="gb", dashboard_rate_hz=500.0) as writer:
+    with McapRunWriter(tmp_path / "run.mcap", engine, frame_id="gb", dashboard_rate_hz=RATE / 40) as writer:
         for _ in range(3):
             writer.write_block(engine.advance(400))
     with BagReader(tmp_path / "run.mcap") as bag:
