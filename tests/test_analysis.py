@@ -34,7 +34,12 @@ from gear_vibration_sim.messages.run_writer import McapRunWriter, write_mcap
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_BLOCK_DURATION_S,
+    DEFAULT_SAMPLE_RATE_HZ,
+    DEFAULT_SPEED_RPM,
+    DEFAULT_TORQUE_NM,
+)
 
 CONFIG = DetectorConfig(window_revolutions=10, hop_revolutions=5)
 WINDOW = ["--window-revolutions", "10", "--hop-revolutions", "5"]
@@ -72,7 +77,8 @@ def test_analysis_of_a_cracked_recording_raises_error_right_after_the_onset(file
     transitions = analysis.transitions
     assert [(t.previous, t.level) for t in transitions] == [(AlarmLevel.OK, AlarmLevel.ERROR)]
     delay_s = analysis.relative_s(transitions[0].time_s) - ONSET_S
-    assert 0.0 < delay_s <= 2 * HOP_S + REVOLUTION_S
+    # Window ends fall on samples: half a sample absorbs the round-off of their seconds.
+    assert 0.0 < delay_s <= 2 * HOP_S + REVOLUTION_S + 0.5 / DEFAULT_SAMPLE_RATE_HZ
     healthy = [w for w in analysis.windows if analysis.relative_s(w.end_time_s) < ONSET_S]
     assert len(healthy) >= 25 and all(w.level is AlarmLevel.OK for w in healthy)
 
@@ -179,13 +185,13 @@ def test_operating_point_from_the_command_line_when_none_was_recorded(files, cap
     with BagWriter(bare) as bag:
         bag.add_topic("/vibration/block", PointCloud2)
         for i in range(40):
-            block = engine.advance(1000)
-            bag.write("/vibration/block", block_to_msg(block.columns, i * 50_000_000, "gearbox"),
-                      i * 50_000_000)
+            block = engine.advance(round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
+            stamp_ns = round(i * DEFAULT_BLOCK_DURATION_S * 10**9)
+            bag.write("/vibration/block", block_to_msg(block.columns, stamp_ns, "gearbox"), stamp_ns)
     assert main(["analyze", str(bare), "--baseline", str(files["baseline"])]) == 2
     assert "speed" in capsys.readouterr().err
     assert main(["analyze", str(bare), "--baseline", str(files["baseline"]),
-                 "--speed-rpm", "2400", "--torque-Nm", "0.68", "--json"]) == 0
+                 "--speed-rpm", f"{DEFAULT_SPEED_RPM:g}", "--torque-Nm", f"{DEFAULT_TORQUE_NM:g}", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["windows"] and report["summary"]["highest_level"] == "ok"
 

@@ -20,7 +20,9 @@ def test_json_summary_healthy_and_cracked(tmp_path):
     cracked = json.loads(gear_sim("simulate", "--duration-s", "0.15", "--crack-depth-mm", "2",
                                   "--speed-rpm", "1200", "--plot", str(png), "--json").stdout)
     assert cracked["impact_period_s"] == pytest.approx(0.05, rel=0.01)
-    assert cracked["max_mesh_displacement_m"] > 1.2 * healthy["max_mesh_displacement_m"]
+    # A 2 mm crack raises the peak by about 16 % (1.166 in the raw model response, 1.161 at the
+    # default output without noise); the margin is for the random noise of both runs.
+    assert cracked["max_mesh_displacement_m"] > 1.1 * healthy["max_mesh_displacement_m"]
     assert cracked["parameters"]["speed_rpm"] == 1200.0
     assert png.read_bytes()[:4] == b"\x89PNG"
 

@@ -13,12 +13,13 @@ from gear_vibration_sim.model.dynamics import GearDynamics
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 from gear_vibration_sim.numerics import kernel, simulate
 from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_INTERNAL_RATE_HZ
 
 QUIET = dict(noise_std=0.0, seed=0)
 
 
-def _peak(pair, crack, duration=0.06):
-    result = simulate.run(StreamingEngine(pair, crack=crack, **QUIET), duration)
+def _peak(pair, crack, duration=0.06, **engine):
+    result = simulate.run(StreamingEngine(pair, crack=crack, **QUIET, **engine), duration)
     return result.as_dict()["max_mesh_displacement_m"]
 
 
@@ -69,10 +70,15 @@ def test_fifty_mesh_events_in_two_revolutions(paper_pair):
 
 
 def test_peak_grows_with_depth_and_angle_depth_dominates(paper_pair):
-    depth = [_peak(paper_pair, RootCrack.from_mm_deg(q, 50)) for q in (0.5, 1.0, 1.5, 2.0)]
-    angle = [_peak(paper_pair, RootCrack.from_mm_deg(1.0, a)) for a in (20, 30, 40, 50)]
-    healthy = _peak(paper_pair, None)
-    assert healthy == pytest.approx(1.25e-7, rel=0.02)           # the default torque's calibration
+    # On the model's own response (the integrator's samples, no output filter), as the paper's
+    # Newmark solution: the default output's band limit keeps the healthy mesh-event peak within
+    # 2 % but lowers the extra peak of the shallowest cracks below it.
+    raw = dict(sample_rate_hz=DEFAULT_INTERNAL_RATE_HZ)
+    depth = [_peak(paper_pair, RootCrack.from_mm_deg(q, 50), **raw) for q in (0.5, 1.0, 1.5, 2.0)]
+    angle = [_peak(paper_pair, RootCrack.from_mm_deg(1.0, a), **raw) for a in (20, 30, 40, 50)]
+    healthy = _peak(paper_pair, None, **raw)
+    assert healthy == pytest.approx(1.25e-7, rel=0.01)           # the default torque's calibration
+    assert _peak(paper_pair, None) == pytest.approx(healthy, rel=0.02)     # at the default output
     assert healthy < depth[0] and np.all(np.diff(depth) > 0)
     assert healthy < angle[0] and np.all(np.diff(angle) > 0)
     assert depth[-1] / depth[0] - 1 > angle[-1] / angle[0] - 1
