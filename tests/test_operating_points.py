@@ -18,12 +18,19 @@ from gear_monitor.detection.detector import CrackDetector, DetectorConfig
 from gear_monitor.detection.indicators import RegularComponents
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_BLOCK_DURATION_S,
+    DEFAULT_SPEED_RPM,
+    DEFAULT_TORQUE_NM,
+)
 
-SAMPLE_RATE_HZ = 51_200.0
-BLOCK = 2560  # 50 ms
+SAMPLE_RATE_HZ = 51_200.0  # explicit, not the default: see the module docstring
+BLOCK = round(SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)
 CHANNEL = "mesh_deflection_m"
 CONFIG = DetectorConfig(channel=CHANNEL, points_per_revolution=1024)
-SPEED_RPM, TORQUE_NM = 2400.0, 0.68
+SPEED_RPM, TORQUE_NM = DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
+#: Torques 3 % and 30 % off the baseline's: inside and outside its 10 % load tolerance.
+TORQUE_NEAR_NM, TORQUE_FAR_NM = 1.03 * TORQUE_NM, 1.3 * TORQUE_NM
 CRACK_ANGLE_DEG = 50.0
 
 
@@ -60,7 +67,7 @@ def healthy_engine(paper_pair):
 
 @pytest.fixture(scope="module")
 def baseline(healthy_engine):
-    """Learned by the detector from 10 s of healthy running at 2400 rpm, 0.68 N m."""
+    """Learned by the detector from 10 s of healthy running at the default speed and torque."""
     run = Run(healthy_engine, CrackDetector(CONFIG))
     run.advance(10.6)
     assert run.detector.baseline is not None
@@ -89,7 +96,7 @@ def test_healthy_run_near_the_baseline_speed_raises_nothing(paper_pair, baseline
 
 
 def test_torque_within_tolerance_raises_nothing(paper_pair, baseline, healthy_engine):
-    run = new_run(paper_pair, baseline, healthy_engine.noise_reference, seed=8, torque_Nm=0.70)
+    run = new_run(paper_pair, baseline, healthy_engine.noise_reference, seed=8, torque_Nm=TORQUE_NEAR_NM)
     run.advance(5.0)
     assert run.alarms() == [] and all(r.level is AlarmLevel.OK for r in run.results)
 
@@ -99,7 +106,7 @@ def test_torque_step_is_not_applicable_from_the_window_it_touches(paper_pair, ba
     run = new_run(paper_pair, baseline, healthy_engine.noise_reference, seed=9)
     run.advance(2.0)
     step_s = run.engine.time
-    run.engine.set_torque(0.88)
+    run.engine.set_torque(TORQUE_FAR_NM)
     run.advance(1.0, declare=False)  # the simulator's status reports the new torque 1 s later
     run.advance(2.0)
     assert run.alarms() == []
@@ -157,7 +164,7 @@ def test_unseen_operating_point_is_not_applicable(paper_pair, baseline, healthy_
 
 def test_unseen_load_is_not_applicable_even_if_declared_as_the_baseline(paper_pair, baseline,
                                                                         healthy_engine):
-    run = new_run(paper_pair, baseline, healthy_engine.noise_reference, seed=13, torque_Nm=0.88)
+    run = new_run(paper_pair, baseline, healthy_engine.noise_reference, seed=13, torque_Nm=TORQUE_FAR_NM)
     run.declared = OperatingPoint(SPEED_RPM, TORQUE_NM)
     run.advance(3.0, declare=False)
     assert run.results and all(r.level is AlarmLevel.NOT_APPLICABLE for r in run.results)
