@@ -38,10 +38,15 @@ from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.diagnostics import diagnostics_message, operating_point
 from gear_vibration_sim.messages.run_writer import write_mcap
-from gear_vibration_sim.messages.topics import MessageBuilder
+from gear_vibration_sim.messages.topics import DEFAULT_DASHBOARD_RATE_HZ, MessageBuilder
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_BLOCK_DURATION_S,
+    DEFAULT_SAMPLE_RATE_HZ,
+    DEFAULT_SPEED_RPM,
+    DEFAULT_TORQUE_NM,
+)
 from gear_vibration_sim.resources import config_path
 
 SIM = "gear_vibration_sim.cli.run"
@@ -51,6 +56,7 @@ REVOLUTION_S = 60.0 / DEFAULT_SPEED_RPM
 HOP_S = CONFIG.hop_revolutions * REVOLUTION_S
 CRACK_ONSET_S = 6.0
 STALE_TIMEOUT_S = 1.0
+BLOCK = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)   # samples per block
 ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 
 # A late dashboard: subscribes transient-local to the alarm topic and prints the first message.
@@ -94,9 +100,10 @@ def monitor_statuses(received, gearbox: str) -> list[tuple[int, DiagnosticStatus
 
 
 def run_start_ns(blocks) -> int:
-    """Stamp of sample 0 of the simulator run, from any block (stamp = start + k / 20 kHz)."""
+    """Stamp of sample 0 of the simulator run, from any block (stamp = start + k / fs, to the ns)."""
     block = msg_to_block(blocks[0].msg)
-    return block.stamp_ns - int(block.column("sample_index")[0]) * 50_000
+    k = int(block.column("sample_index")[0])
+    return block.stamp_ns - (2 * k * 10**9 + round(DEFAULT_SAMPLE_RATE_HZ)) // (2 * round(DEFAULT_SAMPLE_RATE_HZ))
 
 
 def start_monitor(namespace: str, baseline_file, *extra: str) -> RosProcess:
@@ -348,9 +355,9 @@ def _report(monitor: StreamMonitor, msg: DiagnosticArray, gearbox: str = "gb") -
 
 
 def _blocks(engine: StreamingEngine, seconds: float, gearbox: str, start_ns: int = 0):
-    builder = MessageBuilder.for_engine(engine, gearbox, 1000.0, start_ns)
-    for _ in range(round(seconds * 20)):
-        block = engine.advance(1000)
+    builder = MessageBuilder.for_engine(engine, gearbox, DEFAULT_DASHBOARD_RATE_HZ, start_ns)
+    for _ in range(round(seconds / DEFAULT_BLOCK_DURATION_S)):
+        block = engine.advance(BLOCK)
         yield block, decode_block(builder.build(block)[0][1])
 
 
@@ -427,14 +434,14 @@ def test_a_crack_raises_error_offline_in_the_same_stream_logic(baseline_file):
     for i in range(60):
         if i == 40:
             engine.set_crack(RootCrack.from_mm_deg(1.5, 50.0))
-        block = list(_blocks(engine, 0.05, "gb"))[0][1]
+        block = list(_blocks(engine, DEFAULT_BLOCK_DURATION_S, "gb"))[0][1]
         transitions += [e for e in monitor.on_block(block).events
                         if isinstance(e, AlarmTransition)]
     assert [(t.previous, t.level) for t in transitions] == [(AlarmLevel.OK, AlarmLevel.ERROR)]
     assert 2.0 < transitions[0].time_s <= 2.0 + 2 * HOP_S + REVOLUTION_S
 
 
-@pytest.mark.parametrize("batch_samples", [0, 40_000])
+@pytest.mark.parametrize("batch_samples", [0, round(2.0 * DEFAULT_SAMPLE_RATE_HZ)])   # block by block, 2 s
 def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_file,
                                                                       batch_samples):
     """The restarted simulator runs at a torque outside the baseline's: its windows must be
@@ -448,7 +455,7 @@ def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_f
     before = []
     for _, block in _blocks(first, 2.0, "gb"):
         before += monitor.on_block(block).results
-    second = StreamingEngine(_pair(), seed=10, torque_Nm=0.9)
+    second = StreamingEngine(_pair(), seed=10, torque_Nm=1.45 * DEFAULT_TORQUE_NM)
     after, events = [], []
     for i, (_, block) in enumerate(_blocks(second, 2.0, "gb", start_ns=3_000_000_000)):
         if i == 20:                                   # its first status, 1 s into the run
