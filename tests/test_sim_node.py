@@ -39,7 +39,9 @@ SEED = 7
 #: The node runs at these rates here (not its defaults): the figures below are of a 20 kHz run.
 RATE = 20_000.0
 BLOCK = 1000
-RATE_ARGS = ["-p", f"sample_rate_hz:={RATE}", "-p", "dashboard_rate_hz:=1000.0"]
+DASHBOARD_RATE = 1000.0
+SAMPLE_NS = 10**9 // round(RATE)          # exact at 20 kHz
+RATE_ARGS = ["-p", f"sample_rate_hz:={RATE}", "-p", f"dashboard_rate_hz:={DASHBOARD_RATE}"]
 SCHEDULE_SAMPLE = 40_250                  # 2.0125 s
 NODE_MODULE = "gear_vibration_sim.cli.run"
 TOPICS = {
@@ -132,9 +134,9 @@ def reference(run, paper_pair):
     assert changed is not None, "the runtime crack change never showed in the blocks"
     blocks, _ = _simulate(paper_pair, n_samples, schedule + [(changed, RootCrack.from_mm_deg(2.0, 50.0))])
     first = received[0][1]
-    start_ns = first.stamp_ns - _first_index(first) * 50_000
-    builder = MessageBuilder.for_engine(engine, NAMESPACE.strip("/"), 1000.0, start_ns)
-    types = {spec.name: spec.msg_type for spec in topic_layout(RATE, BLOCK, 1000.0)}
+    start_ns = first.stamp_ns - _first_index(first) * SAMPLE_NS
+    builder = MessageBuilder.for_engine(engine, NAMESPACE.strip("/"), DASHBOARD_RATE, start_ns)
+    types = {spec.name: spec.msg_type for spec in topic_layout(RATE, BLOCK, DASHBOARD_RATE)}
     built = [(topic, deserialize_message(data, types[topic]), stamp)
              for block in unchanged if block.start_index < changed
              for topic, data, stamp in builder.build(block)]
@@ -142,11 +144,11 @@ def reference(run, paper_pair):
 
 
 def _simulate(pair, n_samples, crack_changes):
-    """Blocks of 1000 samples with seed SEED, the crack changed just before the given sample
-    indices; and the engine. Built as the node and ``gear-sim simulate`` build theirs, with the
+    """Blocks of BLOCK samples at RATE (the node's here) with seed SEED, the crack changed just
+    before the given sample indices; and the engine. Built as the node and ``gear-sim simulate`` build theirs, with the
     healthy crack given (the engine's initial acceleration then differs by 1e-16 relative from an
     engine built with ``crack=None``)."""
-    engine = StreamingEngine(pair, seed=SEED, crack=RootCrack.from_mm_deg(0.0, 50.0))
+    engine = StreamingEngine(pair, seed=SEED, sample_rate_hz=RATE, crack=RootCrack.from_mm_deg(0.0, 50.0))
     blocks, changes = [], list(crack_changes)
     while engine.samples_emitted < n_samples:
         end = engine.samples_emitted + BLOCK
@@ -189,7 +191,7 @@ def test_first_sample_stamps_are_spaced_by_the_block_duration_and_never_ahead_of
     blocks = run["blocks"]
     first_index, first_stamp = _first_index(blocks[0][1]), blocks[0][1].stamp_ns
     for receive_ns, block, _ in blocks:
-        assert block.stamp_ns == first_stamp + (_first_index(block) - first_index) * 50_000
+        assert block.stamp_ns == first_stamp + (_first_index(block) - first_index) * SAMPLE_NS
         # A block is published once its last sample is due, not before.
         assert receive_ns >= block.stamp_ns + 50_000_000 - 1_000_000
         np.testing.assert_allclose(block.column("time_s"), block.column("sample_index") / RATE, rtol=1e-15)
@@ -389,7 +391,7 @@ def test_simulated_time_drives_the_stream():
 def _run_start_ns(received) -> int:
     """Stamp of sample 0, from the first block received."""
     first = msg_to_block(received[0].msg)
-    return first.stamp_ns - _first_index(first) * 50_000
+    return first.stamp_ns - _first_index(first) * SAMPLE_NS
 
 
 # --- pure functions ----------------------------------------------------------------------------

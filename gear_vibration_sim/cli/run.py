@@ -13,6 +13,7 @@ import sys
 from typing import Sequence
 
 from gear_vibration_sim.numerics.limits import (
+    DEFAULT_BLOCK_DURATION_S,
     DEFAULT_NOISE_STD,
     DEFAULT_SAMPLE_RATE_HZ,
     DEFAULT_SPEED_RPM,
@@ -31,7 +32,9 @@ PROG = "gear-sim run"
 HELP = "start the ROS 2 simulator node, publishing the vibration in real time"
 DESCRIPTION = (
     "The ROS 2 node 'sim': the 6-DOF model run in real time, publishing <ns>/vibration/block\n"
-    "(every channel, 20 blocks/s of 1000 samples), <ns>/dashboard/*, <ns>/tach and /diagnostics.\n"
+    f"(every channel, {1.0 / DEFAULT_BLOCK_DURATION_S:g} blocks/s of "
+    f"{round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)} samples by default), <ns>/dashboard/*, "
+    "<ns>/tach and /diagnostics.\n"
     "Ctrl-C or SIGTERM stop it (exit 0); a bad start-up parameter stops it with one line (exit 2).")
 
 #: The node's parameters in brief; the full table is docs/ros_interface.md. The defaults not
@@ -50,8 +53,8 @@ parameters (-p NAME:=VALUE; the full table: docs/ros_interface.md):
   fixed for the run:
     sample_rate_hz     output sample rate, Hz, [{MIN_SAMPLE_RATE_HZ:g}, {MAX_SAMPLE_RATE_HZ:g}] \
 (default {DEFAULT_SAMPLE_RATE_HZ!r})
-    block_duration_s   duration of one vibration/block message, s (default 0.05)
-    dashboard_rate_hz  rate of the dashboard/* streams, Hz (default 1000.0)
+    block_duration_s   duration of one vibration/block message, s (default {DEFAULT_BLOCK_DURATION_S!r})
+    dashboard_rate_hz  rate of the dashboard/* streams, Hz, dividing sample_rate_hz (default 800.0)
     seed               noise seed (default -1 = random, logged)
     gear_config        gear-pair YAML (default "" = the paper's Table 2)
     gearbox_name       frame_id and diagnostics name (default: the namespace, or gearbox)"""
