@@ -47,8 +47,9 @@ class DetectorConfig:
         Simulator channel monitored (recorded in the baseline). Default ``pinion_y_acc_m_s2``,
         the pinion acceleration along the line of action, where the mesh force acts.
     points_per_revolution : int
-        Angle points ``P`` per revolution. Default 512: at least the 500 samples per revolution
-        of 20 kHz at 2400 rpm (no aliasing there), a fast FFT size, 20 points per mesh period.
+        Angle points ``P`` per revolution. Default ``DEFAULT_POINTS_PER_REVOLUTION`` (1024): at
+        least the 640 samples per revolution of the default 25.6 kHz at 2400 rpm (no aliasing
+        there), a fast FFT size, about 41 points per mesh period.
     baseline_revolutions : int
         Healthy revolutions ``K`` averaged into the baseline (at least ``N + 9 H``, ten windows
         for the spread). Default 400: 10 s at 2400 rpm, 39 windows (20 independent ones) for

@@ -13,13 +13,13 @@ revolutions.
 
 Why not linear interpolation: the simulator's channels carry mesh harmonics up to 0.4 times the
 sample rate, and a linear interpolator passes their images (at ``fs - f``) at -12 to -14 dB; with
-500 samples per revolution resampled onto 512 points those images fold onto non-mesh orders, where
-they swamp the difference signal of FM4 and NA4. The windowed sinc keeps the band up to 0.40 fs
+640 samples per revolution (25.6 kHz at 2400 rpm) resampled onto 1024 points those images fall
+on non-mesh orders, where they swamp the difference signal of FM4 and NA4. The windowed sinc keeps the band up to 0.40 fs
 flat and rejects images by more than 70 dB (see ``SINC_CUTOFF``). ``P`` should still be at least
-the number of samples per revolution (500 at 20 kHz and 2400 rpm), or orders above ``P / 2``
+the number of samples per revolution (640 at 25.6 kHz and 2400 rpm), or orders above ``P / 2``
 alias. The first revolution of a segment starts at the first wrap with ``SINC_HALF_WIDTH``
 samples before it, and a revolution is complete once ``SINC_HALF_WIDTH`` samples follow its end
-(0.8 ms at 20 kHz).
+(0.625 ms at 25.6 kHz).
 """
 
 from __future__ import annotations

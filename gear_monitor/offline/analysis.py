@@ -37,10 +37,11 @@ from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.diagnostics import diagnostic_name
 from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
+from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
 from gear_vibration_sim.units import NS_PER_S
 
-#: Samples fed to the detector per call (half a second at 20 kHz).
-BATCH_SAMPLES = 10_000
+#: Samples fed to the detector per call: half a second of the default stream.
+BATCH_SAMPLES = round(0.5 * DEFAULT_SAMPLE_RATE_HZ)
 _BLOCK_TYPE = "sensor_msgs/msg/PointCloud2"
 class RecordingError(MonitorError):
     """A recording cannot be analysed: no block topic, no operating point, too short..."""

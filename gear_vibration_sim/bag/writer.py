@@ -19,8 +19,8 @@ Crash safety
     SIGKILL therefore loses only the open chunk (at most ``chunk_size`` bytes of messages) and
     leaves a file without summary and footer, which :class:`BagReader` reads with
     ``recover=True`` (rosbags refuses it). The trade-off: a smaller ``chunk_size`` loses less but
-    compresses worse and adds index records; the 1 MiB default is about 0.36 s of an 18-channel
-    20 kHz stream. Nothing is fsync'ed: data survives the death of the process, not a power cut.
+    compresses worse and adds index records; the 1 MiB default is about 0.28 s of an 18-channel
+    25.6 kHz stream (the default). Nothing is fsync'ed: data survives the death of the process, not a power cut.
 """
 
 
