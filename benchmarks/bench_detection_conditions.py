@@ -1,13 +1,13 @@
 """Detection quality of the crack monitor under realistic operating conditions (offline).
 
 ``bench_detection.py`` tests the monitor in a lab: baseline and runs at exactly 2400 rpm and
-0.68 N m. Here the baseline is still learned at 2400 rpm / 0.68 N m (10 s, the detector's own
-start-up learning), but every run wanders:
+the default torque. Here the baseline is still learned at 2400 rpm and the default torque (10 s,
+the detector's own start-up learning), but every run wanders:
 
 * speed: 2400 rpm +- 0.5 % (two incommensurate slow sines, periods 7.3 s and 2.9 s), set every
   50 ms block;
-* healthy schedule, repeated: steady wander; a load step 0.68 -> 0.66 -> 0.70 N m (within the
-  torque tolerance); a load step to 0.88 N m and back (outside it); a speed ramp to 2480 rpm and
+* healthy schedule, repeated: steady wander; a load step to -3 % and +3 % of the torque (within
+  the torque tolerance); a load step to +30 % and back (outside it); a speed ramp to 2480 rpm and
   back over 4 s (outside the speed tolerance at its top); the declared operating point is the
   engine's, reported once a second as the simulator's status does;
 * ``--baseline-wander`` learns the baseline under the same wander (a machine never runs at
@@ -39,11 +39,12 @@ from gear_monitor.detection.detector import CrackDetector, DetectorConfig
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
 
 GRADES = {1: 0.5, 2: 1.0, 3: 1.5, 4: 2.0}
 CRACK_ANGLE_DEG = 50.0
 CHANNELS = ("mesh_deflection_m", "pinion_y_acc_m_s2")
-SPEED_RPM, TORQUE_NM = 2400.0, 0.68
+SPEED_RPM, TORQUE_NM = DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
 WANDER = 0.005
 BLOCK_S = 0.05
 STATUS_PERIOD_S = 1.0
@@ -59,11 +60,11 @@ def healthy_schedule(t: float) -> tuple[float | None, float]:
     """(speed override in rpm or None, torque) at time ``t`` of the 60 s healthy cycle."""
     cycle = t % 60.0
     if 20.0 <= cycle < 25.0:
-        return None, 0.66
+        return None, 0.97 * TORQUE_NM
     if 25.0 <= cycle < 30.0:
-        return None, 0.70
+        return None, 1.03 * TORQUE_NM
     if 35.0 <= cycle < 40.0:
-        return None, 0.88
+        return None, 1.3 * TORQUE_NM
     if 45.0 <= cycle < 49.0:  # ramp up to +80 rpm and back, 2 s each way
         x = cycle - 45.0
         return SPEED_RPM + 40.0 * (x if x < 2.0 else 4.0 - x), TORQUE_NM
@@ -134,7 +135,7 @@ def main() -> None:
     points = 1 << math.ceil(math.log2(rate * 60.0 / SPEED_RPM))  # >= samples per revolution
     pair = load_gear_pair()
     start = time.perf_counter()
-    print(f"baseline 2400 rpm / 0.68 N m{' with wander' if args.baseline_wander else ''}; "
+    print(f"baseline {SPEED_RPM:g} rpm / {TORQUE_NM:g} N m{' with wander' if args.baseline_wander else ''}; "
           f"runs wander +- {100 * WANDER:g} % in speed; "
           f"{rate:g} Hz, {points} points/rev, noise {100 * args.noise_std:g} %; crack at "
           f"{CRACK_ANGLE_DEG:g} deg after 1 s, {trials} trials, horizon {args.horizon_s:g} s")

@@ -1,8 +1,8 @@
 """Benchmark: real-time factor of the streaming engine at the default settings, with its error.
 
 Prints simulated seconds per wall second (one core) of ``StreamingEngine.advance`` in 50 ms blocks
-(the node's block size), for the default average-acceleration integrator at 200 kHz (20 kHz output; also at the
-51.2 and 25.6 kHz outputs at 204.8 kHz, and with the demo's operating profile) and for the Fox-Goodwin option
+(the node's block size), for the default average-acceleration integrator at 204.8 kHz (25.6 kHz output; also at the
+51.2 kHz output, at 200 kHz with the former 20 kHz output, and with the demo's operating profile) and for the Fox-Goodwin option
 at 102.4 kHz, each with its peak error of delta against a 3.2 MHz reference; and,
 as the baseline measured in the same run, a straightforward Newmark loop in numpy (one 6x6 solve per
 step, no event splitting) at the same 200 kHz step. Then where the default engine's time goes,
@@ -24,24 +24,28 @@ from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 from gear_vibration_sim.numerics import kernel, simulate
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
 from gear_vibration_sim.numerics.mesh_tables import MeshTables
 from gear_vibration_sim.numerics.operating import DEMO_PROFILE
 
 RUN_S = 2.0
-BLOCK = 1000
 #: Repeats of every timing; the best counts (this machine's speed varies from run to run).
 REPEATS = 5
 
 
+def _block(engine: StreamingEngine) -> int:
+    """Samples of one 50 ms block at the engine's output rate."""
+    return round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate)
+
+
 def engine_rtf(pair, **options) -> float:
     engine = StreamingEngine(pair, **options)
-    engine.advance(BLOCK)                                  # compiled code warm
+    engine.advance(_block(engine))                                  # compiled code warm
     best = math.inf
     for _ in range(REPEATS):
         start = time.perf_counter()
-        for _ in range(int(RUN_S * engine.sample_rate / BLOCK)):
-            engine.advance(BLOCK)
+        for _ in range(int(RUN_S / DEFAULT_BLOCK_DURATION_S)):
+            engine.advance(_block(engine))
         best = min(best, time.perf_counter() - start)
     return RUN_S / best
 
@@ -49,7 +53,7 @@ def engine_rtf(pair, **options) -> float:
 def time_split(pair) -> tuple[float, float, float]:
     """(kernel, output stage, rest) of the default engine, ms per simulated second, best of REPEATS."""
     engine = StreamingEngine(pair)
-    engine.advance(BLOCK)
+    engine.advance(_block(engine))
     spent = {"integrate": 0.0, "measure": 0.0}
 
     def timed(name):
@@ -70,8 +74,8 @@ def time_split(pair) -> tuple[float, float, float]:
         for _ in range(REPEATS):
             spent.update(integrate=0.0, measure=0.0)
             start = time.perf_counter()
-            for _ in range(int(RUN_S * engine.sample_rate / BLOCK)):
-                engine.advance(BLOCK)
+            for _ in range(int(RUN_S / DEFAULT_BLOCK_DURATION_S)):
+                engine.advance(_block(engine))
             total = time.perf_counter() - start
             split = (spent["integrate"], spent["measure"], total - spent["integrate"] - spent["measure"])
             if best is None or sum(split) < sum(best):
@@ -122,16 +126,16 @@ def main() -> None:
         ("baseline: numpy Newmark loop, 200 kHz, no event splitting", baseline, None),
         ("engine, average acceleration, 204.8 kHz, 51.2 kHz output", engine_rtf(pair, sample_rate_hz=51_200.0),
          peak_error(pair, sample_rate_hz=51_200.0)),
-        ("engine, average acceleration, 204.8 kHz, 25.6 kHz output", engine_rtf(pair, sample_rate_hz=25_600.0),
-         None),
-        ("engine, average acceleration, 200 kHz, 20 kHz output (default)", engine_rtf(pair),
+        ("engine, average acceleration, 204.8 kHz, 25.6 kHz output (default)", engine_rtf(pair),
          peak_error(pair)),
+        ("engine, average acceleration, 200 kHz, 20 kHz output", engine_rtf(pair, sample_rate_hz=20_000.0),
+         peak_error(pair, sample_rate_hz=20_000.0)),
         ("engine, Fox-Goodwin beta = 1/12, 100 kHz", engine_rtf(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN),
          peak_error(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN)),
-        ("engine, average acceleration, 20 kHz output, noise off", engine_rtf(pair, noise_std=0.0), None),
-        ("engine, 20 kHz output, operating profile of the demo", engine_rtf(pair, profile=DEMO_PROFILE), None),
+        ("engine, average acceleration, default output, noise off", engine_rtf(pair, noise_std=0.0), None),
+        ("engine, default output, operating profile of the demo", engine_rtf(pair, profile=DEMO_PROFILE), None),
     ]
-    print(f"real-time factor (simulated s per wall s, one core), {RUN_S:g} s runs in {BLOCK}-sample blocks, best of {REPEATS}")
+    print(f"real-time factor (simulated s per wall s, one core), {RUN_S:g} s runs in 50 ms blocks, best of {REPEATS}")
     print(f"{'configuration':<72}{'RTF':>9}{'vs baseline':>13}{'peak error':>12}")
     for label, rtf, error in rows:
         err = "" if error is None else f"{100 * error:+.2f} %"

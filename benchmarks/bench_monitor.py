@@ -1,6 +1,6 @@
 """Speed of the crack monitor: offline analysis of a recording, and the live node's CPU share.
 
-Offline. A healthy recording of ``--minutes`` minutes at the defaults (20 kHz, 50 ms blocks,
+Offline. A healthy recording of ``--minutes`` minutes at the defaults (25.6 kHz, 50 ms blocks,
 dashboards and tach included, as the node publishes them) is written once with
 ``gear_vibration_sim.offline.write_mcap`` into ``--workdir`` and reused. Timed on it, best of
 ``--repeats``, scaled to one hour:
@@ -44,9 +44,10 @@ from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.run_writer import write_mcap
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
 
 BLOCKS = "/vibration/block"
-RATE = 20_000
+RATE = DEFAULT_SAMPLE_RATE_HZ
 #: Warm-up of the live part: start-up, the first status (1 s), 10 settling and 400 baseline
 #: revolutions at 2400 rpm (10.25 s), with margin.
 WARM_UP_S = 15.0
@@ -71,7 +72,7 @@ finally:
 
 def recording(workdir: Path, minutes: float) -> Path:
     """The benchmark recording, written on the first call."""
-    path = workdir / f"healthy_{minutes:g}min.mcap"
+    path = workdir / f"healthy_{minutes:g}min_{RATE:g}Hz.mcap"      # a recording of an older default is not reused
     if not path.exists():
         started = time.perf_counter()
         partial = path.with_suffix(".partial")
@@ -183,14 +184,14 @@ def main() -> int:
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
-    print(f"offline, {args.minutes:g} min of 20 kHz recording (best of {args.repeats}), "
+    print(f"offline, {args.minutes:g} min of {RATE / 1000:g} kHz recording (best of {args.repeats}), "
           f"scaled to one hour:")
     for name, result in report["offline"].items():
         print(f"  {name:<28} {result['wall_s_per_hour']:6.1f} s wall  "
               f"{result['cpu_s_per_hour']:6.1f} s CPU")
     if "live" in report:
         result = report["live"]
-        print(f"live, default stream (20 kHz, 50 ms blocks), {result['seconds']:.0f} s after "
+        print(f"live, default stream ({RATE / 1000:g} kHz, 50 ms blocks), {result['seconds']:.0f} s after "
               f"{WARM_UP_S:g} s warm-up (baseline learned: {result['baseline_learned']}, "
               f"stream events: {result['stream_events']}), CPU share of one core:")
         for name, percent in result["cpu_percent_of_one_core"].items():

@@ -1,8 +1,8 @@
 """Does the recorder keep up with the full default stream, and how well does replay keep time?
 
 Each gearbox is a publisher process (this file, ``publish`` mode) sending what the simulator
-sends by default: 20 kHz x 18 float64 channels in 50 ms PointCloud2 blocks (20 messages/s of
-144 kB) and five dashboard topics at 1 kHz (AccelStamped x 2, Vector3Stamped x 3), all reliable
+sends by default: 25.6 kHz x 18 float64 channels in 50 ms PointCloud2 blocks (20 messages/s of
+184 kB) and five dashboard topics at 800 Hz (AccelStamped x 2, Vector3Stamped x 3), all reliable
 with 1 s of history.
 For one and for four gearboxes (namespaces ``/bench_gb<i>``) the recorder
 (``python -m gear_monitor.cli record``) records them; the run prints messages published versus
@@ -36,10 +36,13 @@ from pathlib import Path
 
 import numpy as np
 
-BLOCK_SAMPLES = 1000
+from gear_vibration_sim.messages.topics import DEFAULT_DASHBOARD_RATE_HZ
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
+
+BLOCK_SAMPLES = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)
 CHANNELS = 18
-BLOCK_RATE_HZ = 20.0
-DASHBOARD_RATE_HZ = 1000.0
+BLOCK_RATE_HZ = 1.0 / DEFAULT_BLOCK_DURATION_S
+DASHBOARD_RATE_HZ = DEFAULT_DASHBOARD_RATE_HZ
 DASHBOARD_TOPICS = {"dashboard/pinion_accel": "geometry_msgs/msg/AccelStamped",
                     "dashboard/gear_accel": "geometry_msgs/msg/AccelStamped",
                     "dashboard/pinion_displacement": "geometry_msgs/msg/Vector3Stamped",
@@ -66,7 +69,7 @@ def stream_messages(seed: int, variants: int = 8):
     from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 
     rng = np.random.default_rng(seed)
-    t = np.arange(BLOCK_SAMPLES * variants).reshape(variants, BLOCK_SAMPLES, 1) / 20e3
+    t = np.arange(BLOCK_SAMPLES * variants).reshape(variants, BLOCK_SAMPLES, 1) / DEFAULT_SAMPLE_RATE_HZ
     # Mesh-frequency tones plus sensor noise: what a simulated accelerometer looks like.
     tables = (np.sin(2 * np.pi * 1000 * t * np.arange(1, CHANNELS + 1) / 6)
               + 1e-3 * rng.normal(size=(variants, BLOCK_SAMPLES, CHANNELS)))
@@ -284,8 +287,8 @@ def bench_replay(path: Path) -> dict:
         player.wait(60)
         listener.wait(30)
     rows = {}
-    for label, names in (("block (20 Hz)", [n for n in topics if n.endswith(BLOCK_TOPIC[0])]),
-                         ("dashboard (1 kHz)", [n for n in topics if "dashboard" in n])):
+    for label, names in ((f"block ({BLOCK_RATE_HZ:g} Hz)", [n for n in topics if n.endswith(BLOCK_TOPIC[0])]),
+                         (f"dashboard ({DASHBOARD_RATE_HZ:g} Hz)", [n for n in topics if "dashboard" in n])):
         errors, missing = [], 0
         for name in names:
             got, want = np.array(received[name]), np.array(log_times[name])

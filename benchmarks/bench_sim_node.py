@@ -1,7 +1,7 @@
 """CPU share of the ``sim`` node at the default rate, and the highest sample rate it keeps up with.
 
 For each sample rate the node runs as its own process (``python -m gear_vibration_sim.sim_node``,
-dashboard at its default 1 kHz) with one subscriber process receiving the block stream and every
+dashboard at its default 800 Hz) with one subscriber process receiving the block stream and every
 dashboard and tach topic, as a monitor and a dashboard would. After a warm-up it is measured for
 ``--duration`` seconds:
 
@@ -17,7 +17,7 @@ table prints the node's CPU as ratios to both.
 
 Usage::
 
-    python benchmarks/bench_sim_node.py [--duration 10] [--rates 20000 40000 80000 100000]
+    python benchmarks/bench_sim_node.py [--duration 10] [--rates 25600 51200 76800 100000]
 
 The ROS domain is ``GEAR_TEST_DOMAIN_ID`` or 100 + pid % 100, discovery limited to this machine.
 """
@@ -36,9 +36,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from ros_harness import RosProcess, TopicRecorder  # noqa: E402
 
-from gear_vibration_sim.messages.topics import MessageBuilder
+from gear_vibration_sim.messages.topics import DEFAULT_DASHBOARD_RATE_HZ, MessageBuilder
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
 
 NAMESPACE = "/bench_sim"
 BLOCK_DURATION_S = 0.05
@@ -71,7 +72,7 @@ def in_process_cpu_per_simulated_s(sample_rate_hz: float, seconds: float) -> tup
     for _ in range(blocks):
         engine.advance(block)
     engine_only = (time.process_time() - start) / (blocks * BLOCK_DURATION_S)
-    builder = MessageBuilder.for_engine(engine, "gearbox", 1000.0, 0)
+    builder = MessageBuilder.for_engine(engine, "gearbox", DEFAULT_DASHBOARD_RATE_HZ, 0)   # the node's
     builder.build(engine.advance(block))
     start = time.process_time()
     for _ in range(blocks):
@@ -114,7 +115,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="measured seconds per rate")
     parser.add_argument("--rates", type=float, nargs="+",
-                        default=[20_000.0, 40_000.0, 80_000.0, 100_000.0])
+                        default=[DEFAULT_SAMPLE_RATE_HZ, 51_200.0, 76_800.0, 100_000.0],
+                        help="sample rates, Hz; the default dashboard rate must divide each")
     args = parser.parse_args()
     print(f"sim node, one subscriber of blocks + dashboard + tach, {args.duration:g} s per rate; "
           f"CPU as a fraction of one core ({os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")

@@ -1,6 +1,6 @@
 """Convergence study of the Newmark integration (docs/dynamics.md, README "Dynamics").
 
-For a healthy pinion and a 2 mm / 50 deg crack at the defaults (2400 rpm, default torque, 20 kHz
+For a healthy pinion and a 2 mm / 50 deg crack at the defaults (2400 rpm, default torque, 25.6 kHz
 output, noise off), the mesh deflection delta at the output samples is compared with a reference
 integrated at 3.2 MHz (average acceleration), after the 10 ms start-up transient:
 

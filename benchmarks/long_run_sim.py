@@ -23,9 +23,10 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2
 
 from gear_vibration_sim.messages.block_msg import msg_to_block
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
 
-RATE_HZ = 20_000
-BLOCK_SAMPLES = 1000
+RATE_HZ = round(DEFAULT_SAMPLE_RATE_HZ)          # the node runs at its defaults
+BLOCK_SAMPLES = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)
 
 
 def main() -> None:
@@ -43,7 +44,8 @@ def main() -> None:
         block = msg_to_block(message)
         index = block.column("sample_index")
         if state["start_ns"] is None:
-            state["start_ns"] = block.stamp_ns - int(index[0]) * (10 ** 9 // RATE_HZ)
+            # Stamp of sample k: start + k / rate, rounded half up to the ns (39062.5 ns per sample).
+            state["start_ns"] = block.stamp_ns - (2 * int(index[0]) * 10**9 + RATE_HZ) // (2 * RATE_HZ)
             state["next_index"] = int(index[0])
         if int(index[0]) != state["next_index"] or np.any(np.diff(index) != 1):
             state["gaps"] += 1
