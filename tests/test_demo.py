@@ -17,6 +17,7 @@ from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT
 
 pytestmark = pytest.mark.ros
 
+BLOCK = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)   # samples per block
 QUICK = ["--baseline-revolutions", "70", "--crack-onset-s", "6", "--crack-step-s", "2"]
 
 
@@ -57,7 +58,7 @@ def test_demo_runs_end_to_end_and_records_everything(tmp_path):
     samples = summary_samples(stdout, 1)
     assert samples["gearbox1"] >= 10 * DEFAULT_SAMPLE_RATE_HZ
     # Counted from the blocks: not behind the recording (the 1 Hz diagnostics lag 20 blocks).
-    assert samples["gearbox1"] >= recorded_samples(out, 1)["gearbox1"] - 2 * round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)
+    assert samples["gearbox1"] >= recorded_samples(out, 1)["gearbox1"] - 2 * BLOCK
     assert f"file written: {out}" in stdout
     with AnyReader([out]) as reader:
         topics = {c.topic: c.msgcount for c in reader.connections}
@@ -100,7 +101,7 @@ def test_two_gearboxes_and_ctrl_c(tmp_path):
     recorded = recorded_samples(out, 2)
     for gearbox, count in summary_samples(stdout, 2).items():
         assert recorded[gearbox] > 0
-        assert recorded[gearbox] - 2 * 1000 <= count <= recorded[gearbox] + 20 * 1000, (gearbox, recorded)
+        assert recorded[gearbox] - 2 * BLOCK <= count <= recorded[gearbox] + 20 * BLOCK, (gearbox, recorded)
 
 
 def test_refuses_to_overwrite(tmp_path):

@@ -10,6 +10,7 @@ import pytest
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.channels import CHANNEL_INDEX
 from gear_vibration_sim.numerics.engine import NOISY_CHANNELS, StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_TORQUE_NM
 from gear_vibration_sim.numerics.operating import DEMO_PROFILE, UPDATE_INTERVAL_S, OperatingProfile
 
 QUIET = dict(noise_std=0.0, noise_reference=np.zeros(len(NOISY_CHANNELS)))
@@ -56,8 +57,8 @@ def test_torque_stays_within_its_band(paper_pair):
         engine.advance(100)
         torques.append(engine.torque_now_Nm)
     torques = np.array(torques)
-    assert np.all(np.abs(torques / 0.68 - 1.0) <= PROFILE.torque_band_fraction)
-    assert np.ptp(torques) > 0.05 * 0.68
+    assert np.all(np.abs(torques / DEFAULT_TORQUE_NM - 1.0) <= PROFILE.torque_band_fraction)
+    assert np.ptp(torques) > 0.05 * DEFAULT_TORQUE_NM
 
 
 def test_profile_is_deterministic_with_the_seed_and_the_same_however_the_run_is_cut(paper_pair):
