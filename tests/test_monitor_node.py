@@ -197,7 +197,9 @@ class TestCrack:
         assert values["fired"] and float(values["transition_time_s"]) == pytest.approx(
             transition_ns / 1e9, abs=1e-6)
         delay_s = (transition_ns - run["onset_ns"]) / 1e9
-        assert 0.0 < delay_s <= 2 * HOP_S + REVOLUTION_S
+        # The bound is met exactly (the second window after the onset); its end, a revolution end
+        # read from the pinion angle, moves by the torsional vibration: half a sample of slack.
+        assert 0.0 < delay_s <= 2 * HOP_S + REVOLUTION_S + 0.5 / DEFAULT_SAMPLE_RATE_HZ
         windows = run["recorder"].messages(self.INDICATORS)
         # Published on the block that completed the window, not a window later: received before
         # the next window's indicators (counted in windows, not wall time, for a busy machine).
