@@ -8,7 +8,7 @@
     gear_config: ""             # gear-pair YAML; "" = the paper's Table 2
     # gearbox_name: gearbox1    # default: the namespace without '/', or "gearbox"
     sample_rate_hz: 25600.0     # Hz
-    block_duration_s: 0.05      # s per vibration/block message (1000 samples)
+    block_duration_s: 0.05      # s per vibration/block message (1280 samples at 25.6 kHz)
     dashboard_rate_hz: 800.0    # Hz; must divide sample_rate_hz
     seed: -1                    # noise and profile seed; -1 = random (the seed used is logged)
     # Operating profile (docs/dynamics.md, "Operating conditions"): speed and torque vary about
@@ -22,7 +22,7 @@
 
     # Operating point, changeable at run time (ros2 param set /sim speed_rpm 3000.0).
     speed_rpm: 2400.0
-    torque_Nm: 0.68
+    torque_Nm: 0.62
     noise_std: 0.05             # fraction of each channel's healthy RMS
     crack_depth_mm: 0.0         # 0 = healthy
     crack_angle_deg: 50.0
