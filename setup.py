@@ -44,11 +44,12 @@ setup(
         "numba>=0.58",
         "ros-jazzy-rclpy[fastrtps]",
         "ros-jazzy-common-interfaces",
+        "aiohttp>=3.9",
     ],
     extras_require={
         "plot": ["matplotlib>=3.6"],
         "test": ["pytest>=7", "rosbags>=0.9", "mcap-ros2-support>=0.5", "matplotlib>=3.6",
-                 "colcon-core", "colcon-ros"],
+                 "colcon-core", "colcon-ros", "playwright>=1.40"],
     },
     entry_points={
         "console_scripts": [
@@ -56,5 +57,7 @@ setup(
             "gear-monitor = gear_monitor.cli:main",
         ],
     },
+    # The dashboard's page and its vendored chart library are served from the installed package.
+    package_data={"gear_monitor.dashboard": ["static/*.*", "static/vendor/uplot/*"]},
     zip_safe=False,
 )

@@ -12,6 +12,8 @@ info
 monitor, analyze, baseline, fig13
     The crack monitor node, its offline analysis of a recording, a baseline file from a healthy
     recording, and the paper's Fig. 13 (:mod:`gear_monitor.monitor_cli`).
+dashboard
+    The live web dashboard (:mod:`gear_monitor.nodes.dashboard_node`).
 demo
     Simulator, monitor and recorder together, with a crack-growth scenario
     (:mod:`gear_monitor.launcher`).
@@ -35,6 +37,7 @@ from gear_vibration_sim.bag.errors import BagTruncatedError
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.errors import GearSimError
 
+from . import dashboard as dashboard_cli
 from . import demo as launcher
 from . import monitor as monitor_cli
 
@@ -95,6 +98,8 @@ COMMANDS: dict[str, Command] = {
                       player.add_arguments, player.run),
     "info": Command("topics, counts and time span of a recording",
                     _add_info_arguments, _run_info),
+    "dashboard": Command("the live web dashboard of every gearbox found (http://127.0.0.1:8765/)",
+                         dashboard_cli.add_arguments, dashboard_cli.run),
     "demo": Command("simulator, monitor and recorder together, with a crack-growth scenario",
                     launcher.add_arguments, lambda options, argv: launcher.run(options)),
 }
