@@ -195,9 +195,10 @@ class DashboardServer:
         app.router.add_get("/static/{name:.+}", self._file)
         app.router.add_get("/favicon.ico", self._no_content)
         # aiohttp's access log would write a line per request to the node's stderr.
-        self._runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        self._runner = web.AppRunner(app, access_log=None, handle_signals=False,
+                                    shutdown_timeout=1.0)
         await self._runner.setup()
-        site = web.TCPSite(self._runner, self.host, self.port, shutdown_timeout=1.0)
+        site = web.TCPSite(self._runner, self.host, self.port)
         await site.start()
         sockets = site._server.sockets if site._server else ()
         if sockets:

@@ -28,7 +28,6 @@ from gear_monitor.dashboard import DEFAULT_HOST, DEFAULT_PORT
 from gear_monitor.dashboard.fleet import Fleet
 from gear_monitor.dashboard.reduction import DashboardConfig
 from gear_monitor.dashboard.server import DashboardServer, is_loopback
-from gear_monitor.detection.alarms import AlarmConfig
 from gear_monitor.detection.baseline import Baseline
 from gear_monitor.detection.detector import DetectorConfig
 from gear_monitor.errors import MonitorError
@@ -89,7 +88,8 @@ class DashboardNode(Node):
             window_revolutions=value("window_revolutions"),
             settle_revolutions=value("settle_revolutions"),
             baseline_revolutions=value("baseline_revolutions"))
-        AlarmConfig(k_warn=value("k_warn"), k_error=value("k_error"))     # validates the pair
+        if not value("k_error") > value("k_warn"):
+            raise ParameterError("k_error", value("k_error"), f"> k_warn = {value('k_warn'):g}")
         self.fleet = Fleet(config, stale_timeout_s=value("stale_timeout_s"),
                            history_s=value("history_s"),
                            thresholds=(value("k_warn"), value("k_error")),

@@ -10,7 +10,8 @@ const SIM_FIELDS = [["speed_rpm", "speed", "rpm"], ["torque_Nm", "torque", "N m"
   ["crack_depth_mm", "true crack", "mm"]];
 
 const dash = window.dash = {
-  frames: 0, messages: 0, updates: 0, details: 0, alarms: [], lastFleet: null, lastDetail: null,
+  frames: 0, messages: 0, updates: 0, details: 0, alarms: [], tileStates: [], lastFleet: null,
+  lastDetail: null,
 };
 let socket = null;
 let selected = decodeURIComponent(location.hash.slice(1)) || null;
@@ -97,6 +98,9 @@ function renderFleet(message) {
       fleet.append(tile);
     }
     const state = g.stale ? "stale" : (g.alarm_state || g.monitor_state || "waiting");
+    if (tile.dataset.state !== state) {
+      dash.tileStates.push({gearbox: g.name, state, shown_wall_s: Date.now() / 1000});
+    }
     tile.dataset.state = state;
     tile.classList.toggle("selected", g.name === selected);
     const set = (key, text) => { tile.querySelector(`[data-field="${key}"]`).textContent = text; };
