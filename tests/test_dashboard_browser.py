@@ -38,6 +38,8 @@ pytest.importorskip("aiohttp")
 
 from test_dashboard_server import handshake, text_frame  # noqa: E402
 
+from gear_monitor.dashboard.reduction import unpacked  # noqa: E402
+
 pytestmark = pytest.mark.ros
 
 DASHBOARD = "gear_monitor.nodes.dashboard_node"
@@ -174,7 +176,7 @@ def test_page_shows_exactly_what_was_published(browser):
         assert "warn: known" in text("#alarm-log")
         # Reduced for display: no frame carries a second of 20 kHz samples.
         details = [json.loads(f) for f in frames if isinstance(f, str) and '"detail"' in f[:20]]
-        assert details and all(len(d["waveform"]["max"]) <= 1000 for d in details)
+        assert details and all(len(unpacked(d["waveform"]["max"])) <= 1000 for d in details)
         assert max(len(f) for f in frames) < 200_000
     finally:
         page.close()
@@ -195,30 +197,29 @@ class TestCrack:
     @pytest.fixture(scope="class")
     @classmethod
     def run(cls, browser):
-        self = cls
-        ns = self.NAMESPACE
+        ns = cls.NAMESPACE
         recorder = TopicRecorder({f"{ns}/monitor/alarm": ARRAY, f"{ns}/monitor/indicators": ARRAY})
         dashboard, url = start_dashboard("-p", "baseline_revolutions:=100", "-p", "k_warn:=8.0",
                                          "-p", "k_error:=500.0")
         monitor = RosProcess.python_module("gear_monitor.nodes.monitor_node", [
-            "--ros-args", "-r", f"__ns:={ns}", *self.MONITOR_PARAMETERS])
+            "--ros-args", "-r", f"__ns:={ns}", *cls.MONITOR_PARAMETERS])
         sim = RosProcess.python_module("gear_vibration_sim.nodes.sim_node", [
             "--ros-args", "-r", f"__ns:={ns}", "-p", "seed:=11",
-            "-p", f"crack_schedule_times_s:=[{self.WARN_AT_S},{self.ERROR_AT_S}]",
+            "-p", f"crack_schedule_times_s:=[{cls.WARN_AT_S},{cls.ERROR_AT_S}]",
             "-p", "crack_schedule_depths_mm:=[0.75,1.5]"])
         page = browser.new_page(viewport={"width": 1400, "height": 1600})
         slow = None
         try:
-            page.goto(url + f"#{self.GEARBOX}")
-            wait_for(page, f'document.querySelector(\'.tile[data-gearbox="{self.GEARBOX}"]\')', 90.0)
+            page.goto(url + f"#{cls.GEARBOX}")
+            wait_for(page, f'document.querySelector(\'.tile[data-gearbox="{cls.GEARBOX}"]\')', 90.0)
             port = int(url.rsplit(":", 1)[1].strip("/"))
             slow, head = handshake(port, f"http://127.0.0.1:{port}")
             assert head.startswith(b"HTTP/1.1 101")
             slow.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-            slow.sendall(text_frame(json.dumps({"view": self.GEARBOX})))
+            slow.sendall(text_frame(json.dumps({"view": cls.GEARBOX})))
             # A page that disconnects abruptly.
             gone = browser.new_page()
-            gone.goto(url + f"#{self.GEARBOX}")
+            gone.goto(url + f"#{cls.GEARBOX}")
             wait_for(gone, "dash.messages > 3", 30.0)
             gone.close()
             wait_for(page, 'dash.tileStates.some(s => s.state === "error")', 120.0)
@@ -238,12 +239,12 @@ class TestCrack:
                   for (let i = 3; i < data.length; i += 4) if (data[i] > 0) drawn++;
                   return drawn;
                 })""")
-            result["tile_score"] = tile_text(page, self.GEARBOX, "score")
-            result["tile_crack"] = tile_text(page, self.GEARBOX, "crack_depth_mm")
+            result["tile_score"] = tile_text(page, cls.GEARBOX, "score")
+            result["tile_crack"] = tile_text(page, cls.GEARBOX, "crack_depth_mm")
             result["indicators"] = recorder.messages(f"{ns}/monitor/indicators")
             sim.stop(signal.SIGINT)
             result["stale"] = wait_for(
-                page, f'dash.tileStates.some(s => s.state === "stale" && s.gearbox === "{self.GEARBOX}")',
+                page, f'dash.tileStates.some(s => s.state === "stale" && s.gearbox === "{cls.GEARBOX}")',
                 30.0)
             result["dashboard_running"] = dashboard.running()
             yield result

@@ -15,6 +15,7 @@ from gear_monitor.dashboard.reduction import (
     mesh_marks,
     minmax_envelope,
     peak_bins,
+    unpacked,
 )
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.sample_block import SampleBlock
@@ -85,14 +86,14 @@ def test_view_measures_the_shaft_and_averages_a_phase_locked_signal():
     sync = snapshot["synchronous"]
     assert sync["baseline_progress"] == [20, 20]
     angles = 2 * math.pi * np.arange(config.points_per_revolution) / config.points_per_revolution
-    assert np.allclose(sync["baseline"], healthy(angles), atol=2e-3)
+    assert np.allclose(unpacked(sync["baseline"]), healthy(angles), atol=2e-3)
     assert sync["residual_peak"] < 2e-3
 
     impact = lambda angle: healthy(angle) + 5.0 * np.exp(-((angle - math.pi / 2) / 0.02) ** 2)  # noqa: E731
     for block in blocks(impact, 0.5, start=20_000):
         view.push(block)
     sync = view.snapshot()["synchronous"]
-    residual = np.array(sync["residual"])
+    residual = unpacked(sync["residual"])
     assert residual.max() == pytest.approx(5.0, rel=0.05)
     assert angles[np.argmax(residual)] == pytest.approx(math.pi / 2, abs=0.02)
 
@@ -102,7 +103,7 @@ def test_a_given_baseline_is_used_and_its_shape_checked():
     view = GearboxView(config, baseline_average=np.ones(64))
     for block in blocks(lambda angle: np.ones_like(angle) * 2.0, 0.2):
         view.push(block)
-    assert np.allclose(view.snapshot()["synchronous"]["residual"], 1.0)
+    assert np.allclose(unpacked(view.snapshot()["synchronous"]["residual"]), 1.0)
     with pytest.raises(ParameterError, match="baseline_average"):
         GearboxView(config, baseline_average=np.ones(63))
 

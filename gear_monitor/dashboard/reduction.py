@@ -19,6 +19,8 @@ The browser never receives the 20 kHz samples. For the gearbox it displays the s
 
 from __future__ import annotations
 
+import base64
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -31,6 +33,8 @@ from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlo
 from gear_vibration_sim.units import NS_PER_S
 from gear_vibration_sim.validation import require_int
 
+#: Samples held before they are resampled in one call (0.2 s at 20 kHz).
+RESAMPLE_BATCH = 4000
 #: Channels every block must carry besides the displayed one.
 _TIME, _ANGLE, _INDEX = "time_s", "pinion_angle_rad", "sample_index"
 
@@ -70,10 +74,15 @@ def amplitude_spectrum(values: np.ndarray, sample_rate_hz: float) -> tuple[np.nd
     n = values.size
     if n < 2:
         return np.zeros(1), 0.0
-    window = np.hanning(n)
+    window = _hann(n)
     amplitude = np.abs(np.fft.rfft((values - values.mean()) * window)) * (2.0 / window.sum())
     amplitude[0] *= 0.5
     return amplitude, sample_rate_hz / n
+
+
+@functools.lru_cache(maxsize=4)
+def _hann(n: int) -> np.ndarray:
+    return np.hanning(n)
 
 
 def peak_bins(amplitude: np.ndarray, bins: int) -> tuple[np.ndarray, int]:
@@ -179,6 +188,8 @@ class GearboxView:
         self._baseline_sum = np.zeros(points)
         self._baseline_count = 0
         self._seen_revolutions = 0
+        self._pending: list[tuple[np.ndarray, ...]] = []
+        self._pending_samples = 0
         self.sample_rate_hz = math.nan
         self.blocks = 0
         self.samples = 0
@@ -199,6 +210,8 @@ class GearboxView:
         paused); the baseline, or its learning progress, is kept."""
         self._resampler.reset()
         self._recent.clear()
+        self._pending.clear()
+        self._pending_samples = 0
         self._filled = 0
         self._end = 0
 
@@ -236,8 +249,20 @@ class GearboxView:
         self.samples += times.size
         self.last_stamp_ns = block.stamp_ns
         self._append(values, angle)
-        stamped = block.stamp_ns / NS_PER_S + (times - times[0])
-        result = self._resampler.push(stamped, angle, values, index)
+        self._pending.append((block.stamp_ns / NS_PER_S + (times - times[0]), angle.copy(),
+                              values.copy(), index.copy()))
+        self._pending_samples += times.size
+        if self._pending_samples >= RESAMPLE_BATCH:
+            self._resample()
+
+    def _resample(self) -> None:
+        """Feed the blocks held to the resampler (batched: a call per block costs more)."""
+        if not self._pending:
+            return
+        columns = [np.concatenate(parts) for parts in zip(*self._pending)]
+        self._pending.clear()
+        self._pending_samples = 0
+        result = self._resampler.push(*columns)
         self.stream_events += len(result.events)
         if result.events:
             self._recent.clear()
@@ -292,6 +317,7 @@ class GearboxView:
     def snapshot(self) -> dict:
         """Everything the gearbox view draws, as JSON-ready numbers (NaN as ``None``)."""
         config = self.config
+        self._resample()
         values, angle = self.last_samples()
         lows, highs = minmax_envelope(values, config.waveform_columns)
         amplitude, df = amplitude_spectrum(values, self.sample_rate_hz if values.size else 0.0)
@@ -308,12 +334,12 @@ class GearboxView:
             "sample_rate_hz": _number(self.sample_rate_hz),
             "waveform": {
                 "seconds": values.size / self.sample_rate_hz if values.size else 0.0,
-                "samples": int(values.size), "min": _list(lows), "max": _list(highs),
+                "samples": int(values.size), "min": packed(lows), "max": packed(highs),
                 "lowest": _number(values.min()) if values.size else None,
                 "highest": _number(values.max()) if values.size else None,
                 "rms": _number(np.sqrt(np.mean(values ** 2))) if values.size else None},
             "spectrum": {
-                "bin_hz": df * group, "amplitude": _list(peaks),
+                "bin_hz": df * group, "amplitude": packed(peaks),
                 "peak_hz": strongest * df, "peak_amplitude": _number(amplitude[strongest]),
                 "shaft_hz": _number(shaft), "mesh_hz": _number(config.pinion_teeth * shaft),
                 "harmonics_hz": harmonics, "sidebands_hz": sidebands},
@@ -321,9 +347,9 @@ class GearboxView:
                 "points": config.points_per_revolution,
                 "revolutions": len(self._recent),
                 "baseline_progress": list(self.baseline_progress),
-                "average": None if average is None else _list(average),
-                "baseline": None if self._baseline is None else _list(self._baseline),
-                "residual": None if residual is None else _list(residual),
+                "average": None if average is None else packed(average),
+                "baseline": None if self._baseline is None else packed(self._baseline),
+                "residual": None if residual is None else packed(residual),
                 "residual_peak": None if residual is None else _number(np.abs(residual).max())},
             "blocks": self.blocks, "stream_events": self.stream_events,
         }
@@ -334,9 +360,15 @@ def _number(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _list(values: np.ndarray) -> list[float | None]:
-    """Floats as a list, NaN and infinities as None (JSON has no NaN)."""
-    values = np.asarray(values, dtype=np.float64)
-    if np.isfinite(values).all():
-        return values.tolist()
-    return [v if math.isfinite(v) else None for v in values.tolist()]
+def packed(values: np.ndarray) -> str:
+    """An array as base64 of its little-endian float32 bytes (NaN stays NaN).
+
+    A chart resolves far less than float32's 7 digits, and encoding 6000 floats as JSON text
+    costs several ms per update; the page decodes this into a ``Float32Array``.
+    """
+    return base64.b64encode(np.asarray(values, dtype="<f4").tobytes()).decode("ascii")
+
+
+def unpacked(text: str) -> np.ndarray:
+    """The array of :func:`packed` (float64)."""
+    return np.frombuffer(base64.b64decode(text), dtype="<f4").astype(np.float64)

@@ -28,6 +28,15 @@ function fmt(value, digits = 6) {
   return Number.isFinite(number) ? String(Number(number.toPrecision(digits))) : String(value);
 }
 
+// Arrays arrive as base64 float32 (see reduction.packed); NaN becomes a gap (null) for uPlot.
+function unpack(text) {
+  if (text === null || text === undefined) return null;
+  const binary = atob(text);
+  const bytes = new Uint8Array(binary.length);
+  for (let i = 0; i < binary.length; i++) bytes[i] = binary.charCodeAt(i);
+  return Array.from(new Float32Array(bytes.buffer), (v) => (Number.isFinite(v) ? v : null));
+}
+
 function el(tag, attrs = {}, text) {
   const node = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
@@ -206,17 +215,18 @@ function renderDetail(d) {
   text("baseline-progress", `${y.baseline_progress[0]}/${y.baseline_progress[1]}`);
   text("residual-peak", fmt(y.residual_peak));
 
-  const columns = w.min.length, step = columns ? w.seconds / columns : 0;
+  const lows = unpack(w.min), highs = unpack(w.max), amplitude = unpack(s.amplitude);
+  const columns = lows.length, step = columns ? w.seconds / columns : 0;
   const times = Array.from({length: columns}, (_, i) => -w.seconds + (i + 0.5) * step);
-  charts["chart-wave"].setData([times, w.min, w.max]);
+  charts["chart-wave"].setData([times, lows, highs]);
   spectrumMarks = {harmonics: s.harmonics_hz, sidebands: s.sidebands_hz};
-  const peak = Math.max(1e-30, ...s.amplitude.filter((v) => v !== null));
-  charts["chart-spectrum"].setData([s.amplitude.map((_, i) => i * s.bin_hz),
-                                    positive(s.amplitude, peak * 1e-6)]);
+  const peak = amplitude.reduce((a, v) => (v !== null && v > a ? v : a), 1e-30);
+  charts["chart-spectrum"].setData([amplitude.map((_, i) => i * s.bin_hz),
+                                    positive(amplitude, peak * 1e-6)]);
   const angles = Array.from({length: y.points}, (_, i) => (360 * i) / y.points);
   const none = angles.map(() => null);
-  charts["chart-sync"].setData([angles, y.average || none, y.baseline || none]);
-  charts["chart-residual"].setData([angles, y.residual || none]);
+  charts["chart-sync"].setData([angles, unpack(y.average) || none, unpack(y.baseline) || none]);
+  charts["chart-residual"].setData([angles, unpack(y.residual) || none]);
 
   for (const h of d.history) {
     if (h.seq <= lastSeq) continue;
