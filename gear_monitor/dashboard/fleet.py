@@ -180,10 +180,13 @@ class Fleet:
         with self._lock:
             self._viewed = set(names)
 
-    def viewed_namespaces(self) -> set[str]:
-        """Namespaces of the gearboxes some page shows (whose blocks the node subscribes to)."""
+    def namespaces_needing_blocks(self) -> set[str]:
+        """Namespaces whose blocks the node subscribes to: those a page shows, and those whose
+        baseline average is still being learned (so that it is learned from the stream's start,
+        before a crack, whenever a page opens)."""
         with self._lock:
-            return {g.namespace for g in self._gearboxes.values() if g.name in self._viewed}
+            return {g.namespace for g in self._gearboxes.values()
+                    if g.name in self._viewed or not g.view.baseline_learned}
 
     def restart_stream(self, namespace: str) -> None:
         """The node (re)subscribes to the blocks of ``namespace``: start its waveform afresh."""

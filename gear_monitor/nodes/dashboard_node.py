@@ -8,7 +8,8 @@ Gearboxes are found by their topics: every ``<ns>/vibration/block`` (``sensor_ms
 on the graph, in any namespace, is a gearbox, checked every second. For each the node subscribes
 to ``<ns>/monitor/indicators`` and the latched ``<ns>/monitor/alarm``; ``/diagnostics`` gives the
 simulator's true state and the monitor's status. Its blocks (raw CDR, decoded with numpy) are
-subscribed to only while a page shows that gearbox. The web server (:mod:`gear_monitor.dashboard.server`) runs in a thread of this process
+subscribed to while the baseline average shown is learned from the stream's start, and after
+that only while a page shows that gearbox. The web server (:mod:`gear_monitor.dashboard.server`) runs in a thread of this process
 and reads what the callbacks store in a :class:`~gear_monitor.dashboard.fleet.Fleet`.
 """
 
@@ -212,9 +213,10 @@ class DashboardNode(Node):
             self.get_logger().info(f"found gearbox {namespace or '/'}")
 
     def _follow_views(self) -> None:
-        """Subscribe to the blocks of the gearboxes a page shows, and only those: receiving one
-        gearbox's 20 kHz block stream costs a few percent of a core."""
-        viewed = self.fleet.viewed_namespaces()
+        """Subscribe to the blocks of the gearboxes a page shows or whose baseline average is
+        being learned, and only those: receiving one gearbox's 20 kHz block stream costs a few
+        percent of a core."""
+        viewed = self.fleet.namespaces_needing_blocks()
         now = time.monotonic()
         for namespace in viewed:
             self._last_viewed_s[namespace] = now
