@@ -315,7 +315,8 @@ class GearboxView:
         return float(steps.mean() / TWO_PI * self.sample_rate_hz)
 
     def snapshot(self) -> dict:
-        """Everything the gearbox view draws, as JSON-ready numbers (NaN as ``None``)."""
+        """Everything the gearbox view draws: numbers JSON-ready (NaN as ``None``), chart arrays
+        :func:`packed`."""
         config = self.config
         self._resample()
         values, angle = self.last_samples()
