@@ -49,7 +49,7 @@ BLOCK_TYPE = "sensor_msgs/msg/PointCloud2"
 #: How often the graph is searched for new gearboxes, s.
 DISCOVERY_PERIOD_S = 1.0
 #: How often the node checks which gearboxes the pages show, s.
-VIEW_CHECK_PERIOD_S = 0.2
+VIEW_CHECK_PERIOD_S = 0.5
 #: How long a gearbox's blocks stay subscribed after the last page stopped showing it, s.
 UNVIEWED_GRACE_S = 5.0
 _DOUBLES = ("update_rate_hz", "stale_timeout_s", "history_s", "k_warn", "k_error")
