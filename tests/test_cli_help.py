@@ -89,4 +89,4 @@ def test_monitor_errors_name_program_and_command(tmp_path, capsys):
     assert stop.value.code == 2
     assert capsys.readouterr().err.splitlines()[-1].startswith(
         "gear-monitor info: error: --ros-args: this command starts no ROS node (those that do: "
-        "record, replay, monitor)")
+        "record, replay, monitor, dashboard)")

@@ -12,6 +12,8 @@ info
 monitor, analyze, baseline, fig13
     The crack monitor node, its offline analysis of a recording, a baseline file from a healthy
     recording, and the paper's Fig. 13 (:mod:`gear_monitor.cli.monitor`).
+dashboard
+    The live web dashboard (:mod:`gear_monitor.nodes.dashboard_node`).
 demo
     Simulator, monitor and recorder together, with a crack-growth scenario
     (:mod:`gear_monitor.cli.demo`).
@@ -32,7 +34,7 @@ from typing import Sequence
 from gear_vibration_sim.cli.commands import Command, run_command_line
 from gear_vibration_sim.cli.commands import build_parser as build_program_parser
 
-from . import demo, monitor, record, replay
+from . import dashboard, demo, monitor, record, replay
 
 PROG = "gear-monitor"
 DESCRIPTION = """\
@@ -83,6 +85,11 @@ COMMANDS: dict[str, Command] = {
                            "  gear-monitor info --recover killed.mcap"),
     "demo": demo.COMMAND,
     **monitor.COMMANDS,
+    "dashboard": Command("the live web dashboard of every gearbox found",
+                         dashboard.add_arguments, dashboard.run,
+                         epilog="examples:\n  gear-monitor dashboard\n"
+                                "  gear-monitor dashboard --port 9000 --use-sim-time",
+                         ros_args=True),
 }
 
 

@@ -59,11 +59,23 @@ class ProgramParser(argparse.ArgumentParser):
     command_parsers: dict[str, argparse.ArgumentParser]
 
 
+class _ProgramHelp(argparse.RawDescriptionHelpFormatter):
+    """Help that keeps its line breaks and puts each command's name and help on one line
+    (argparse measures the command names one indentation level short)."""
+
+    def add_argument(self, action: argparse.Action) -> None:
+        super().add_argument(action)
+        if isinstance(action, argparse._SubParsersAction) and action.choices:
+            longest = max(len(name) for name in action.choices)
+            self._action_max_length = max(self._action_max_length,
+                                          longest + self._current_indent + 2 * self._indent_increment)
+
+
 def build_parser(prog: str, description: str, commands: Mapping[str, Command],
                  epilog: str = "") -> ProgramParser:
     """The program's parser, one subparser per command (help texts keep their line breaks)."""
     parser = ProgramParser(prog=prog, description=description, epilog=epilog,
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
+                           formatter_class=_ProgramHelp)
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                        title="commands")
     parser.command_parsers = {}
