@@ -182,7 +182,7 @@ class TestCrack:
         scores = [float(values_of(msg.status[0])["score"]) for msg in healthy]
         assert max(scores) < CONFIG.alarm.k_error       # healthy tails reach k_warn only rarely
 
-    def test_crack_raises_error_at_once_within_two_hops_of_the_onset(self, run):
+    def test_crack_raises_error_at_once_within_a_window_and_a_hop_of_the_onset(self, run):
         alarms = [(m.receive_ns, m.msg) for m in run["recorder"].messages(self.ALARM)]
         states = [values_of(msg.status[0])["state"] for _, msg in alarms]
         # OK straight to ERROR: the crack's score exceeds k_immediate (no WARN on the way).
@@ -197,9 +197,10 @@ class TestCrack:
         assert values["fired"] and float(values["transition_time_s"]) == pytest.approx(
             transition_ns / 1e9, abs=1e-6)
         delay_s = (transition_ns - run["onset_ns"]) / 1e9
-        # The bound is met exactly (the second window after the onset); its end, a revolution end
-        # read from the pinion angle, moves by the torsional vibration: half a sample of slack.
-        assert 0.0 < delay_s <= 2 * HOP_S + REVOLUTION_S + 0.5 / DEFAULT_SAMPLE_RATE_HZ
+        # By the first window of cracked revolutions only: it ends less than a window and a hop
+        # after the onset, whatever the phase of the windows (the live monitor joins the stream
+        # at any block). Window ends are revolution ends read from the vibrating pinion angle.
+        assert 0.0 < delay_s < CONFIG.window_revolutions * REVOLUTION_S + HOP_S
         windows = run["recorder"].messages(self.INDICATORS)
         # Published on the block that completed the window, not a window later: received before
         # the next window's indicators (counted in windows, not wall time, for a busy machine).
