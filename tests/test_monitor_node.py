@@ -280,16 +280,21 @@ def test_another_gear_pair_is_monitored_with_its_own_mesh_order(tmp_path):
         recorder.wait_until(alarm, lambda r: any(
             values_of(m.msg.status[0])["state"] == "error" for m in r), timeout_s=60.0)
         states = [values_of(m.msg.status[0])["state"] for m in recorder.messages(alarm)]
-        statuses = [values_of(status) for _, status in
+        statuses = [status for _, status in
                     monitor_statuses(recorder.messages("/diagnostics"), gearbox)]
     finally:
         sim.close()
         monitor.close()
         recorder.close()
-    assert statuses and all(values["mesh_order"] == "30" for values in statuses)
-    # Learning, then healthy windows judged OK, then the crack: no alarm before it.
-    assert states[0] == "learning" and "ok" in states
-    assert states.index("error") > states.index("ok") and "warn" not in states[:states.index("ok")]
+    assert statuses and all(values_of(status)["mesh_order"] == "30" for status in statuses)
+    # Once the baseline is learned: healthy windows judged OK, then the crack; no alarm before
+    # it. From the monitor's statuses on /diagnostics (the latched alarm topic keeps only the
+    # newest state, which a subscriber that matched late may not see).
+    progress = [float(values_of(status)["learning_progress"]) for status in statuses]
+    judged = [status.level for status, learned in zip(statuses, progress) if learned == 1.0]
+    first_alarm = next(i for i, level in enumerate(judged) if level != DiagnosticStatus.OK)
+    assert first_alarm >= 3 and judged[first_alarm] == DiagnosticStatus.ERROR   # OK windows first
+    assert states[-1] == "error"
 
 
 @pytest.mark.ros
