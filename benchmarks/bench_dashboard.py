@@ -126,7 +126,7 @@ def main() -> int:
         times, depths = SCHEDULES[k]
         schedule = (["-p", f"crack_schedule_times_s:={as_list(times)}",
                      "-p", f"crack_schedule_depths_mm:={as_list(depths)}"] if times else [])
-        fleet.append(start([python, "-m", "gear_vibration_sim.nodes.sim_node", "--ros-args",
+        fleet.append(start([python, "-m", "gear_vibration_sim.cli.run", "--ros-args",
                             "-r", f"__ns:=/gb{k}", "-p", f"seed:={k}", *schedule],
                            env, log_dir, f"sim{k}"))
         fleet.append(start([python, "-m", "gear_monitor.nodes.monitor_node", "--ros-args",

@@ -4,7 +4,7 @@
   sinusoid of amplitude 2.5 with a 7.25 spike per block, shaft at 40 Hz), a known indicator
   window, alarm and simulator status; the page's numbers must be those values, and no WebSocket
   frame may carry the raw samples.
-* ``TestCrack``: a simulator grows a crack (0.75 mm, then 1.5 mm) under a monitor that learns its
+* ``TestCrack``: a simulator grows a crack (1.5 mm, then 2.0 mm) under a monitor that learns its
   baseline live; the page's tile goes WARN, then ERROR, each within 1 s of the alarm message's
   receipt by an independent subscriber; the canvases are drawn; the tile's numbers are published
   ones; a client that never reads and one that disconnects do not disturb the page or the node;
@@ -188,8 +188,9 @@ def test_page_shows_exactly_what_was_published(browser):
 class TestCrack:
     NAMESPACE, GEARBOX = "/gbc", "gbc"
     WARN_AT_S, ERROR_AT_S = 9.0, 15.0
-    # 0.75 mm scores 13-45 and 1.5 mm above 1000 against a live 100-revolution baseline, healthy
-    # windows below 6 (measured): k_warn 8 and k_error = k_immediate = 500 separate the three.
+    # At the 25.6 kHz default, against a live 100-revolution baseline, 1.5 mm scores 110-140 and
+    # 2.0 mm above 2000, healthy windows below 3 (measured with the detector offline):
+    # k_warn 8 and k_error = k_immediate = 500 separate the three.
     MONITOR_PARAMETERS = ("-p", "baseline_revolutions:=100", "-p", "window_revolutions:=10",
                           "-p", "hop_revolutions:=5", "-p", "k_warn:=8.0", "-p", "k_error:=500.0",
                           "-p", "k_immediate:=500.0", "-p", "stale_timeout_s:=1.0")
@@ -203,10 +204,10 @@ class TestCrack:
                                          "-p", "k_error:=500.0")
         monitor = RosProcess.python_module("gear_monitor.nodes.monitor_node", [
             "--ros-args", "-r", f"__ns:={ns}", *cls.MONITOR_PARAMETERS])
-        sim = RosProcess.python_module("gear_vibration_sim.nodes.sim_node", [
+        sim = RosProcess.python_module("gear_vibration_sim.cli.run", [
             "--ros-args", "-r", f"__ns:={ns}", "-p", "seed:=11",
             "-p", f"crack_schedule_times_s:=[{cls.WARN_AT_S},{cls.ERROR_AT_S}]",
-            "-p", "crack_schedule_depths_mm:=[0.75,1.5]"])
+            "-p", "crack_schedule_depths_mm:=[1.5,2.0]"])
         page = browser.new_page(viewport={"width": 1400, "height": 1600})
         slow = None
         try:
@@ -276,7 +277,7 @@ class TestCrack:
         published = {next(kv.value for kv in m.msg.status[0].values if kv.key == "score")
                      for m in run["indicators"]}
         assert run["tile_score"] in published
-        assert run["tile_crack"] == "1.5 mm"
+        assert run["tile_crack"] == "2 mm"      # the crack in force when the tile turned ERROR
 
     def test_slow_and_disconnected_clients_do_not_disturb_the_page_or_the_node(self, run):
         assert run["slow_stats"]["dropped"] >= 1
