@@ -59,8 +59,7 @@ def _run_info(options: argparse.Namespace, argv: Sequence[str]) -> int:
     try:
         reader = BagReader(options.file, recover=options.recover)
     except BagTruncatedError as error:
-        raise BagTruncatedError(f"{error} (command line: --recover)",
-                                error.readable_bytes) from None
+        raise error.on_command_line() from None
     with reader:
         print(f"file:      {reader.path}")
         if reader.damaged_at is not None:

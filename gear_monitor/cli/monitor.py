@@ -22,12 +22,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator, Sequence
 
 from gear_vibration_sim.bag.errors import BagTruncatedError
 from gear_vibration_sim.cli import commands
 from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.output_files import atomic_output, check_output_path
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, check_ros_args
 from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
@@ -171,8 +173,7 @@ def _recover_hint() -> Iterator[None]:
     try:
         yield
     except BagTruncatedError as error:
-        raise BagTruncatedError(f"{error} (command line: --recover)",
-                                error.readable_bytes) from None
+        raise error.on_command_line() from None
 
 
 def _add_analyze_arguments(parser: argparse.ArgumentParser) -> None:
@@ -196,6 +197,7 @@ def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
     from gear_monitor.detection.baseline import Baseline
     from gear_monitor.offline.analysis import analyze_recording, learn_baseline
     if options.plot:
+        check_output_path("--plot", options.plot)
         _require_matplotlib()
     baseline, source = None, ""
     if options.baseline is not None and Path(options.baseline).suffix == ".npz":
@@ -217,9 +219,13 @@ def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
     print(f"{analysis.recording}: {analysis.topic}, {analysis.samples} samples, "
           f"{summary['windows']} windows in {analysis.wall_s:.2f} s")
     print(f"baseline: {report['baseline']['source'] if report['baseline'] else 'none'}")
-    for transition in report["transitions"]:
-        print(f"  t = {transition['time_s']:9.3f} s: {transition['previous']} -> "
-              f"{transition['level']} (severity {transition['severity']}): {transition['reason']}")
+    lines = [(t["time_s"], f"{t['previous']} -> {t['level']} (severity {t['severity']}): "
+                           f"{t['reason']}") for t in report["transitions"]]
+    lines += [(e["time_s"], e["message"]) for e in report["events"] if e["kind"] == "bad_data"]
+    for time_s, text in sorted(lines, key=lambda line: -math.inf if line[0] is None else line[0]):
+        print(f"  t = {'?' if time_s is None else format(time_s, '9.3f')} s: {text}")
+    if summary["bad_samples"]:
+        print(f"bad data: {summary['bad_samples']} samples dropped, not judged")
     print(f"highest level: {summary['highest_level']}, final level: {summary['final_level']}")
     return 0
 
@@ -234,13 +240,12 @@ def _add_baseline_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _run_baseline(options: argparse.Namespace, argv: Sequence[str]) -> int:
     from gear_monitor.offline.analysis import learn_baseline
-    if options.out.exists() and not options.overwrite:
-        raise ParameterError("--out", str(options.out), "a file that does not exist (or "
-                                                        "--overwrite)")
+    check_output_path("--out", options.out, options.overwrite)
     with _recover_hint():
         baseline = learn_baseline(options.file, _detector_config(options),
                                   **_recording_options(options))
-    baseline.save(options.out)
+    with atomic_output("--out", options.out) as temporary:
+        baseline.save(temporary)
     point = baseline.operating_point
     print(f"{options.out}: baseline of {baseline.revolution_count} revolutions of "
           f"{baseline.channel} at {point.speed_rpm:g} rpm, {point.torque_Nm:g} N m (window "

@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: recording_<UTC time>.mcap here)")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC",
                         help="topics to record (default: every topic of the node's namespace "
-                             "plus /diagnostics)")
+                             "plus /diagnostics, without /rosout and /parameter_events)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing file")
     parser.add_argument("--max-bytes", type=int, metavar="N",
                         help="split into FILE_0.mcap, FILE_1.mcap... of at most N bytes")

@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--loop", action="store_true", help="start again at the end")
     parser.add_argument("--start-offset", type=float, metavar="S",
                         help="skip the first S seconds of the recording")
-    parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
+    parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: all but /rosout and /parameter_events)")
     parser.add_argument("--clock", type=float, nargs="?", const=PLAYER_CLOCK_HZ, metavar="HZ",
                         help=f"publish /clock at HZ (default {PLAYER_CLOCK_HZ:g}) and at every "
                              f"message, for use_sim_time nodes")

@@ -125,6 +125,16 @@ class DetectorEventKind(enum.Enum):
     BASELINE_LEARNED = "baseline_learned"
     #: The operating point changed while learning: the revolutions collected were dropped.
     BASELINE_RESTARTED = "baseline_restarted"
+    #: Samples of the channel, the shaft angle or the time were non-finite or beyond
+    #: :data:`SAMPLE_MAGNITUDE_LIMIT` (reported once per run of bad data).
+    BAD_DATA = "bad_data"
+
+
+#: Largest magnitude a sample may have; beyond it (or non-finite) it is bad data, dropped and
+#: reported, never judged. No channel of a gearbox comes near it in SI units, and the fourth
+#: powers of the indicators (kurtosis, FM4, NA4) of samples below it stay far inside float64
+#: (1e120 x 1e5 points), where a sample of 1e300 made the scores infinite.
+SAMPLE_MAGNITUDE_LIMIT = 1e30
 
 
 @dataclass(frozen=True)
@@ -228,6 +238,10 @@ class CrackDetector:
         self._declared_since_s = -math.inf
         # Index, speed (rpm) and regular RMS of the revolutions of the windows to come.
         self._revolution_stats = np.empty((3, 0))
+        # Bad samples since the last judged window, and in all; time of the last good sample.
+        self._bad_samples = 0
+        self._bad_samples_total = 0
+        self._last_good_time_s = math.nan
         if baseline is not None:
             check_baseline(baseline, self._config)
             self._use(baseline)
@@ -253,6 +267,18 @@ class CrackDetector:
         if self._baseline is not None:
             return self._baseline.revolution_count, self._baseline.revolution_count
         return (0 if self._builder is None else self._builder.collected), needed
+
+    @property
+    def bad_samples(self) -> int:
+        """Bad samples (non-finite, or beyond :data:`SAMPLE_MAGNITUDE_LIMIT`, in the channel, the
+        shaft angle or the time) since the last judged window: while > 0 the monitor is blind
+        (state ``bad_data``), whatever :attr:`level` says."""
+        return self._bad_samples
+
+    @property
+    def bad_samples_total(self) -> int:
+        """Bad samples since the start."""
+        return self._bad_samples_total
 
     @property
     def level(self) -> AlarmLevel | None:
@@ -291,8 +317,10 @@ class CrackDetector:
             if self._declared is not None:
                 self._declared_since_s = float(np.asarray(time_s, dtype=np.float64)[0])
             self._declared = operating_point
+        events: list[Event] = []
+        time_s, values = self._screen(time_s, angle_rad, values, events)
         resampled = self._resampler.push(time_s, angle_rad, values, sample_index)
-        events: list[Event] = list(resampled.events)
+        events.extend(resampled.events)
         revolutions = resampled.revolutions
         settle = self._config.settle_revolutions
         if settle and len(revolutions):
@@ -330,7 +358,42 @@ class CrackDetector:
                 decision.score, decision.level, decision.severity, decision.fired))
             if decision.transition is not None:
                 events.append(decision.transition)
+        self._bad_samples = 0  # a window was judged: the data are good again
         return DetectorOutput(results, events)
+
+    def _screen(self, time_s, angle_rad, values, events: list[Event]
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Count the bad samples of a block and mark them non-finite, so that the resampler
+        drops them (a discontinuity); report the first of a run of bad data as an event."""
+        time_s = np.asarray(time_s, dtype=np.float64)
+        values = np.asarray(values, dtype=np.float64)
+        angle = np.asarray(angle_rad, dtype=np.float64)
+        if time_s.shape != values.shape or angle.shape != values.shape:
+            return time_s, values  # the resampler reports the shapes
+        with np.errstate(invalid="ignore"):
+            huge = np.abs(values) > SAMPLE_MAGNITUDE_LIMIT
+            bad = huge | ~(np.isfinite(values) & np.isfinite(angle) & np.isfinite(time_s))
+            bad |= np.abs(angle) > SAMPLE_MAGNITUDE_LIMIT
+            bad |= np.abs(time_s) > SAMPLE_MAGNITUDE_LIMIT
+        good_times = time_s[~bad]
+        count = int(np.count_nonzero(bad))
+        if count:
+            if self._bad_samples == 0:
+                # Dated by the last good sample before it (a bad sample's time may be bad too).
+                first = int(np.argmax(bad))
+                earlier = time_s[:first][~bad[:first]]
+                at = float(earlier[-1]) if earlier.size else self._last_good_time_s
+                events.append(DetectorEvent(
+                    DetectorEventKind.BAD_DATA, at,
+                    f"bad data: {count} of {values.size} samples of {self._config.channel}, the "
+                    f"shaft angle or the time are non-finite or beyond "
+                    f"{SAMPLE_MAGNITUDE_LIMIT:g}; the windows holding them are not judged"))
+            self._bad_samples += count
+            self._bad_samples_total += count
+            values = np.where(bad, np.nan, values)
+        if good_times.size:
+            self._last_good_time_s = float(good_times[-1])
+        return time_s, values
 
     def _remember(self, revolutions: RevolutionBatch) -> None:
         """Keep speed and regular RMS of the last revolutions, for the steadiness check."""

@@ -220,7 +220,10 @@ class StreamMonitor:
 
 
 def monitor_state(detector: CrackDetector) -> str:
-    """``learning`` before a baseline exists, else the alarm level's name (``ok``, ``warn``...)."""
+    """``bad_data`` while the detector is blind (:attr:`CrackDetector.bad_samples`), else
+    ``learning`` before a baseline exists, else the alarm level's name (``ok``, ``warn``...)."""
+    if detector.bad_samples:
+        return "bad_data"
     level = detector.level
     return "learning" if level is None else level.value
 

@@ -10,3 +10,8 @@ PLAYER_CLOCK_HZ = 100.0
 PLAYER_QUEUE_DEPTH = 100
 #: Wait after creating the publishers, so that subscribers are matched before the first message.
 PLAYER_DELAY_S = 0.5
+#: ROS 2's own topics: logging and parameter changes of every node. Neither the recorder (without
+#: a topic list) records them nor the player (without one) republishes them: replayed, they would
+#: pose as parameter changes and log lines of nodes that are not running. Named explicitly, they
+#: are recorded and played.
+ROS_INFRASTRUCTURE_TOPICS = ("/rosout", "/parameter_events")

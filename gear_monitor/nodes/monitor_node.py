@@ -33,7 +33,14 @@ from std_msgs.msg import Header
 
 from gear_monitor.detection.alarms import AlarmConfig, AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint, minimum_baseline_revolutions
-from gear_monitor.detection.detector import DetectorConfig, DetectorEvent, Event, WindowResult, check_baseline
+from gear_monitor.detection.detector import (
+    DetectorConfig,
+    DetectorEvent,
+    DetectorEventKind,
+    Event,
+    WindowResult,
+    check_baseline,
+)
 from gear_monitor.detection.indicators import INDICATOR_NAMES
 from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor, monitor_state, window_values
 from gear_monitor.detection.stream_events import StreamEvent
@@ -252,7 +259,10 @@ class MonitorNode(Node):
         return baseline
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Validate a change as a whole, then apply it; a rejected change changes nothing."""
+        """Validate a change as a whole, then apply it; a rejected change changes nothing.
+
+        rclpy calls this once per ``set_parameters_atomically`` request, but once per parameter
+        of a plain ``set_parameters`` request: only the atomic request is all or nothing."""
         changes = {p.name: p.value for p in parameters}
         try:
             config = self._detector_config(changes)
@@ -306,7 +316,14 @@ class MonitorNode(Node):
                 self._publish_status(status)
             if update.events:
                 transitions = [e for e in update.events if isinstance(e, AlarmTransition)]
-                self._publish_alarm_state(transitions[-1] if transitions else "baseline learned")
+                bad = [e for e in update.events if isinstance(e, DetectorEvent)
+                       and e.kind is DetectorEventKind.BAD_DATA]
+                self._publish_alarm_state(transitions[-1] if transitions else
+                                          bad[-1].message if bad else "baseline learned")
+            if self._monitor.detector.bad_samples and not update.results:
+                # At once, not at the next heartbeat: the monitor is blind from now on.
+                self._publish_status(self._status(self._bad_data_level(), self._bad_data_message(),
+                                                  {"state": "bad_data", **self._common_values()}))
 
     def _log_event(self, event: Event) -> None:
         logger = self.get_logger()
@@ -358,6 +375,8 @@ class MonitorNode(Node):
             return (DiagnosticStatus.WARN if self._monitor.blocks_dropped else DiagnosticStatus.OK,
                     message)
         detector = self._monitor.detector
+        if state == "bad_data":
+            return self._bad_data_level(), self._bad_data_message()
         if state == "learning":
             collected, needed = detector.learning_progress
             return DiagnosticStatus.OK, f"learning the baseline: {collected}/{needed} revolutions"
@@ -372,7 +391,19 @@ class MonitorNode(Node):
                 "torque_Nm": math.nan if operating_point is None else operating_point.torque_Nm,
                 "mesh_order": self._mesh_order,
                 "windows": self.windows_published, "stream_events": self.stream_events,
-                "blocks_dropped": self._monitor.blocks_dropped}
+                "blocks_dropped": self._monitor.blocks_dropped,
+                "bad_samples": detector.bad_samples, "bad_samples_total": detector.bad_samples_total}
+
+    def _bad_data_level(self) -> bytes:
+        """WARN while blind (ERROR stays ERROR): bad data must never read as health."""
+        level = self._monitor.detector.level
+        return LEVELS[level.diagnostic_level] if level is AlarmLevel.ERROR else DiagnosticStatus.WARN
+
+    def _bad_data_message(self) -> str:
+        detector = self._monitor.detector
+        return (f"bad_data: {detector.bad_samples} samples of {detector.config.channel}, the "
+                f"shaft angle or the time non-finite or out of range since the last judged "
+                f"window; not judged")
 
     @staticmethod
     def _level_of(level: AlarmLevel | None) -> bytes:
@@ -413,7 +444,8 @@ class MonitorNode(Node):
             values.update(severity=0, fired="", fired_count=0)
         values["transition_time_s"] = f"{stamp_ns / NS_PER_S:.9f}"
         self._alarm_state = state
-        status = self._status(self._level_of(detector.level), f"{state}: {message}", values)
+        level = self._bad_data_level() if state == "bad_data" else self._level_of(detector.level)
+        status = self._status(level, f"{state}: {message}", values)
         with publishing_until_shutdown(self.context):
             self._alarm.publish(DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)),
                                                 status=[status]))

@@ -44,7 +44,7 @@ from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.nodes.runner import stop_on_signals
 from gear_vibration_sim.units import NS_PER_S
 
-from .defaults import PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH
+from .defaults import PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS
 
 CLOCK_TOPIC = "/clock"
 #: Longest wait for reliable subscribers to acknowledge the last messages: a little more than
@@ -141,7 +141,8 @@ class PlayerNode(Node):
     start_offset_s : float
         Skip this much of the beginning of the recording.
     topics : string array
-        Only these topics (default: all).
+        Only these topics (default: all but ``/rosout`` and ``/parameter_events``, which
+        replayed would pose as log lines and parameter changes of nodes that are not running).
     clock_hz : float
         Publish ``/clock`` at this rate (0: no clock).
     recover : bool
@@ -291,7 +292,7 @@ class PlayerNode(Node):
         if unknown:
             raise PlaybackError(f"topic(s) {', '.join(unknown)} not in the recording; it has "
                                 f"{', '.join(sorted(self._types)) or 'no topics'}")
-        selected = sorted(topics or self._types)
+        selected = sorted(topics or (t for t in self._types if t not in ROS_INFRASTRUCTURE_TOPICS))
         if self._clock_hz > 0 and CLOCK_TOPIC in selected:
             self.get_logger().warning("the recorded /clock is not played: --clock publishes it")
             selected.remove(CLOCK_TOPIC)
@@ -365,8 +366,7 @@ def _open(path: str, recover: bool) -> BagReader:
     try:
         return BagReader(path, recover=recover)
     except BagTruncatedError as error:
-        raise BagTruncatedError(f"{error} (command line: --recover)",
-                                error.readable_bytes) from None
+        raise error.on_command_line() from None
 
 
 def _overrides(options: argparse.Namespace) -> list[Parameter]:

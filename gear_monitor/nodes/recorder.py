@@ -8,7 +8,12 @@ no deserialization and memory stays bounded (the writer flushes each full chunk 
 Which topics
     ``topics`` (``--topics``) lists them (relative names are resolved in the node's namespace);
     empty, the node records every topic of its namespace (all topics in ``/``) plus
-    ``/diagnostics``, leaving out hidden topics (a name part starting with ``_``).
+    ``/diagnostics``, leaving out hidden topics (a name part starting with ``_``) and ROS 2's own
+    ``/rosout`` and ``/parameter_events`` (``defaults.ROS_INFRASTRUCTURE_TOPICS``).
+Parameters
+    Read-only: the file, the split and the subscriptions are set up once at start, so a runtime
+    change is refused (``Trying to set a read-only parameter``) instead of being accepted and
+    ignored.
 QoS
     The subscription is reliable only if every publisher offers reliable, transient-local only if
     every publisher offers it (so latched messages published before the recorder started are
@@ -49,9 +54,10 @@ from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
 from gear_vibration_sim.bag.schema import message_class
 from gear_vibration_sim.bag.writer import BagWriter
 from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.nodes.parameters import descriptor
 from gear_vibration_sim.nodes.runner import stop_on_signals
 
-from .defaults import RECORDER_QUEUE_DEPTH
+from .defaults import RECORDER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS
 
 #: Topic recorded besides the namespace's topics when no list is given (aggregated diagnostics).
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -121,7 +127,8 @@ class RecorderNode(Node):
         File to write, or a directory for the default name; ``""``: the default name in the
         working directory.
     topics : string array
-        Topics to record; empty: the namespace's topics plus ``/diagnostics``.
+        Topics to record; empty: the namespace's topics plus ``/diagnostics``, without
+        ``/rosout`` and ``/parameter_events``.
     overwrite : bool
         Replace an existing file (default: refuse).
     max_bytes : int
@@ -145,14 +152,20 @@ class RecorderNode(Node):
 
     def __init__(self, **node_kwargs: Any):
         super().__init__("recorder", **node_kwargs)
-        output = self.declare_parameter("output", "").value
-        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or []
-        overwrite = self.declare_parameter("overwrite", False).value
-        max_bytes = self.declare_parameter("max_bytes", 0).value
-        max_duration_s = self.declare_parameter("max_duration_s", 0.0).value
-        chunk_size = self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE).value
-        self._depth = self.declare_parameter("queue_depth", RECORDER_QUEUE_DEPTH).value
-        period = self.declare_parameter("discovery_period_s", DEFAULT_DISCOVERY_PERIOD_S).value
+
+        def fixed(name: str, value: Any) -> Any:
+            return self.declare_parameter(
+                name, value, descriptor("Fixed for the run (see gear-monitor record --help).",
+                                        read_only=True)).value
+
+        output = fixed("output", "")
+        topics = fixed("topics", Parameter.Type.STRING_ARRAY) or []
+        overwrite = fixed("overwrite", False)
+        max_bytes = fixed("max_bytes", 0)
+        max_duration_s = fixed("max_duration_s", 0.0)
+        chunk_size = fixed("chunk_size", DEFAULT_CHUNK_SIZE)
+        self._depth = fixed("queue_depth", RECORDER_QUEUE_DEPTH)
+        period = fixed("discovery_period_s", DEFAULT_DISCOVERY_PERIOD_S)
         if self._depth < 1:
             raise ParameterError("queue_depth", self._depth, "an integer >= 1")
         if not period > 0:
@@ -214,7 +227,7 @@ class RecorderNode(Node):
             return topic in self._wanted
         namespace = self.get_namespace().rstrip("/")
         return (topic == DIAGNOSTICS_TOPIC or topic.startswith(namespace + "/")) \
-            and not _is_hidden(topic)
+            and not _is_hidden(topic) and topic not in ROS_INFRASTRUCTURE_TOPICS
 
     def _discover(self) -> None:
         self._check_new_publishers()

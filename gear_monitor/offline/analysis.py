@@ -20,7 +20,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
@@ -34,6 +34,7 @@ from gear_monitor.errors import MonitorError
 from gear_monitor.messages.status import reported_operating_point
 from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.diagnostics import diagnostic_name
 from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
@@ -103,6 +104,12 @@ class Analysis:
         Blocks and samples read.
     wall_s : float
         Time the analysis took.
+    bad_samples : int
+        Samples that were bad data (non-finite or out of range, see
+        :attr:`CrackDetector.bad_samples`), dropped and not judged.
+    ends_blind : bool
+        Whether bad data came after the last judged window: the final level is then
+        ``bad_data``, not the last window's.
     """
 
     recording: str
@@ -117,6 +124,8 @@ class Analysis:
     blocks: int
     samples: int
     wall_s: float
+    bad_samples: int = 0
+    ends_blind: bool = False
 
     @property
     def transitions(self) -> list[AlarmTransition]:
@@ -148,7 +157,9 @@ class Analysis:
             "summary": {
                 "windows": len(self.windows),
                 "highest_level": max(levels, key=order.index).value if levels else None,
-                "final_level": levels[-1].value if levels else None,
+                "final_level": ("bad_data" if self.ends_blind else
+                                levels[-1].value if levels else None),
+                "bad_samples": self.bad_samples,
                 "first_alarm_time_s": relative(alarms[0].time_s) if alarms else None,
                 "transitions": len(self.transitions)},
             "windows": [{
@@ -217,6 +228,18 @@ def _finite(value: Any) -> Any:
     return value
 
 
+def _decoded(path: str | os.PathLike, topic: str, number: int, decode: Callable, *args: Any
+             ) -> Any:
+    """``decode(*args)``, or a :class:`RecordingError` naming the file, topic and message."""
+    try:
+        return decode(*args)
+    except GearSimError as error:
+        raise RecordingError(f"{path}: message {number} on {topic}: {error}") from None
+    except Exception as error:  # noqa: BLE001 - rclpy's deserializer raises RMWError, TypeError...
+        raise RecordingError(f"{path}: message {number} on {topic} is not valid CDR "
+                             f"({type(error).__name__}: {error})") from None
+
+
 def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = None, *,
                       baseline: Baseline | None = None, baseline_source: str = "",
                       operating_point: OperatingPoint | None = None, topic: str | None = None,
@@ -281,15 +304,18 @@ def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = N
         if reported is not None:
             collect(monitor.on_reported_operating_point(reported))
 
+    counts = dict.fromkeys(wanted, 0)
     for name, payload in recorded_messages(path, wanted, recover=recover):
+        counts[name] += 1
         if name == DIAGNOSTICS_TOPIC:
-            status = deserialize_message(payload, DiagnosticArray)
+            status = _decoded(path, name, counts[name], deserialize_message, payload,
+                              DiagnosticArray)
             if monitor is None:
                 early_statuses.append(status)
             else:
                 report(status)
             continue
-        block = decode_block(payload)
+        block = _decoded(path, name, counts[name], decode_block, payload)
         if monitor is None:
             gearbox = gearbox or block.frame_id
             monitor = StreamMonitor(config, baseline,
@@ -317,7 +343,8 @@ def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = N
         config=config, baseline=detector.baseline,
         baseline_source="learned from the recording" if learned else baseline_source,
         windows=windows, events=events, blocks=blocks, samples=samples,
-        wall_s=time.perf_counter() - started)
+        wall_s=time.perf_counter() - started, bad_samples=detector.bad_samples_total,
+        ends_blind=detector.bad_samples > 0)
 
 
 def learn_baseline(path: str | os.PathLike, config: DetectorConfig | None = None, *,

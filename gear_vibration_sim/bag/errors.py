@@ -40,11 +40,31 @@ class BagTruncatedError(BagFormatError):
         What is wrong and what to do.
     readable_bytes : int or None
         Bytes at the start of the file that hold complete, valid records, if known.
+    recoverable_messages : int or None
+        Messages a read in recovery mode would give (``None``: recovery would not help). The
+        message then ends with the advice to read them, in the Python API's words
+        (``recover=True``); :meth:`on_command_line` gives the command line's (``--recover``).
     """
 
-    def __init__(self, message: str, readable_bytes: int | None):
+    def __init__(self, message: str, readable_bytes: int | None,
+                 recoverable_messages: int | None = None):
         self.readable_bytes = readable_bytes
-        super().__init__(message)
+        self.recoverable_messages = recoverable_messages
+        self.reason = message
+        super().__init__(message + self._advice("open it with recover=True"))
+
+    def _advice(self, how: str) -> str:
+        if self.recoverable_messages is None:
+            return ""
+        return f"; {how} to read the {self.recoverable_messages} messages before that point"
+
+    def on_command_line(self) -> BagTruncatedError:
+        """The same error advising the command line's ``--recover`` (no advice when recovery
+        would not help)."""
+        error = BagTruncatedError(self.reason, self.readable_bytes)
+        error.recoverable_messages = self.recoverable_messages
+        error.args = (self.reason + self._advice("run again with --recover"),)
+        return error
 
 
 class MessageTypeError(BagError, LookupError):

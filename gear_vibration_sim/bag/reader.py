@@ -107,6 +107,11 @@ class BagReader:
             raise BagNotFoundError(f"recording {self.path} does not exist")
         if self.path.is_dir():
             raise BagFormatError(f"{self.path} is a directory; give the .mcap file itself")
+        if not self.path.is_file():
+            # A FIFO, socket or device has no size to seek in, and opening a FIFO blocks until
+            # a writer appears (without a signal check).
+            raise BagFormatError(f"{self.path} is not a regular file (a FIFO, socket or device); "
+                                 f"give the .mcap file itself")
         self._file = open(self.path, "rb")
         self._classes: dict[str, type] = {}
         try:
@@ -210,9 +215,8 @@ class BagReader:
                     raise BagTruncatedError(
                         f"{self.path} is truncated or damaged: readable records end at byte "
                         f"{scanned.readable_end} of {self._size} and there is no valid footer "
-                        f"(was its recorder killed?); open it with recover=True to read the "
-                        f"{sum(scanned.counts.values())} messages before that point",
-                        readable_bytes=scanned.readable_end)
+                        f"(was its recorder killed?)", readable_bytes=scanned.readable_end,
+                        recoverable_messages=sum(scanned.counts.values()))
                 self._damaged_at = scanned.readable_end
             schemas, channels, counts = scanned.schemas, scanned.channels, scanned.counts
             self._start_ns, self._end_ns = scanned.start_ns, scanned.end_ns

@@ -9,6 +9,7 @@ the command needs (numpy, the engine, rclpy, mcap) when it runs. Errors print on
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
@@ -53,10 +54,29 @@ class Command:
     ros_args: bool = False
 
 
+#: What a negative number looks like on the command line. argparse's own pattern knows only
+#: ``-1`` and ``-1.5``, so ``--crack-depth-mm -inf`` or ``-1e-3`` read as an option and gave
+#: "expected one argument" instead of the value's range error.
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$",
+                              re.IGNORECASE)
+
+
+def accept_negative_numbers(parser: argparse.ArgumentParser) -> None:
+    """Let ``parser`` take ``-inf``, ``-nan`` and ``-1e-3`` as values (so that the range check,
+    not the parser, reports them); none of the project's options looks like a number."""
+    parser._negative_number_matcher = _NEGATIVE_NUMBER
+
+
 class ProgramParser(argparse.ArgumentParser):
-    """A program's parser; :attr:`command_parsers` holds the subparser of each command."""
+    """A program's parser; :attr:`command_parsers` holds the subparser of each command.
+
+    A refused command line is one line, as every other error is (argparse would print the
+    usage, many lines, above it): the usage is one ``--help`` away."""
 
     command_parsers: dict[str, argparse.ArgumentParser]
+
+    def error(self, message: str):
+        self.exit(USAGE_ERROR, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser(prog: str, description: str, commands: Mapping[str, Command],
@@ -73,6 +93,7 @@ def build_parser(prog: str, description: str, commands: Mapping[str, Command],
                                     epilog=command.epilog,
                                     formatter_class=argparse.RawDescriptionHelpFormatter)
         command.add_arguments(sub)
+        accept_negative_numbers(sub)
         parser.command_parsers[name] = sub
     return parser
 

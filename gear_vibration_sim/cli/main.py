@@ -27,12 +27,16 @@ from gear_vibration_sim.numerics.limits import (
     DEFAULT_SAMPLE_RATE_HZ,
     DEFAULT_SPEED_RPM,
     DEFAULT_TORQUE_NM,
+    check_offline_duration_s,
+    check_sample_rate_hz,
+    check_speed_rpm,
 )
 from gear_vibration_sim.numerics.operating import OperatingProfile
 
 from . import run as node_command
 from .commands import Command, run_command_line
 from .commands import build_parser as build_program_parser
+from .output_files import atomic_output, check_output_path
 
 if TYPE_CHECKING:
     from gear_vibration_sim.model.crack import RootCrack
@@ -73,7 +77,8 @@ def _require_plot_backend() -> None:
 def _save_figure(fig, path: Path) -> None:
     import matplotlib.pyplot as plt
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_output("--plot", path) as temporary:
+        fig.savefig(temporary, dpi=120, format=path.suffix.lstrip(".") or "png")
     plt.close(fig)
 
 
@@ -112,6 +117,10 @@ def cmd_tvms(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from gear_vibration_sim.model.params import load_gear_pair
     from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 
+    if args.csv:
+        check_output_path("--csv", args.csv, args.overwrite)
+    if args.plot:
+        check_output_path("--plot", args.plot)
     pair = load_gear_pair(args.config)
     cases = _tvms_cases(args)
     if args.plot:
@@ -127,7 +136,8 @@ def cmd_tvms(args: argparse.Namespace, argv: Sequence[str]) -> int:
     report["cases"] = [{"crack_depth_mm": c.depth_mm, "crack_angle_deg": c.angle_deg, **r.as_dict()}
                        for c, r in results]
     if args.csv:
-        _write_tvms_csv(args.csv, results)
+        with atomic_output("--csv", args.csv) as temporary:
+            _write_tvms_csv(temporary, results)
     if args.plot:
         import matplotlib.pyplot as plt
         fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
@@ -193,6 +203,12 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from gear_vibration_sim.numerics import simulate
     from gear_vibration_sim.numerics.engine import StreamingEngine
 
+    if args.out:
+        check_output_path("--out", args.out, args.overwrite)
+    if args.plot:
+        check_output_path("--plot", args.plot)
+    check_offline_duration_s(args.duration_s, check_sample_rate_hz(args.sample_rate_hz))
+    check_speed_rpm(args.speed_rpm)
     pair = load_gear_pair(args.config)
     crack = RootCrack.from_mm_deg(args.crack_depth_mm, args.crack_angle_deg, args.cracked_tooth)
     if args.plot:
@@ -201,18 +217,19 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     engine = StreamingEngine(pair, speed_rpm=args.speed_rpm, torque_Nm=args.torque_Nm, crack=crack,
                              sample_rate_hz=args.sample_rate_hz, noise_std=args.noise_std, seed=args.seed,
                              profile=profile)
-    on_block, close = None, None
-    if args.out:
-        from gear_vibration_sim.messages.run_writer import McapRunWriter
-        writer = McapRunWriter(args.out, engine, frame_id=args.frame_id, overwrite=args.overwrite)
-        on_block, close = writer.write_block, writer.close
     long_run = args.duration_s * engine.internal_rate > 2e6
     progress = ProgressBar("simulate", True if args.progress else (None if long_run else False))
-    try:
-        result = simulate.run(engine, args.duration_s, on_block=on_block, progress=progress)
-    finally:
-        if close is not None:
-            close()
+    if args.out:
+        from gear_vibration_sim.messages.run_writer import McapRunWriter
+        with atomic_output("--out", args.out) as temporary:
+            writer = McapRunWriter(temporary, engine, frame_id=args.frame_id, overwrite=True)
+            try:
+                result = simulate.run(engine, args.duration_s, on_block=writer.write_block,
+                                      progress=progress)
+            finally:
+                writer.close()
+    else:
+        result = simulate.run(engine, args.duration_s, progress=progress)
     report = result.as_dict()
     report["parameters"] = {
         "config": str(args.config) if args.config else "paper_table2.yaml",
@@ -247,6 +264,7 @@ def _add_tvms_arguments(tvms: argparse.ArgumentParser) -> None:
                       help="angle samples per mesh period (default 200)")
     tvms.add_argument("--json", action="store_true", help="print one JSON object")
     tvms.add_argument("--csv", type=Path, metavar="FILE", help="write angle, TVMS and LSR per pair")
+    tvms.add_argument("--overwrite", action="store_true", help="replace an existing --csv file")
     tvms.add_argument("--plot", type=Path, metavar="FILE.png", help="draw TVMS and LSR")
 
 

@@ -21,6 +21,7 @@ from gear_vibration_sim.numerics.limits import (
     MAX_SPEED_RPM,
     MAX_TORQUE_NM,
     MIN_SAMPLE_RATE_HZ,
+    MIN_SPEED_RPM,
 )
 
 from . import commands
@@ -39,7 +40,7 @@ DESCRIPTION = (
 PARAMETERS = f"""\
 parameters (-p NAME:=VALUE; the full table: docs/ros_interface.md):
   changeable at run time (ros2 param set /sim speed_rpm 3000.0):
-    speed_rpm          pinion speed, rpm, (0, {MAX_SPEED_RPM:g}] (default {DEFAULT_SPEED_RPM!r})
+    speed_rpm          pinion speed, rpm, [{MIN_SPEED_RPM:g}, {MAX_SPEED_RPM:g}] (default {DEFAULT_SPEED_RPM!r})
     torque_Nm          pinion torque, N m, [0, {MAX_TORQUE_NM:g}], ramped (default {DEFAULT_TORQUE_NM!r})
     noise_std          measurement noise, fraction of the healthy RMS (default {DEFAULT_NOISE_STD!r})
     crack_depth_mm     root crack depth, mm (default 0.0 = healthy)

@@ -61,6 +61,7 @@ from gear_vibration_sim.numerics.limits import (
     MAX_SPEED_RPM,
     MAX_TORQUE_NM,
     MIN_SAMPLE_RATE_HZ,
+    MIN_SPEED_RPM,
     check_noise_std,
     check_speed_rpm,
     check_torque_nm,
@@ -232,8 +233,9 @@ class SimNode(Node):
 
     def _declare_runtime_parameters(self, pinion_teeth: int) -> None:
         """The operating point, changeable at run time."""
-        self._declare("speed_rpm", DEFAULT_SPEED_RPM, "Pinion speed, rpm, (0, 20000].",
-                      value_range=(0.0, MAX_SPEED_RPM))
+        self._declare("speed_rpm", DEFAULT_SPEED_RPM,
+                      f"Pinion speed, rpm, [{MIN_SPEED_RPM:g}, {MAX_SPEED_RPM:g}].",
+                      value_range=(MIN_SPEED_RPM, MAX_SPEED_RPM))
         self._declare("torque_Nm", DEFAULT_TORQUE_NM, "Pinion torque, N m; changes are ramped.",
                       value_range=(0.0, MAX_TORQUE_NM))
         self._declare("noise_std", DEFAULT_NOISE_STD,
@@ -281,7 +283,10 @@ class SimNode(Node):
                 tooth=tooth, sample_rate_hz=self._engine.sample_rate, profile=self._profile))
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Validate a change as a whole, then apply it to the engine before the next block."""
+        """Validate a change as a whole, then apply it to the engine before the next block.
+
+        rclpy calls this once per ``set_parameters_atomically`` request, but once per parameter
+        of a plain ``set_parameters`` request: only the atomic request is all or nothing."""
         try:
             settings = self._runtime_settings({p.name: p.value for p in parameters})
         except ParameterError as error:

@@ -179,7 +179,7 @@ class StreamingEngine:
     ----------
     pair : GearPair
     speed_rpm : float
-        Pinion speed, (0, 20000] rpm.
+        Pinion speed, [``MIN_SPEED_RPM``, ``MAX_SPEED_RPM``] rpm (``limits``).
     torque_Nm : float
         Pinion (input) torque, [0, 1e4] N m; the gear carries ``T r_bg / r_bp``.
     crack : RootCrack or None
@@ -263,8 +263,8 @@ class StreamingEngine:
                                     noise_std=0.0, newmark_beta=self.beta, noise_reference=np.zeros(_NOISY))
             revolution = max(1, round(self.sample_rate * 2.0 * math.pi / self._omega))
             measured = np.empty((2 * revolution, _NOISY + 2))
-            quiet._advance_raw(revolution, measured, np.arange(_NOISY + 2))    # settle the start-up transient
-            quiet._advance_raw(2 * revolution, measured, np.arange(_NOISY + 2))
+            quiet._advance_reference(revolution, measured)    # settle the start-up transient
+            quiet._advance_reference(2 * revolution, measured)
             noise_reference = measured[:, :_NOISY].std(axis=0)
         self.noise_reference = np.array(noise_reference, dtype=float)
         if self.noise_reference.shape != (_NOISY,) or not np.all(np.isfinite(self.noise_reference)):
@@ -476,6 +476,14 @@ class StreamingEngine:
         self._history[:, :kept] = self._history[:, keep_from:self._history_fill]
         self._history_fill = kept
         self._history_start += keep_from
+
+    def _advance_reference(self, n: int, out: np.ndarray) -> None:
+        """The next ``n`` samples of every measured column into ``out[:n]``, in calls of at most
+        a second of samples: the internal history a call holds stays bounded at slow speeds."""
+        step = max(1, round(self.sample_rate))
+        for first in range(0, n, step):
+            count = min(step, n - first)
+            self._advance_raw(count, out[first:first + count], np.arange(_NOISY + 2))
 
     def advance(self, n_samples: int) -> SimulationBlock:
         """Produce the next ``n_samples`` output samples (any number, 0 included)."""

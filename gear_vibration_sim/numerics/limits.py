@@ -23,16 +23,29 @@ DEFAULT_BLOCK_DURATION_S = 0.05
 DEFAULT_NOISE_STD = 0.05
 DEFAULT_TORQUE_RAMP_S = 0.02
 
+#: Slowest pinion speed. Start-up work grows as 1 / speed: the engine measures its noise
+#: reference over three pinion revolutions before the first sample, and the monitor averages
+#: whole revolutions (1 rpm: three minutes of simulated time at start-up; 1e-9 rpm: centuries,
+#: and petabytes of history). At 10 rpm a revolution lasts 6 s and the mesh frequency of the
+#: 25-tooth pinion is about 4 Hz, far below the first mesh mode: the response is quasi-static
+#: there, so slower runs would add cost but no dynamics.
+MIN_SPEED_RPM = 10.0
 MAX_SPEED_RPM = 20_000.0
 MAX_TORQUE_NM = 1.0e4
 #: Output sample rates, Hz: one range for the node and the command line.
 MIN_SAMPLE_RATE_HZ = 1_000.0
 MAX_SAMPLE_RATE_HZ = 100_000.0
+#: Most output samples an offline run (``gear-sim simulate``, ``simulate.run``) holds: it keeps
+#: every channel of every sample in memory (24 float64 columns) for its summary and figure, about
+#: 300 bytes a sample with the summary's autocorrelation, so this caps it near 1.2 GB. Longer
+#: runs stream: the simulator node with the recorder (``gear-sim run``, ``gear-monitor record``).
+MAX_OFFLINE_SAMPLES = 4_000_000
+MAX_OFFLINE_DURATION_S = 3600.0
 
 
 def check_speed_rpm(value: float) -> float:
     """Validate a pinion speed in rpm."""
-    return require_range("speed_rpm", value, 0.0, MAX_SPEED_RPM, low_open=True, unit="rpm")
+    return require_range("speed_rpm", value, MIN_SPEED_RPM, MAX_SPEED_RPM, unit="rpm")
 
 
 def check_torque_nm(value: float) -> float:
@@ -48,3 +61,14 @@ def check_noise_std(value: float) -> float:
 def check_sample_rate_hz(value: float) -> float:
     """Validate an output sample rate in Hz."""
     return require_range("sample_rate_hz", value, MIN_SAMPLE_RATE_HZ, MAX_SAMPLE_RATE_HZ, unit="Hz")
+
+
+def check_offline_duration_s(duration_s: float, sample_rate_hz: float) -> float:
+    """Validate the duration of an offline run at ``sample_rate_hz`` (> 0, validated by the
+    caller): at most :data:`MAX_OFFLINE_SAMPLES` samples, at most :data:`MAX_OFFLINE_DURATION_S`."""
+    rate = float(sample_rate_hz)
+    longest = min(MAX_OFFLINE_DURATION_S, MAX_OFFLINE_SAMPLES / rate)
+    return require_range("duration_s", duration_s, 0.0, longest, low_open=True,
+                         unit=f"s at {rate:g} Hz (an offline run holds its {MAX_OFFLINE_SAMPLES:g} "
+                              f"samples in memory; stream longer runs with gear-sim run and "
+                              f"gear-monitor record)")

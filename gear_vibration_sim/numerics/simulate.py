@@ -14,11 +14,10 @@ from typing import Callable
 import numpy as np
 
 from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.validation import require_range
 
-from .channels import CHANNEL_INDEX
-from .engine import SimulationBlock, StreamingEngine
-from .limits import DEFAULT_BLOCK_DURATION_S
+from .channels import CHANNEL_INDEX, CHANNEL_NAMES
+from .engine import VELOCITY_NAMES, SimulationBlock, StreamingEngine
+from .limits import DEFAULT_BLOCK_DURATION_S, check_offline_duration_s
 
 #: Start-up transient excluded from the peak figures (the run starts at static equilibrium and
 #: the mesh modes decay within about a millisecond at xi = 0.07).
@@ -156,7 +155,7 @@ def run(engine: StreamingEngine, duration_s: float, *, block_samples: int | None
     ----------
     engine : StreamingEngine
     duration_s : float
-        Simulated duration, (0, 3600] s.
+        Simulated duration, (0, 3600] s and at most ``limits.MAX_OFFLINE_SAMPLES`` samples.
     block_samples : int or None
         Samples per engine call (the result does not depend on it); ``None``: the node's block,
         ``DEFAULT_BLOCK_DURATION_S`` of samples.
@@ -167,26 +166,28 @@ def run(engine: StreamingEngine, duration_s: float, *, block_samples: int | None
     progress : callable, optional
         Called with the fraction done after every block.
     """
-    duration_s = require_range("duration_s", duration_s, 0.0, 3600.0, low_open=True, unit="s")
+    duration_s = check_offline_duration_s(duration_s, engine.sample_rate)
     total = max(1, int(round(duration_s * engine.sample_rate)))
     if block_samples is None:
         block_samples = max(1, round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
-    columns, velocities = [], []
+    # Filled in place: collecting blocks and concatenating them would hold every sample twice.
+    columns = np.empty((total, len(CHANNEL_NAMES)))
+    velocities = np.empty((total, len(VELOCITY_NAMES)))
     steps_before = engine.internal_steps
     start = time.perf_counter()
     done = 0
     while done < total:
         block = engine.advance(min(block_samples, total - done))
+        columns[done:done + len(block)] = block.columns
+        velocities[done:done + len(block)] = block.velocities
         done += len(block)
-        columns.append(block.columns)
-        velocities.append(block.velocities)
         if on_block is not None:
             on_block(block)
         if progress is not None:
             progress(done / total)
     wall = time.perf_counter() - start
     return SimulationResult(
-        columns=np.concatenate(columns), velocities=np.concatenate(velocities),
+        columns=columns, velocities=velocities,
         sample_rate=engine.sample_rate, crack=engine.crack, speed_rpm=engine.speed_rpm,
         torque_Nm=engine.torque_Nm, noise_std=engine.noise_std,
         pinion_teeth=engine.dynamics.pinion_teeth, steps=engine.internal_steps - steps_before,
