@@ -242,6 +242,7 @@ class CrackDetector:
         self._bad_samples = 0
         self._bad_samples_total = 0
         self._last_good_time_s = math.nan
+        self._bad_until_s = -math.inf        # end of the last block that held bad samples
         if baseline is not None:
             check_baseline(baseline, self._config)
             self._use(baseline)
@@ -358,7 +359,8 @@ class CrackDetector:
                 decision.score, decision.level, decision.severity, decision.fired))
             if decision.transition is not None:
                 events.append(decision.transition)
-        self._bad_samples = 0  # a window was judged: the data are good again
+        if self._bad_samples and any(r.start_time_s > self._bad_until_s for r in results):
+            self._bad_samples = 0  # a window after the bad data was judged: good again
         return DetectorOutput(results, events)
 
     def _screen(self, time_s, angle_rad, values, events: list[Event]
@@ -393,6 +395,8 @@ class CrackDetector:
             values = np.where(bad, np.nan, values)
         if good_times.size:
             self._last_good_time_s = float(good_times[-1])
+        if count:
+            self._bad_until_s = max(self._bad_until_s, self._last_good_time_s)
         return time_s, values
 
     def _remember(self, revolutions: RevolutionBatch) -> None:

@@ -210,7 +210,8 @@ class StreamingEngine:
                  noise_std: float = DEFAULT_NOISE_STD, seed: int | None = None,
                  torque_ramp_s: float = DEFAULT_TORQUE_RAMP_S, newmark_beta: float = kernel.AVERAGE_ACCELERATION,
                  noise_reference: np.ndarray | None = None, profile: OperatingProfile | None = None):
-        omega = check_speed_rpm(speed_rpm) * math.pi / 30.0
+        speed_rpm = check_speed_rpm(speed_rpm)
+        omega = speed_rpm * math.pi / 30.0
         if profile is not None and not isinstance(profile, OperatingProfile):
             raise ParameterError("profile", profile, "an OperatingProfile or None")
         self.profile = profile if profile is not None else OperatingProfile()
@@ -258,7 +259,8 @@ class StreamingEngine:
         self._rng = np.random.default_rng(seed)
         self._reset_state()
         if noise_reference is None:
-            quiet = StreamingEngine(pair, speed_rpm=self.speed_rpm, torque_Nm=torque,
+            # The speed as given: converted back from rad/s, 10 rpm is 9.999999999999998.
+            quiet = StreamingEngine(pair, speed_rpm=speed_rpm, torque_Nm=torque,
                                     sample_rate_hz=self.sample_rate, internal_rate_hz=internal_rate_hz,
                                     noise_std=0.0, newmark_beta=self.beta, noise_reference=np.zeros(_NOISY))
             revolution = max(1, round(self.sample_rate * 2.0 * math.pi / self._omega))
