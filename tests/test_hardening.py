@@ -384,3 +384,42 @@ def test_recorder_parameters_are_read_only_and_control_topics_are_left_out(tmp_p
     assert report["played"] == ["/gearbox/vibration/block"]
     assert report["explicit"] == ["/rosout"]
     assert not (tmp_path / "rec.mcap.other").exists()
+
+
+# -- item 3, live: the monitor node's /diagnostics ----------------------------------------------
+
+def test_live_monitor_reports_bad_data_as_warn_on_diagnostics(tmp_path, engine_blocks):
+    """A recording whose channel turns NaN after 1 s, replayed into a real monitor process."""
+    from ros_harness import RosProcess, TopicRecorder
+    from sensor_msgs.msg import PointCloud2
+
+    from gear_vibration_sim.messages.block_msg import block_to_msg
+    path = tmp_path / "nan_live.mcap"
+    with BagWriter(path) as bag:
+        bag.add_topic("/gb_bad/vibration/block", PointCloud2)
+        for i, block in enumerate(engine_blocks):
+            columns = block.columns.copy()
+            if i >= 20:
+                columns[:, CHANNEL_INDEX[CHANNEL]] = math.nan
+            stamp = 10**9 + round(columns[0, CHANNEL_INDEX["time_s"]] * 1e9)
+            bag.write("/gb_bad/vibration/block", block_to_msg(columns, stamp, "gb_bad"), stamp)
+    parameters = [f"{name}:={value}" for name, value in (
+        ("window_revolutions", 2), ("hop_revolutions", 1), ("baseline_revolutions", 11),
+        ("settle_revolutions", 0), ("speed_rpm", 2400.0), ("torque_Nm", 0.62),
+        ("stale_timeout_s", 30.0))]
+    with TopicRecorder({"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}) as diagnostics, \
+            RosProcess.python_module("gear_monitor.nodes.monitor_node", [
+                "--ros-args", "-r", "__ns:=/gb_bad",
+                *[item for p in parameters for item in ("-p", p)]]):
+        with RosProcess.python_module("gear_monitor.cli.main", [
+                "replay", str(path), "--wait-for-subscribers", "1", "--delay", "0.5"]) as player:
+            def bad(received):
+                return [s for m in received for s in m.msg.status
+                        if s.name == "gear_monitor: gb_bad"
+                        and {kv.key: kv.value for kv in s.values}.get("state") == "bad_data"]
+            statuses = bad(diagnostics.wait_until("/diagnostics", bad, 60.0))
+            assert player.process.wait(60) == 0
+    status = statuses[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == b"\x01" and status.message.startswith("bad_data:"), status
+    assert int(values["bad_samples"]) > 0
