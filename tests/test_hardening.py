@@ -308,6 +308,13 @@ def test_a_fifo_is_refused_at_once(tmp_path, capsys, command):
     one_error_line(capsys, str(fifo), "not a regular file")
 
 
+def test_a_fifo_as_baseline_file_is_refused_at_once(tmp_path, capsys, recording):
+    fifo = tmp_path / "pipe.npz"
+    os.mkfifo(fifo)
+    assert monitor_main(["analyze", str(recording), "--baseline", str(fifo), *QUICK_OPTIONS]) == 2
+    one_error_line(capsys, str(fifo), "not a regular file")
+
+
 def test_truncated_file_advice_speaks_the_command_line(tmp_path, capsys, recording):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(recording.read_bytes()[:recording.stat().st_size // 2])

@@ -233,6 +233,9 @@ class Baseline:
             format or version, misses a field, or holds inconsistent values.
         """
         name = os.fspath(path)
+        if os.path.exists(name) and not os.path.isfile(name):
+            # A folder raises, but a FIFO would block the open until a writer appears.
+            raise BaselineFileError(name, "not a regular file (a folder, FIFO or device)")
         try:
             if zipfile.is_zipfile(name):
                 # np.load does not verify the members' CRC-32; a flipped bit would go unnoticed.
