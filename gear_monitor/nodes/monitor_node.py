@@ -314,13 +314,13 @@ class MonitorNode(Node):
                 self._indicators.publish(DiagnosticArray(header=Header(stamp=stamp),
                                                          status=[status]))
                 self._publish_status(status)
+            bad = [e for e in update.events if isinstance(e, DetectorEvent)
+                   and e.kind is DetectorEventKind.BAD_DATA]
             if update.events:
                 transitions = [e for e in update.events if isinstance(e, AlarmTransition)]
-                bad = [e for e in update.events if isinstance(e, DetectorEvent)
-                       and e.kind is DetectorEventKind.BAD_DATA]
                 self._publish_alarm_state(transitions[-1] if transitions else
                                           bad[-1].message if bad else "baseline learned")
-            if self._monitor.detector.bad_samples and not update.results:
+            if bad and self._monitor.detector.bad_samples:
                 # At once, not at the next heartbeat: the monitor is blind from now on.
                 self._publish_status(self._status(self._bad_data_level(), self._bad_data_message(),
                                                   {"state": "bad_data", **self._common_values()}))

@@ -69,6 +69,6 @@ def check_offline_duration_s(duration_s: float, sample_rate_hz: float) -> float:
     rate = float(sample_rate_hz)
     longest = min(MAX_OFFLINE_DURATION_S, MAX_OFFLINE_SAMPLES / rate)
     return require_range("duration_s", duration_s, 0.0, longest, low_open=True,
-                         unit=f"s at {rate:g} Hz (an offline run holds its {MAX_OFFLINE_SAMPLES:g} "
-                              f"samples in memory; stream longer runs with gear-sim run and "
-                              f"gear-monitor record)")
+                         unit=f"s at {rate:g} Hz (an offline run holds at most "
+                              f"{MAX_OFFLINE_SAMPLES} samples in memory; stream longer runs "
+                              f"with gear-sim run and gear-monitor record)")
