@@ -259,7 +259,7 @@ def test_runtime_crack_change_takes_effect_at_the_next_block_and_raises_delta_pe
 @pytest.mark.ros
 @pytest.mark.parametrize("case, words", [
     ("speed_rpm=-5", ["speed_rpm", "-5", "20000"]),
-    ("speed_rpm=0", ["speed_rpm", "0", "(0, 20000] rpm"]),
+    ("speed_rpm=0", ["speed_rpm", "0", "10", "20000"]),   # [MIN_SPEED_RPM, MAX_SPEED_RPM]
     ("crack_depth_mm=9", ["crack_depth_mm", "9", "2.382", "50 deg"]),
     ("sample_rate_hz", ["read-only", "sample_rate_hz"]),
     ("schedule lengths", ["crack_schedule_depths_mm", "2 value(s)"]),
