@@ -233,3 +233,16 @@ def test_memory_exhausting_inputs_in_a_limited_process(module, argv, needle, tmp
     assert result.returncode == 2 and len(lines) == 1, result.stderr
     assert needle in lines[0] and "Traceback" not in result.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("changes, needle", [
+    ({"--baseline-revolutions": "1000000"}, "baseline_revolutions"),
+    ({"--window-revolutions": "100000", "--baseline-revolutions": "1000000"}, "window_revolutions"),
+    ({"--points-per-revolution": "65536", "--baseline-revolutions": "10000"},
+     "baseline_revolutions"),
+])
+def test_analyze_detector_sizes_are_bounded_before_allocation(changes, needle, recording, capsys,
+                                                               folder):
+    """Baseline revolutions x points once asked for 7.6 GiB (1e6 x 1024) or 4.8 TiB."""
+    status, lines = run(monitor_main, _analyze_argv(recording, changes), capsys, folder)
+    assert status == 2 and needle in lines[0], lines

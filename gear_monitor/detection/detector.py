@@ -111,6 +111,19 @@ class DetectorConfig:
         hop = require_int("hop_revolutions", self.hop_revolutions, 1, 100000)
         require_int("baseline_revolutions", self.baseline_revolutions,
                     minimum_baseline_revolutions(window, hop), 10 ** 7)
+        points = self.points_per_revolution
+        most = MAX_BASELINE_VALUES // points
+        least = minimum_baseline_revolutions(window, hop)
+        if least > most:
+            raise ParameterError("window_revolutions/hop_revolutions", (window, hop),
+                                 f"N + 9 H <= {most} at points_per_revolution = {points} (the "
+                                 f"baseline holds revolutions x points <= {MAX_BASELINE_VALUES} "
+                                 f"samples)")
+        if self.baseline_revolutions > most:
+            raise ParameterError(
+                "baseline_revolutions", self.baseline_revolutions,
+                f"an integer in [{least}, {most}] at points_per_revolution = {points} (the "
+                f"baseline holds revolutions x points <= {MAX_BASELINE_VALUES} samples)")
         require_int("settle_revolutions", self.settle_revolutions, 0, 10 ** 7)
         require_range("spread_floor_fraction", self.spread_floor_fraction, 0.0, 1.0)
         require_range("condition_spread_fraction", self.condition_spread_fraction, 0.0, 1.0)
@@ -135,6 +148,10 @@ class DetectorEventKind(enum.Enum):
 #: powers of the indicators (kurtosis, FM4, NA4) of samples below it stay far inside float64
 #: (1e120 x 1e5 points), where a sample of 1e300 made the scores infinite.
 SAMPLE_MAGNITUDE_LIMIT = 1e30
+#: Most samples (revolutions x points) a baseline learns from. The builder holds them and their
+#: window sums (two to three float64 copies), so this caps learning near 0.8 GB; the default,
+#: 400 x 1024, is 1/80 of it. 1e6 revolutions of 1024 points asked for 7.6 GiB at once.
+MAX_BASELINE_VALUES = 1 << 25
 
 
 @dataclass(frozen=True)
