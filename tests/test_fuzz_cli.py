@@ -246,3 +246,17 @@ def test_analyze_detector_sizes_are_bounded_before_allocation(changes, needle, r
     """Baseline revolutions x points once asked for 7.6 GiB (1e6 x 1024) or 4.8 TiB."""
     status, lines = run(monitor_main, _analyze_argv(recording, changes), capsys, folder)
     assert status == 2 and needle in lines[0], lines
+
+
+def test_tvms_config_on_hostile_files(capsys, tmp_path):
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    fifo = inputs / "pipe.yaml"
+    os.mkfifo(fifo)
+    (inputs / "random.yaml").write_bytes(random.Random(3).randbytes(4000))
+    (inputs / "dup.yaml").write_text("pinion:\n  teeth: 25\n  teeth: 26\n")
+    (inputs / "list.yaml").write_text("- 1\n- 2\n")
+    (inputs / "folder.yaml").mkdir()
+    for name in ("pipe.yaml", "random.yaml", "dup.yaml", "list.yaml", "folder.yaml", "missing.yaml"):
+        status, lines = run(sim_main, ["tvms", "--config", str(inputs / name)], capsys, inputs)
+        assert status == 2 and str(inputs / name) in lines[0], (name, lines)

@@ -11,7 +11,7 @@ from typing import Sequence
 
 from gear_monitor.nodes.defaults import RECORDER_QUEUE_DEPTH
 from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
-from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.commands import Command, ProgramParser, accept_negative_numbers
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, remove_ros_args
 
 HELP = "record topics to an MCAP file (rosbag2-compatible)"
@@ -56,10 +56,11 @@ COMMAND = Command(HELP, add_arguments, run, EPILOG, ros_args=True)
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run gear_monitor record [options] [--ros-args ...]``."""
     argv = list(sys.argv[1:] if args is None else args)
-    parser = argparse.ArgumentParser(prog="record", description=HELP,
+    parser = ProgramParser(prog="record", description=HELP,
                                      epilog=COMMAND.epilog,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
+    accept_negative_numbers(parser)
     options = parser.parse_args(remove_ros_args(argv))
     return run(options, [parser.prog, *argv])
 

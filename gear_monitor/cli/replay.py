@@ -10,7 +10,7 @@ import sys
 from typing import Sequence
 
 from gear_monitor.nodes.defaults import PLAYER_CLOCK_HZ, PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH
-from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.commands import Command, ProgramParser, accept_negative_numbers
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, remove_ros_args
 
 HELP = "republish a recording with its recorded timing"
@@ -60,10 +60,11 @@ COMMAND = Command(HELP, add_arguments, run, EPILOG, ros_args=True)
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run gear_monitor replay FILE.mcap [options] [--ros-args ...]``."""
     argv = list(sys.argv[1:] if args is None else args)
-    parser = argparse.ArgumentParser(prog="replay", description=HELP,
+    parser = ProgramParser(prog="replay", description=HELP,
                                      epilog=COMMAND.epilog,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
+    accept_negative_numbers(parser)
     options = parser.parse_args(remove_ros_args(argv))
     return run(options, [parser.prog, *argv])
 
