@@ -52,7 +52,8 @@ def test_warn_clears_only_after_five_windows_below_the_lower_threshold():
 
 def test_error_is_raised_directly_and_steps_down_through_warn():
     monitor = AlarmMonitor(CONFIG, BASELINE_POINT)
-    decisions = run(monitor, [9.0] * 3 + [5.0] * 5 + [1.0] * 5)
+    # Below the WARN threshold (4) but above its clear threshold (3): down to WARN, then OK.
+    decisions = run(monitor, [9.0] * 3 + [3.5] * 5 + [1.0] * 5)
     assert levels(decisions) == [OK] * 2 + [ERROR] * 5 + [WARN] * 5 + [OK]
     transitions = [(d.transition.previous, d.transition.level) for d in decisions if d.transition]
     assert transitions == [(OK, ERROR), (ERROR, WARN), (WARN, OK)]

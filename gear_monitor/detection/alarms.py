@@ -20,10 +20,14 @@ Levels (:class:`AlarmLevel`):
   or at once by a single window with score >= ``k_immediate``: evidence that strong is not
   noise (healthy windows stay within a few spreads), and waiting M windows would only delay the
   alarm for a large crack.
-* Hysteresis: ``ERROR`` steps down after ``clear_windows`` (N) consecutive windows with score
-  < ``clear_ratio * k_error`` (to OK if, over the same windows, the score was also below
-  ``clear_ratio * k_warn``), ``WARN`` clears after N consecutive windows with score
-  < ``clear_ratio * k_warn``.
+* Hysteresis: a level does not fall while the evidence still reaches the level below it.
+  ``ERROR`` steps down after ``clear_windows`` (N) consecutive windows with score below both
+  ``clear_ratio * k_error`` and ``k_warn`` (to OK if, over the same windows, the score was also
+  below ``clear_ratio * k_warn``); ``WARN`` clears after N consecutive windows with score
+  < ``clear_ratio * k_warn``. A crack whose score hovers between ``k_warn`` and ``k_error`` (a
+  noisy indicator near the ERROR threshold) so keeps its ERROR instead of flapping
+  ERROR -> WARN -> ERROR every few windows; stepping down to WARN only for evidence below
+  ``k_warn`` delays no alarm (raising is unchanged) and only holds a raised ERROR longer.
 * ``NOT_APPLICABLE`` (not an alarm): the window is not judgeable (see above): a transient, or an
   operating point outside the baseline's. The thresholds mean nothing there; the persistence
   counters are reset and monitoring restarts from ``OK`` once the windows are judgeable again, so
@@ -110,7 +114,8 @@ class AlarmConfig:
         Score at which one window raises ERROR without persistence (>= ``k_error``). Default 50:
         judged healthy windows of the simulator stay below 5, ten times lower.
     clear_ratio : float
-        Clear thresholds as a fraction of the raise thresholds, in (0, 1). Default 0.75.
+        Clear thresholds as a fraction of the raise thresholds, in (0, 1). Default 0.75 (ERROR
+        steps down only below ``k_warn`` as well, see the module docstring).
     raise_windows : int
         Consecutive windows over a threshold needed to raise its level (M >= 1). Default 3:
         with the detector's hop of 5 revolutions they span 30 revolutions, 1.5 windows.
@@ -369,7 +374,8 @@ class AlarmMonitor:
         self._above_warn = self._above_warn + 1 if score >= config.k_warn else 0
         self._above_error = self._above_error + 1 if score >= config.k_error else 0
         below_warn_clear = score < config.clear_ratio * config.k_warn
-        below_error_clear = score < config.clear_ratio * config.k_error
+        # Below the WARN threshold too: ERROR does not fall while the evidence is still a WARN.
+        below_error_clear = score < min(config.clear_ratio * config.k_error, config.k_warn)
         self._below_warn_clear = self._below_warn_clear + 1 if below_warn_clear else 0
         self._below_error_clear = self._below_error_clear + 1 if below_error_clear else 0
 
@@ -389,7 +395,8 @@ class AlarmMonitor:
                 why = f"score < {config.clear_ratio * config.k_warn:g} {cleared}"
             else:
                 level = AlarmLevel.WARN
-                why = f"score < {config.clear_ratio * config.k_error:g} {cleared}"
+                why = (f"score < {min(config.clear_ratio * config.k_error, config.k_warn):g} "
+                       f"{cleared}")
         elif current is AlarmLevel.WARN and self._below_warn_clear >= config.clear_windows:
             level, why = AlarmLevel.OK, f"score < {config.clear_ratio * config.k_warn:g} {cleared}"
         return self._conclude(time_s, level, score, fired, why)
