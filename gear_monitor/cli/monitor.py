@@ -86,10 +86,13 @@ def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
 
 def _run_monitor(options: argparse.Namespace, argv: Sequence[str]) -> int:
     check_ros_args(argv)
-    from rclpy.parameter import Parameter
+    with commands.signals_deferred() as stopped:
+        from rclpy.parameter import Parameter
 
-    from gear_monitor.nodes.monitor_node import MonitorNode
-    from gear_vibration_sim.nodes.runner import spin_node
+        from gear_monitor.nodes.monitor_node import MonitorNode
+        from gear_vibration_sim.nodes.runner import spin_node
+    if stopped:
+        return 0
     overrides = ([] if options.baseline_file is None
                  else [Parameter("baseline_file", value=options.baseline_file)])
     return spin_node(lambda: MonitorNode(parameter_overrides=overrides), f"{PROG} monitor", argv)

@@ -11,7 +11,7 @@ from typing import Sequence
 
 from gear_monitor.nodes.defaults import RECORDER_QUEUE_DEPTH
 from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
-from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.commands import Command, signals_deferred
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, remove_ros_args
 
 HELP = "record topics to an MCAP file (rosbag2-compatible)"
@@ -46,8 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
     """Record until SIGINT or SIGTERM (:func:`gear_monitor.nodes.recorder.run`)."""
-    from gear_monitor.nodes import recorder
-    return recorder.run(options, argv)
+    with signals_deferred() as stopped:  # Ctrl-C while rclpy imports: exit 0
+        from gear_monitor.nodes import recorder
+    return 0 if stopped else recorder.run(options, argv)
 
 
 COMMAND = Command(HELP, add_arguments, run, EPILOG, ros_args=True)

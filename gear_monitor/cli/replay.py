@@ -10,7 +10,7 @@ import sys
 from typing import Sequence
 
 from gear_monitor.nodes.defaults import PLAYER_CLOCK_HZ, PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH
-from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.commands import Command, signals_deferred
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, remove_ros_args
 
 HELP = "republish a recording with its recorded timing"
@@ -50,8 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
     """Play the recording (:func:`gear_monitor.nodes.player.run`)."""
-    from gear_monitor.nodes import player
-    return player.run(options, argv)
+    with signals_deferred() as stopped:  # Ctrl-C while rclpy imports: exit 0
+        from gear_monitor.nodes import player
+    return 0 if stopped else player.run(options, argv)
 
 
 COMMAND = Command(HELP, add_arguments, run, EPILOG, ros_args=True)

@@ -9,9 +9,11 @@ the command needs (numpy, the engine, rclpy, mcap) when it runs. Errors print on
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
 from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Iterator, Mapping, Sequence
 
 from gear_vibration_sim.errors import GearSimError
 
@@ -23,6 +25,8 @@ Run = Callable[[argparse.Namespace, Sequence[str]], int]
 
 #: Exit status of a refused command line or setting (argparse's).
 USAGE_ERROR = 2
+#: Exit status of a command (not a node) stopped by Ctrl-C, as the shell reports SIGINT.
+INTERRUPTED = 130
 
 
 @dataclass(frozen=True)
@@ -95,6 +99,33 @@ def run_command_line(prog: str, parser: ProgramParser, commands: Mapping[str, Co
     except GearSimError as error:
         print(f"{prog} {options.command}: error: {error}", file=sys.stderr)
         return USAGE_ERROR
+    except KeyboardInterrupt:
+        # Ctrl-C before a command installs its own handling (while rclpy, numba... import):
+        # a node stops as it would a second later (exit 0), any other command is interrupted.
+        if command.ros_args:
+            return 0
+        print(f"{prog} {options.command}: interrupted", file=sys.stderr)
+        return INTERRUPTED
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[list[bool]]:
+    """Within the block, SIGINT and SIGTERM append to the yielded list instead of stopping the
+    process; the previous handlers are restored on exit.
+
+    For the imports before a node starts (rclpy, numba: seconds on a first run): a Ctrl-C there
+    would raise ``KeyboardInterrupt`` in the middle of an import, or turn it into an
+    ``ImportError`` of a compiled module. A node started with the flag set returns 0 instead, as
+    it would a moment later.
+    """
+    stop: list[bool] = []
+    previous = {sig: signal.signal(sig, lambda *_: stop.append(True))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 #: Usage line of a node's command line, which has no options of its own.

@@ -78,8 +78,11 @@ def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
 def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
     """Spin the node until Ctrl-C or SIGTERM; ``argv`` goes to ``rclpy.init``."""
     check_ros_args(argv)
-    from gear_vibration_sim.nodes.runner import spin_node
-    from gear_vibration_sim.nodes.sim_node import SimNode
+    with commands.signals_deferred() as stopped:
+        from gear_vibration_sim.nodes.runner import spin_node
+        from gear_vibration_sim.nodes.sim_node import SimNode
+    if stopped:
+        return 0
     return spin_node(SimNode, PROG, argv)
 
 
@@ -95,8 +98,11 @@ def main(args: Sequence[str] | None = None) -> int:
     """
     argv = list(sys.argv[1:] if args is None else args)
     parse_node_command_line("sim", argv)
-    from gear_vibration_sim.nodes.runner import spin_node
-    from gear_vibration_sim.nodes.sim_node import NODE_NAME, SimNode
+    with commands.signals_deferred() as stopped:
+        from gear_vibration_sim.nodes.runner import spin_node
+        from gear_vibration_sim.nodes.sim_node import NODE_NAME, SimNode
+    if stopped:
+        return 0
     return spin_node(SimNode, NODE_NAME, [NODE_NAME, *argv])
 
 

@@ -60,8 +60,9 @@ def default_gearbox_name(namespace: str) -> str:
 def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
     """Create a node and spin it until Ctrl-C or SIGTERM, the way every node of the project runs.
 
-    Returns 0, or 2 with one line on stderr when the node refuses its start-up parameters
-    (``GearSimError`` or rclpy's ``ParameterException``).
+    Returns 0 (also for Ctrl-C or SIGTERM during start-up), or 2 with one line on stderr when
+    the node refuses its start-up parameters (``GearSimError`` or rclpy's
+    ``ParameterException``).
     """
     try:
         rclpy.init(args=None if args is None else list(args))
@@ -70,6 +71,12 @@ def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | No
         except (GearSimError, ParameterException) as error:
             print(f"{name}: error: {error}", file=sys.stderr)
             return 2
+        except RCLError:
+            # Ctrl-C while the node is created: rclpy's handler has shut the context down, and
+            # the next publisher or timer creation raises this; a stop, not an error.
+            if rclpy.ok():
+                raise
+            return 0
         try:
             rclpy.spin(node)
         except RCLError:
