@@ -53,32 +53,66 @@ def _add_info_arguments(parser: argparse.ArgumentParser) -> None:
                              "first incomplete chunk")
 
 
+def _utc(ns: int) -> str:
+    """A log time (ns since the epoch) as ISO 8601 UTC with milliseconds."""
+    import datetime
+    moment = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.timezone.utc)
+    return moment.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def _size(n_bytes: int) -> str:
+    return f"{n_bytes / 1e6:.1f} MB" if n_bytes >= 100_000 else f"{n_bytes} bytes"
+
+
 def _run_info(options: argparse.Namespace, argv: Sequence[str]) -> int:
     from gear_vibration_sim.bag.errors import BagTruncatedError
     from gear_vibration_sim.bag.reader import BagReader
     try:
         reader = BagReader(options.file, recover=options.recover)
     except BagTruncatedError as error:
-        raise BagTruncatedError(f"{error} (command line: --recover)",
+        raise BagTruncatedError(f"{error} (run again with --recover)",
                                 error.readable_bytes) from None
     with reader:
-        print(f"file:      {reader.path}")
+        size = reader.path.stat().st_size
+        print(f"file:      {reader.path} ({_size(size)})")
         if reader.damaged_at is not None:
-            print(f"recovered: readable records end at byte {reader.damaged_at} "
-                  f"of {reader.path.stat().st_size}")
-        print(f"messages:  {reader.message_count}")
-        print(f"duration:  {reader.duration_ns / 1e9:.3f} s")
-        print(f"start/end: {reader.start_time_ns} / {reader.end_time_ns} ns")
+            print(f"recovered: readable records end at byte {reader.damaged_at} of {size}")
+        print(f"messages:  {reader.message_count} on {len(reader.topics)} topics")
+        if reader.message_count == 0:
+            return 0
+        duration_s = reader.duration_ns / 1e9
+        print(f"start:     {_utc(reader.start_time_ns)}")
+        print(f"end:       {_utc(reader.end_time_ns)}")
+        print(f"duration:  {duration_s:.3f} s (receive times of the first and last message)")
+        # Each topic's own span (a topic that starts late, such as the blocks while the
+        # simulator compiles, has its rate over the time it was published).
+        spans: dict[str, list[int]] = {}
+        for message in reader.messages(deserialize=False):
+            span = spans.setdefault(message.topic, [message.log_time_ns, message.log_time_ns])
+            span[0], span[1] = min(span[0], message.log_time_ns), max(span[1], message.log_time_ns)
+        blocks = [spans[name][0] for name in spans if name.endswith("vibration/block")]
+        if blocks and (lead_s := (min(blocks) - reader.start_time_ns) / 1e9) >= 1.0:
+            print(f"           of which {lead_s:.1f} s before the first block (the nodes "
+                  f"starting; the simulator compiles its kernels on a first run), "
+                  f"{(reader.end_time_ns - min(blocks)) / 1e9:.1f} s of stream")
         width = max((len(name) for name in reader.topics), default=0)
+        type_width = max((len(topic.type_name) for topic in reader.topics.values()), default=0)
+        print(f"  {'topic':<{width}}  {'type':<{type_width}}  {'messages':>8}  rate (over the "
+              f"topic's own span)")
         for name, topic in sorted(reader.topics.items()):
-            print(f"  {name:<{width}}  {topic.type_name}  {topic.message_count}")
+            first, last = spans.get(name, (0, 0))
+            rate = (f"{(topic.message_count - 1) / ((last - first) / 1e9):.1f} Hz over "
+                    f"{(last - first) / 1e9:.1f} s" if last > first else "-")
+            print(f"  {name:<{width}}  {topic.type_name:<{type_width}}  "
+                  f"{topic.message_count:>8}  {rate}")
     return 0
 
 
 COMMANDS: dict[str, Command] = {
     "record": record.COMMAND,
     "replay": replay.COMMAND,
-    "info": Command("topics, counts and time span of a recording", _add_info_arguments, _run_info,
+    "info": Command("topics, counts, rates, size and UTC time span of a recording",
+                    _add_info_arguments, _run_info,
                     epilog="examples:\n  gear-monitor info run.mcap\n"
                            "  gear-monitor info --recover killed.mcap"),
     "demo": demo.COMMAND,
