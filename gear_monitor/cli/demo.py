@@ -1,15 +1,30 @@
-"""Start simulator, monitor and recorder together and watch them: ``gear-monitor demo``.
+"""Start simulator, monitor and recorder together and tell what happens: ``gear-monitor demo``.
 
 ROS 2's ``launch`` is not installable from PyPI, so this module starts the nodes as separate
 processes (as ``ros2 launch`` would), one simulator and one monitor per gearbox, each gearbox in
-its own namespace (``/gearbox1`` ...), and one recorder for all of them. The launcher itself is a
-small node that prints every alarm transition as it is published on ``<ns>/monitor/alarm`` and
-counts each simulator's samples from the ``sample_index`` of the blocks it receives on
-``<ns>/vibration/block`` (the data itself: the 1 Hz ``/diagnostics`` counts lag by up to a
-second, and a block the launcher misses on a busy machine does not make the count short). It
-stops ``--duration-s`` after every simulator has sent samples (the first run after an install
-spends several seconds compiling the numba kernels before the first sample), or on Ctrl-C / SIGTERM: the nodes get SIGINT (then SIGTERM, then SIGKILL if they hang), the recorder
-last, so that its file is closed with everything in it.
+its own namespace (``/gearbox1`` ...), and one recorder for all of them. Their own output (ROS
+log lines) goes to a log file beside the recording (to the terminal with ``--verbose``).
+
+The launcher itself is a small node that tells the run's story (:class:`Story`), one line per
+event, every line stamped with the stream's own time: seconds since the simulator's first sample
+(its blocks' ``time_s``, the same origin ``gear-monitor analyze`` counts from on the recording):
+the baseline's learning progress (the monitor's status on ``/diagnostics``), each crack step of
+the schedule once the stream has reached it, each alarm transition (``<ns>/monitor/alarm``:
+state, previous state, severity, indicators fired) and each higher severity grade a window
+reaches (``<ns>/monitor/indicators``). It counts each simulator's samples from the
+``sample_index`` of the blocks it receives on ``<ns>/vibration/block`` (the data itself). At the
+end it reads the recording back and prints, per gearbox, what was published, what was recorded
+and the difference (lost), and the alarms raised.
+
+It stops ``--duration-s`` after every simulator has sent samples (the first run after an install
+spends up to a minute compiling the numba kernels before the first sample), or on Ctrl-C /
+SIGTERM: the nodes get SIGINT (then SIGTERM, then SIGKILL if they hang), the recorder last, so
+that its file is closed with everything in it.
+
+Private by default: the children and the launcher run with ``ROS_AUTOMATIC_DISCOVERY_RANGE=
+LOCALHOST`` (unless the variable is set) on ROS domain :data:`DEFAULT_DOMAIN_ID` (unless
+``--domain-id`` or ``ROS_DOMAIN_ID`` says otherwise), so that nodes on other machines of the
+network neither see nor set the demo's topics and parameters.
 
 Fleet scenarios (``--gearboxes N``), gearbox ``k`` cycling through:
 
@@ -43,6 +58,19 @@ SCENARIOS = ("growing crack, 50 deg", "healthy", "0.5 mm crack, 50 deg", "growin
 STOP_TIMEOUT_S = 10.0
 #: How long the simulators may take to report their first samples before the demo gives up.
 STARTUP_TIMEOUT_S = 120.0
+#: Interval of the "still starting" lines while the simulators compile, s.
+STARTUP_NOTICE_S = 15.0
+#: Folder of the recordings and logs when ``--out`` is not given (created if missing).
+DEFAULT_FOLDER = Path("gear_demo")
+#: ROS domain of the demo unless ``--domain-id`` or ``ROS_DOMAIN_ID`` gives one: not the default
+#: 0 that every other ROS 2 program on the network joins.
+DEFAULT_DOMAIN_ID = 42
+#: ROS domain IDs that map to valid DDS ports on Linux.
+DOMAIN_ID_RANGE = (0, 232)
+#: How the monitor's alarm states are told.
+STATE_LABELS = {"learning": "learning", "ok": "OK", "warn": "WARN", "error": "ERROR",
+                "baseline_not_applicable": "not judged"}
+ALARM_STATES = ("warn", "error")
 
 
 @dataclass(frozen=True)
@@ -92,9 +120,11 @@ class ProcessSpec:
 
 
 def demo_processes(gearboxes: int, onset_s: float, step_s: float, output: Path, overwrite: bool,
-                   baseline_revolutions: int | None, seed: int) -> list[ProcessSpec]:
-    """The recorder, then a monitor and a simulator per gearbox (started in that order, so
-    that nothing the simulators publish is missed)."""
+                   baseline_revolutions: int | None, seed: int,
+                   extra: Sequence[ProcessSpec] = ()) -> list[ProcessSpec]:
+    """The recorder, then a monitor per gearbox, then ``extra`` (e.g. a dashboard), then a
+    simulator per gearbox (started in that order, so that nothing the simulators publish is
+    missed)."""
     python = sys.executable
     namespaces = [f"/gearbox{k}" for k in range(1, gearboxes + 1)]
     topics = ["/diagnostics"] + [f"{ns}/{topic}" for ns in namespaces for topic in (
@@ -106,11 +136,13 @@ def demo_processes(gearboxes: int, onset_s: float, step_s: float, output: Path, 
         record.append("--overwrite")
     specs = [ProcessSpec("recorder", tuple(record))]
     for k, ns in enumerate(namespaces, start=1):
-        monitor = [python, "-m", "gear_monitor.nodes.monitor_node", "--ros-args", "-r", f"__ns:={ns}",
+        # Through the CLI, whose Ctrl-C handling covers the imports (a demo stopped early).
+        monitor = [python, "-m", "gear_monitor.cli.main", "monitor", "--ros-args", "-r", f"__ns:={ns}",
                    "-p", f"gearbox_name:=gearbox{k}"]
         if baseline_revolutions is not None:
             monitor += ["-p", f"baseline_revolutions:={baseline_revolutions}"]
         specs.append(ProcessSpec(f"monitor{k}", tuple(monitor)))
+    specs.extend(extra)
     for k, ns in enumerate(namespaces, start=1):
         sim = [python, "-m", "gear_vibration_sim.cli.run", "--ros-args", "-r", f"__ns:={ns}",
                "-p", f"gearbox_name:=gearbox{k}", "-p", f"seed:={seed + k}",
@@ -126,11 +158,15 @@ class ProcessGroup:
         self.specs = list(specs)
         self.processes: list[subprocess.Popen] = []
 
-    def start(self) -> None:
+    def start(self, env: dict[str, str], log=None) -> None:
+        """Start every child with ``env``; their stdout and stderr go to ``log`` (an open file),
+        or to the terminal if it is None."""
         for spec in self.specs:
             # Children ignore the terminal's Ctrl-C (own session): the launcher stops them itself,
             # in order.
-            self.processes.append(subprocess.Popen(spec.argv, start_new_session=True))
+            self.processes.append(subprocess.Popen(
+                spec.argv, start_new_session=True, env=env, stdin=subprocess.DEVNULL,
+                stdout=log, stderr=None if log is None else subprocess.STDOUT))
 
     def failed(self) -> list[tuple[str, int]]:
         """Children that have exited by themselves, with their exit codes."""
@@ -156,14 +192,138 @@ class ProcessGroup:
         return codes
 
 
-def _watch(gearboxes: int, stop: threading.Event, alarms: list, samples: dict, started: float) -> None:
-    """Launcher node: print alarm transitions as they are published; count the samples published."""
+@dataclass
+class GearboxStory:
+    """What the launcher knows of one gearbox (see :class:`Story`)."""
+
+    name: str
+    schedule: CrackSchedule
+    #: ROS time (s) of the simulator's sample 0: a stamp minus the block's ``time_s``.
+    origin_s: float | None = None
+    #: Stream time of the last sample received, s.
+    last_time_s: float = 0.0
+    #: Samples published: the last ``sample_index`` received + 1.
+    samples: int = 0
+    blocks: int = 0
+    crack_steps_told: int = 0
+    state: str = ""
+    severity: int = 0
+    alarms: int = 0
+    highest: str = "ok"
+    learning_quarter: int = -1
+
+
+class Story:
+    """The demo's terminal output: one line per event, in stream time (seconds since each
+    simulator's first sample), no event told twice.
+
+    The ``on_*`` methods take what the launcher's subscriptions decoded; they are called from
+    the launcher node's thread, :meth:`tell` may be called from any thread.
+
+    Parameters
+    ----------
+    schedules : mapping of str to CrackSchedule
+        Gearbox name (``gearbox1`` ...) -> its crack schedule.
+    write : callable, optional
+        Where a line goes (default: ``print`` with flush).
+    """
+
+    def __init__(self, schedules, write=None):
+        self.gearboxes = {name: GearboxStory(name, schedule) for name, schedule in schedules.items()}
+        self._write = write or (lambda line: print(line, flush=True))
+        self._lock = threading.Lock()
+
+    def tell(self, time_s: float | None, gearbox: str, text: str) -> None:
+        """One line: ``[  12.34 s] gearbox1: text`` (no time stamp when the time is unknown)."""
+        stamp = "[   ...   ]" if time_s is None else f"[{time_s:7.2f} s]"
+        with self._lock:
+            self._write(f"{stamp} {gearbox}: {text}")
+
+    def stream_time(self, gearbox: str, ros_time_s: float) -> float | None:
+        origin = self.gearboxes[gearbox].origin_s
+        return None if origin is None else ros_time_s - origin
+
+    def on_block(self, gearbox: str, stamp_ns: int, first_time_s: float, last_time_s: float,
+                 last_sample_index: int) -> None:
+        """A block received: count it, tell the crack steps the stream has now reached."""
+        story = self.gearboxes[gearbox]
+        if story.origin_s is None:
+            story.origin_s = stamp_ns / 1e9 - first_time_s
+        story.blocks += 1
+        story.samples = max(story.samples, last_sample_index + 1)
+        story.last_time_s = max(story.last_time_s, last_time_s)
+        schedule = story.schedule
+        while (story.crack_steps_told < len(schedule.times_s)
+               and schedule.times_s[story.crack_steps_told] <= last_time_s):
+            i = story.crack_steps_told
+            verb = "appears" if i == 0 else "grows"
+            self.tell(schedule.times_s[i], gearbox, f"crack {verb}: {schedule.depths_mm[i]:g} mm "
+                                                   f"at {schedule.angles_deg[i]:g} deg")
+            story.crack_steps_told += 1
+
+    def on_learning(self, gearbox: str, ros_time_s: float, collected: int, needed: int) -> None:
+        """The monitor's learning progress: one line per quarter."""
+        story = self.gearboxes[gearbox]
+        quarter = min(4 * collected // max(needed, 1), 3)
+        if quarter > story.learning_quarter:
+            story.learning_quarter = quarter
+            self.tell(self.stream_time(gearbox, ros_time_s), gearbox,
+                      f"learning the baseline: {collected}/{needed} revolutions")
+
+    def on_alarm(self, gearbox: str, values: dict[str, str], message: str,
+                 ros_time_s: float) -> None:
+        """A state published on ``<ns>/monitor/alarm`` (latched: the same state may come again)."""
+        story = self.gearboxes[gearbox]
+        state, previous = values.get("state", ""), values.get("previous_state", "")
+        if state == story.state:
+            return
+        story.state = state
+        try:
+            ros_time_s = float(values["transition_time_s"])
+        except (KeyError, ValueError):
+            pass
+        when = self.stream_time(gearbox, ros_time_s)
+        reason = message.split(": ", 1)[1] if message.startswith(f"{state}: ") else message
+        label, was = STATE_LABELS.get(state, state), STATE_LABELS.get(previous, previous)
+        if state == "learning":
+            return                      # the monitor started; the progress lines tell the rest
+        if previous == "learning":
+            self.tell(when, gearbox, f"baseline learned, monitoring: {label}")
+            return
+        if state in ALARM_STATES:
+            severity = int(values.get("severity", "1") or 1)
+            story.severity = max(story.severity, severity)
+            story.alarms += 1
+            if state == "error" or story.highest == "ok":
+                story.highest = state
+            fired = values.get("fired", "").replace(",", ", ") or "none"
+            self.tell(when, gearbox, f"{label} (was {was}), severity {severity}, fired: {fired} "
+                                     f"({reason})")
+        else:
+            self.tell(when, gearbox, f"{label} (was {was}): {reason}")
+
+    def on_window(self, gearbox: str, ros_time_s: float, severity: int, score: float) -> None:
+        """A window's verdict: tell each higher severity grade reached during an alarm."""
+        story = self.gearboxes[gearbox]
+        if story.state in ALARM_STATES and severity > story.severity:
+            story.severity = severity
+            self.tell(self.stream_time(gearbox, ros_time_s), gearbox,
+                      f"severity {severity} reached (score {score:.3g})")
+
+
+def _key_values(status) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def _watch(story: Story, stop: threading.Event) -> None:
+    """Launcher node: feed :class:`Story` from the nodes' topics until ``stop`` is set."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import PointCloud2
 
+    from gear_monitor.messages.status import status_name
     from gear_vibration_sim.messages.block_msg import msg_to_block
 
     context = rclpy.Context()
@@ -171,29 +331,54 @@ def _watch(gearboxes: int, stop: threading.Event, alarms: list, samples: dict, s
     node = rclpy.create_node("gear_demo_launcher", context=context)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    last_level: dict[str, str] = {}
+    reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    monitors = {status_name(name): name for name in story.gearboxes}
+
+    def seconds(stamp) -> float:
+        return stamp.sec + stamp.nanosec * 1e-9
+
+    def on_block(message: PointCloud2, gearbox: str) -> None:
+        block = msg_to_block(message)
+        times = block.column("time_s")
+        story.on_block(gearbox, block.stamp_ns, float(times[0]), float(times[-1]),
+                       int(block.column("sample_index")[-1]))
 
     def on_alarm(message: DiagnosticArray, gearbox: str) -> None:
         for status in message.status:
-            level = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}.get(int.from_bytes(status.level, "little"), "?")
-            if last_level.get(gearbox, "OK") == level:
-                continue
-            last_level[gearbox] = level
-            wall = time.monotonic() - started
-            alarms.append((wall, gearbox, level, status.message))
-            print(f"[{wall:7.2f} s] {gearbox}: {level}: {status.message}", flush=True)
+            story.on_alarm(gearbox, _key_values(status), status.message, seconds(message.header.stamp))
 
-    def on_block(message: PointCloud2, gearbox: str) -> None:
-        # Samples are numbered from 0: the block's last index + 1 have been published.
-        last = int(msg_to_block(message).column("sample_index")[-1]) + 1
-        samples[gearbox] = max(samples.get(gearbox, 0), last)
+    def on_window(message: DiagnosticArray, gearbox: str) -> None:
+        for status in message.status:
+            values = _key_values(status)
+            try:
+                severity, score = int(values["severity"]), float(values["score"])
+            except (KeyError, ValueError):
+                continue
+            story.on_window(gearbox, seconds(message.header.stamp), severity, score)
+
+    def on_diagnostics(message: DiagnosticArray) -> None:
+        for status in message.status:
+            gearbox = monitors.get(status.name)
+            if gearbox is None or not status.message.startswith("learning the baseline"):
+                continue
+            values = _key_values(status)
+            try:
+                collected, progress = int(values["baseline_revolutions"]), float(values["learning_progress"])
+            except (KeyError, ValueError):
+                continue
+            if progress > 0.0:
+                story.on_learning(gearbox, seconds(message.header.stamp), collected,
+                                  round(collected / progress))
 
     blocks_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    for k in range(1, gearboxes + 1):
-        node.create_subscription(DiagnosticArray, f"/gearbox{k}/monitor/alarm",
-                                 lambda m, g=f"gearbox{k}": on_alarm(m, g), latched)
-        node.create_subscription(PointCloud2, f"/gearbox{k}/vibration/block",
-                                 lambda m, g=f"gearbox{k}": on_block(m, g), blocks_qos)
+    for gearbox in story.gearboxes:
+        def bind(callback, name=gearbox):
+            return lambda message: callback(message, name)
+        node.create_subscription(DiagnosticArray, f"/{gearbox}/monitor/alarm", bind(on_alarm), latched)
+        node.create_subscription(DiagnosticArray, f"/{gearbox}/monitor/indicators", bind(on_window),
+                                 reliable)
+        node.create_subscription(PointCloud2, f"/{gearbox}/vibration/block", bind(on_block), blocks_qos)
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, reliable)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
@@ -205,8 +390,26 @@ def _watch(gearboxes: int, stop: threading.Event, alarms: list, samples: dict, s
         context.try_shutdown()
 
 
-def default_output_name() -> str:
-    return time.strftime("demo_%Y%m%dT%H%M%SZ.mcap", time.gmtime())
+def default_output() -> Path:
+    """``gear_demo/demo_<UTC time>.mcap`` in the working directory."""
+    return DEFAULT_FOLDER / time.strftime("demo_%Y%m%dT%H%M%SZ.mcap", time.gmtime())
+
+
+def network_settings(domain_id: int | None, environ=os.environ) -> dict[str, str]:
+    """The ROS variables the demo runs with: ``--domain-id``, else ``ROS_DOMAIN_ID``, else
+    :data:`DEFAULT_DOMAIN_ID`; ``ROS_AUTOMATIC_DISCOVERY_RANGE`` as set, else ``LOCALHOST``."""
+    if domain_id is None:
+        given = environ.get("ROS_DOMAIN_ID", "").strip()
+        try:
+            domain_id = int(given) if given else DEFAULT_DOMAIN_ID
+        except ValueError:
+            raise ParameterError("ROS_DOMAIN_ID", given, "an integer in [0, 232]") from None
+        name = "ROS_DOMAIN_ID"
+    else:
+        name = "--domain-id"
+    require_int(name, domain_id, *DOMAIN_ID_RANGE)
+    return {"ROS_DOMAIN_ID": str(domain_id),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -222,10 +425,71 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="time between the crack's growth steps 0.5 -> 2.0 mm (default 5)")
     parser.add_argument("--baseline-revolutions", type=int, default=None, metavar="K",
                         help="healthy revolutions the monitors learn from (default: the monitor's, 400)")
-    parser.add_argument("-o", "--output", type=Path, default=None, metavar="FILE.mcap",
-                        help="recording (default demo_<UTC time>.mcap)")
+    parser.add_argument("-o", "--out", "--output", dest="output", type=Path, default=None,
+                        metavar="FILE.mcap",
+                        help=f"recording to write (default {DEFAULT_FOLDER}/demo_<UTC time>.mcap, the "
+                             "folder created if missing); the nodes' log goes beside it, FILE.log")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing recording")
     parser.add_argument("--seed", type=int, default=0, help="noise seeds are seed + gearbox number")
+    parser.add_argument("--domain-id", type=int, default=None, metavar="ID",
+                        help=f"ROS domain of the demo's nodes (default: ROS_DOMAIN_ID if set, else "
+                             f"{DEFAULT_DOMAIN_ID}); discovery stays on this machine unless "
+                             "ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="show the nodes' own output (ROS log lines) on the terminal instead of "
+                             "the log file")
+
+
+def _prepare_output(output: Path, overwrite: bool) -> Path:
+    """Create the recording's folder; returns the log file's path. Refuses to replace files."""
+    log = output.with_suffix(".log")
+    for path in (output, log):
+        if path.exists() and not overwrite:
+            raise ParameterError("--out/--output", str(path), "a file that does not exist yet (or --overwrite)")
+    try:
+        output.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ParameterError("--out/--output", str(output),
+                             f"a file in a folder that exists or can be created ({error.strerror})") from None
+    return log
+
+
+def recorded_counts(path: Path, gearboxes: Sequence[str]) -> dict[str, tuple[int, int]]:
+    """(blocks, samples) of each gearbox's block topic in a recording, counted from the blocks."""
+    from gear_vibration_sim.bag.reader import BagReader
+    from gear_vibration_sim.messages.block_cdr import decode_block
+    topics = {f"/{name}/vibration/block": name for name in gearboxes}
+    counts = dict.fromkeys(gearboxes, (0, 0))
+    with BagReader(path) as reader:
+        for message in reader.messages(topics, deserialize=False):
+            blocks, samples = counts[topics[message.topic]]
+            counts[topics[message.topic]] = (blocks + 1, samples + decode_block(message.message).n_samples)
+    return counts
+
+
+def _summary(story: Story, output: Path, log: Path | None, wall_s: float, interrupted: bool) -> None:
+    print(f"\nsummary after {wall_s:.1f} s{' (interrupted)' if interrupted else ''}:", flush=True)
+    recorded = {}
+    if output.exists():
+        try:
+            recorded = recorded_counts(output, list(story.gearboxes))
+        except Exception as error:  # a damaged file must not hide the rest of the summary
+            print(f"  the recording could not be read back: {error}")
+    for name, gearbox in story.gearboxes.items():
+        blocks, samples = recorded.get(name, (0, 0))
+        lost = max(gearbox.samples - samples, 0)
+        share = f"{100 * lost / gearbox.samples:.1f} %" if gearbox.samples else "-"
+        alarms = (f"{gearbox.alarms} alarm transition(s), highest {STATE_LABELS[gearbox.highest]}, "
+                  f"severity {gearbox.severity}" if gearbox.alarms else "no alarm")
+        print(f"  {name}: {gearbox.samples} samples published ({gearbox.last_time_s:.1f} s of stream), "
+              f"{samples} recorded in {blocks} blocks, lost {lost} ({share}); {alarms}")
+        if lost:
+            print(f"    {name}: the recorder missed {lost} samples (a busy machine: fewer gearboxes "
+                  "or a shorter run help); see the log")
+    if output.exists():
+        print(f"  file written: {output} ({output.stat().st_size / 1e6:.1f} MB); "
+              f"gear-monitor info {output}")
+    print(f"  log of the nodes: {log or 'on the terminal (--verbose)'}")
 
 
 def run(options: argparse.Namespace) -> int:
@@ -237,71 +501,80 @@ def run(options: argparse.Namespace) -> int:
     step = require_range("--crack-step-s", options.crack_step_s, 0.0, low_open=True, unit="s")
     if options.baseline_revolutions is not None:
         require_int("--baseline-revolutions", options.baseline_revolutions, 1)
-    output = options.output or Path(default_output_name())
-    if output.exists() and not options.overwrite:
-        raise ParameterError("--output", str(output), "a file that does not exist yet (or --overwrite)")
+    network = network_settings(options.domain_id)
+    output = options.output or default_output()
+    log_path = _prepare_output(output, options.overwrite)
     specs = demo_processes(gearboxes, onset, step, output, options.overwrite, options.baseline_revolutions,
                            options.seed)
-    print(f"gear-monitor demo: {gearboxes} gearbox(es), {duration:g} s, ROS_DOMAIN_ID="
-          f"{os.environ.get('ROS_DOMAIN_ID', '0')}, recording to {output}", flush=True)
-    for k in range(1, gearboxes + 1):
-        schedule = scenario_schedule(k, onset, step)
+    schedules = {f"gearbox{k}": scenario_schedule(k, onset, step) for k in range(1, gearboxes + 1)}
+    print(f"gear-monitor demo: {gearboxes} gearbox(es), {duration:g} s, recording to {output}", flush=True)
+    print(f"  private: ROS_DOMAIN_ID={network['ROS_DOMAIN_ID']}, ROS_AUTOMATIC_DISCOVERY_RANGE="
+          f"{network['ROS_AUTOMATIC_DISCOVERY_RANGE']} (watch with the same variables, e.g. "
+          f"ROS_DOMAIN_ID={network['ROS_DOMAIN_ID']} ros2 topic echo /gearbox1/monitor/alarm)", flush=True)
+    for name, schedule in schedules.items():
         plan = ", ".join(f"{d:g} mm at {a:g} deg from {t:g} s" for t, d, a in
                          zip(schedule.times_s, schedule.depths_mm, schedule.angles_deg)) or "healthy"
-        print(f"  /gearbox{k}: {plan}", flush=True)
+        print(f"  /{name}: {plan}", flush=True)
+    print("  times below: seconds since the simulators' first sample (the recording's time, as in "
+          "gear-monitor analyze)", flush=True)
+    print("starting the nodes; the simulator compiles its kernels on the first run after an install "
+          "(up to a minute)...", flush=True)
 
+    # The launcher's own node joins the same private network as its children.
+    os.environ.update(network)
+    env = {**os.environ, **network, "PYTHONUNBUFFERED": "1"}
+    story = Story(schedules)
     stop = threading.Event()
-    alarms: list = []
-    samples: dict = {}
-    started = time.monotonic()
-    watcher = threading.Thread(target=_watch, args=(gearboxes, stop, alarms, samples, started), daemon=True)
+    watcher = threading.Thread(target=_watch, args=(story, stop), daemon=True)
     group = ProcessGroup(specs)
-    with stop_on_signals() as signalled:
-        try:
-            watcher.start()
-            group.start()
-            running_since = None                  # when samples had come from every simulator
-            never_started = False
-            while not signalled:
-                now = time.monotonic()
-                failed = group.failed()
-                if failed:
-                    print(f"gear-monitor demo: a node exited early: {failed}", file=sys.stderr)
-                    break
-                if running_since is None and all(samples.get(f"gearbox{k}", 0) > 0 for k in range(1, gearboxes + 1)):
-                    running_since = now
-                    print(f"[{now - started:7.2f} s] simulators running", flush=True)
-                if running_since is None and now - started > STARTUP_TIMEOUT_S:
-                    print(f"gear-monitor demo: no samples from the simulators after {STARTUP_TIMEOUT_S:g} s",
-                          file=sys.stderr)
-                    never_started = True
-                    break
-                if running_since is not None and now - running_since >= duration:
-                    break
-                time.sleep(0.2)
-            interrupted = bool(signalled)
-        finally:
-            codes = group.stop()
-            stop.set()
-            watcher.join(5.0)
-
-    print(f"\nsummary after {time.monotonic() - started:.1f} s{' (interrupted)' if interrupted else ''}:")
-    for k in range(1, gearboxes + 1):
-        print(f"  gearbox{k}: {samples.get(f'gearbox{k}', 0)} samples published")
-    if alarms:
-        print("  alarms:")
-        for wall, gearbox, level, message in alarms:
-            print(f"    {wall:7.2f} s  {gearbox}  {level}: {message}")
-    else:
-        print("  alarms: none")
-    if output.exists():
-        from gear_vibration_sim.bag.reader import BagReader
-        reader = BagReader(output)
-        print(f"  file written: {output} ({output.stat().st_size / 1e6:.1f} MB, {reader.message_count} messages, "
-              f"{len(reader.topics)} topics)")
+    started = time.monotonic()
+    log = None if options.verbose else open(log_path, "w" if options.overwrite else "x")
+    try:
+        with stop_on_signals() as signalled:
+            try:
+                watcher.start()
+                group.start(env, log)
+                running_since = None                  # when samples had come from every simulator
+                never_started = False
+                next_notice = started + STARTUP_NOTICE_S
+                while not signalled:
+                    now = time.monotonic()
+                    failed = group.failed()
+                    if failed:
+                        print(f"gear-monitor demo: a node exited early: {failed} (see {log_path})",
+                              file=sys.stderr)
+                        break
+                    if running_since is None and all(g.samples > 0 for g in story.gearboxes.values()):
+                        running_since = now
+                        first = min(g.last_time_s for g in story.gearboxes.values())
+                        story.tell(first, "all", f"simulators running (after {now - started:.0f} s of "
+                                                 "start-up)")
+                    if running_since is None and now >= next_notice:
+                        print(f"  still starting after {now - started:.0f} s (compiling the "
+                              "simulator, first run only)...", flush=True)
+                        next_notice += STARTUP_NOTICE_S
+                    if running_since is None and now - started > STARTUP_TIMEOUT_S:
+                        print(f"gear-monitor demo: no samples from the simulators after "
+                              f"{STARTUP_TIMEOUT_S:g} s (see {log_path})", file=sys.stderr)
+                        never_started = True
+                        break
+                    if running_since is not None and now - running_since >= duration:
+                        break
+                    time.sleep(0.2)
+                interrupted = bool(signalled)
+            finally:
+                print("stopping the nodes (simulators first, recorder last) and reading the "
+                      "recording back...", flush=True)
+                codes = group.stop()
+                stop.set()
+                watcher.join(5.0)
+    finally:
+        if log is not None:
+            log.close()
+    _summary(story, output, None if options.verbose else log_path, time.monotonic() - started, interrupted)
     bad = {name: code for name, code in codes.items() if code not in (0, None)}
     if bad:
-        print(f"  nodes that did not exit cleanly: {bad}", file=sys.stderr)
+        print(f"  nodes that did not exit cleanly: {bad} (see {log_path})", file=sys.stderr)
     return 1 if bad or never_started else 0
 
 
@@ -310,4 +583,9 @@ COMMAND = Command(
     lambda options, argv: run(options),
     epilog="examples:\n"
            "  gear-monitor demo\n"
-           "  gear-monitor demo --gearboxes 4 --duration-s 60 --crack-onset-s 20 -o fleet.mcap")
+           "  gear-monitor demo --gearboxes 4 --duration-s 60 --crack-onset-s 20 -o fleet.mcap\n"
+           "  gear-monitor demo --domain-id 7 --verbose\n\n"
+           f"The recording and the nodes' log go to {DEFAULT_FOLDER}/ in the working directory unless -o "
+           "names another file.\nThe demo is private by default: ROS_DOMAIN_ID "
+           f"{DEFAULT_DOMAIN_ID} (or ROS_DOMAIN_ID / --domain-id),\nROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
+           "(unless set).")
