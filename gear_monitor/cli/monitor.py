@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator, Sequence
 
@@ -44,8 +45,8 @@ def _require_matplotlib() -> None:
     try:
         import matplotlib
     except ImportError:
-        raise GearSimError("--plot needs matplotlib: pip install "
-                           "'gear_vibration_sim[plot]'") from None
+        raise GearSimError("--plot needs matplotlib, which is not installed: pip install "
+                           "'gear_vibration_sim[plot]' (or pip install matplotlib)") from None
     matplotlib.use("Agg")
 
 
@@ -212,19 +213,43 @@ def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
                                      baseline_source=source, **_recording_options(options))
     if options.plot:
         analysis.plot(options.plot)
+        _figure_written(options.plot, options.json)
     report = analysis.as_dict()
     if options.json:
         print(json.dumps(report, indent=1))
         return 0
     summary = report["summary"]
     print(f"{analysis.recording}: {analysis.topic}, {analysis.samples} samples, "
-          f"{summary['windows']} windows in {analysis.wall_s:.2f} s")
+          f"{summary['windows']} windows in {analysis.wall_s:.2f} s (times: s since its first sample)")
     print(f"baseline: {report['baseline']['source'] if report['baseline'] else 'none'}")
     for transition in report["transitions"]:
         print(f"  t = {transition['time_s']:9.3f} s: {transition['previous']} -> "
               f"{transition['level']} (severity {transition['severity']}): {transition['reason']}")
+    if not analysis.windows:
+        print(f"no window judged: {_why_no_window(analysis)}")
+        return 0
     print(f"highest level: {summary['highest_level']}, final level: {summary['final_level']}")
     return 0
+
+
+def _why_no_window(analysis) -> str:
+    """Why an analysis judged no window, with what to do about it."""
+    from gear_monitor.detection.stream_events import StreamEvent
+    discontinuities = sum(isinstance(event, StreamEvent) for event in analysis.events)
+    restarts = (f"; {discontinuities} stream discontinuities (lost or repeated blocks) restarted "
+                f"it" if discontinuities else "")
+    collected, needed = analysis.learning_progress
+    if analysis.baseline is None:
+        return (f"the baseline was not learned: {collected} of {needed} revolutions of "
+                f"{analysis.gearbox} when the recording ended{restarts}. Give a longer recording, "
+                f"a smaller --baseline-revolutions, or --baseline FILE")
+    return (f"the recording ends before a full window after the baseline "
+            f"({analysis.config.window_revolutions} revolutions){restarts}")
+
+
+def _figure_written(path: Path, json_output: bool) -> None:
+    """Say where a figure went (on stderr when stdout carries JSON)."""
+    print(f"figure written: {path}", file=sys.stderr if json_output else sys.stdout)
 
 
 def _add_baseline_arguments(parser: argparse.ArgumentParser) -> None:
@@ -279,6 +304,7 @@ def _run_fig13(options: argparse.Namespace, argv: Sequence[str]) -> int:
                    options.noise_std)
     if options.plot:
         result.plot(options.plot)
+        _figure_written(options.plot, options.json)
     if options.json:
         print(json.dumps(result.as_dict(), indent=2))
         return 0

@@ -61,18 +61,24 @@ def find_block_topic(reader: BagReader, topic: str | None = None) -> str:
             raise RecordingError(f"{reader.path} has no {BLOCK_TOPIC} topic (topics: "
                                  f"{', '.join(sorted(topics)) or 'none'})")
         if len(candidates) > 1:
-            raise RecordingError(f"{reader.path} has several block topics ({', '.join(candidates)})"
-                                 f": choose one")
+            raise RecordingError(f"{reader.path} has several block topics; choose one with "
+                                 f"--topic: {', '.join(candidates)}")
         topic = candidates[0]
     if topic not in topics:
-        raise RecordingError(f"{reader.path} has no topic {topic} (topics: "
-                             f"{', '.join(sorted(topics)) or 'none'})")
+        blocks = sorted(name for name in topics if name.rstrip("/").endswith(BLOCK_TOPIC))
+        raise RecordingError(f"{reader.path} has no topic {topic}; its block topics (--topic): "
+                             f"{', '.join(blocks) or 'none'}")
     if topics[topic].type_name != _BLOCK_TYPE:
         raise RecordingError(f"{topic} in {reader.path} is {topics[topic].type_name}, not "
                              f"{_BLOCK_TYPE}")
     if topics[topic].message_count == 0:
         raise RecordingError(f"{topic} in {reader.path} holds no messages")
     return topic
+
+
+#: Decimals of the times in :meth:`Analysis.as_dict`: 1 us, finer than a sample period at
+#: every allowed sample rate, coarse enough to drop the float noise of epoch-sized stamps.
+TIME_DECIMALS = 6
 
 
 @dataclass(frozen=True)
@@ -103,6 +109,8 @@ class Analysis:
         Blocks and samples read.
     wall_s : float
         Time the analysis took.
+    learning_progress : tuple of int
+        Baseline revolutions collected and needed at the end (equal once a baseline is in use).
     """
 
     recording: str
@@ -117,6 +125,7 @@ class Analysis:
     blocks: int
     samples: int
     wall_s: float
+    learning_progress: tuple[int, int] = (0, 0)
 
     @property
     def transitions(self) -> list[AlarmTransition]:
@@ -128,15 +137,18 @@ class Analysis:
         return time_s - self.start_stamp_ns / NS_PER_S
 
     def as_dict(self) -> dict[str, Any]:
-        """Everything as JSON-ready data; times in s since the first sample, NaN as null."""
-        relative = self.relative_s
+        """Everything as JSON-ready data; times in s since the first sample, rounded to
+        :data:`TIME_DECIMALS` decimals, NaN as null."""
+        def relative(time_s: float) -> float:
+            # ROS times are ~1e9 s: the float difference carries ~1e-7 s of rounding noise.
+            return round(self.relative_s(time_s), TIME_DECIMALS)
         alarms = [t for t in self.transitions if t.level.is_alarm]
         levels = [w.level for w in self.windows]
         order = (AlarmLevel.NOT_APPLICABLE, AlarmLevel.OK, AlarmLevel.WARN, AlarmLevel.ERROR)
         return _finite({
             "recording": self.recording, "topic": self.topic, "gearbox": self.gearbox,
             "start_stamp_ns": self.start_stamp_ns, "blocks": self.blocks,
-            "samples": self.samples, "wall_s": self.wall_s,
+            "samples": self.samples, "wall_s": round(self.wall_s, 3),
             "config": dataclasses.asdict(self.config),
             "baseline": None if self.baseline is None else {
                 "source": self.baseline_source, "channel": self.baseline.channel,
@@ -150,6 +162,7 @@ class Analysis:
                 "highest_level": max(levels, key=order.index).value if levels else None,
                 "final_level": levels[-1].value if levels else None,
                 "first_alarm_time_s": relative(alarms[0].time_s) if alarms else None,
+                "learning_progress": list(self.learning_progress),
                 "transitions": len(self.transitions)},
             "windows": [{
                 "start_time_s": relative(w.start_time_s), "end_time_s": relative(w.end_time_s),
@@ -317,7 +330,7 @@ def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = N
         config=config, baseline=detector.baseline,
         baseline_source="learned from the recording" if learned else baseline_source,
         windows=windows, events=events, blocks=blocks, samples=samples,
-        wall_s=time.perf_counter() - started)
+        wall_s=time.perf_counter() - started, learning_progress=detector.learning_progress)
 
 
 def learn_baseline(path: str | os.PathLike, config: DetectorConfig | None = None, *,

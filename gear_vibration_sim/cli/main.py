@@ -66,15 +66,18 @@ def _require_plot_backend() -> None:
     try:
         import matplotlib
     except ImportError:
-        raise GearSimError("--plot needs matplotlib: pip install 'gear_vibration_sim[plot]'") from None
+        raise GearSimError("--plot needs matplotlib, which is not installed: pip install "
+                           "'gear_vibration_sim[plot]' (or pip install matplotlib)") from None
     matplotlib.use("Agg")
 
 
-def _save_figure(fig, path: Path) -> None:
+def _save_figure(fig, path: Path, json_output: bool) -> None:
+    """Save and close ``fig``; say where it went (on stderr when stdout carries JSON)."""
     import matplotlib.pyplot as plt
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+    print(f"figure written: {path}", file=sys.stderr if json_output else sys.stdout)
 
 
 def _tvms_cases(args: argparse.Namespace) -> list[RootCrack]:
@@ -137,7 +140,7 @@ def cmd_tvms(args: argparse.Namespace, argv: Sequence[str]) -> int:
         for crack, result in results:
             result.plot(axes, label=_case_label(crack), tooth=tooth)
         axes[0].set_title(f"TVMS and LSR, pinion tooth {tooth} (contact ratio {healthy.contact_ratio:.3f})")
-        _save_figure(fig, args.plot)
+        _save_figure(fig, args.plot, args.json)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -225,7 +228,7 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.plot:
         axes = result.plot()
         axes[0].set_title(f"{_case_label(crack)}, {args.speed_rpm:g} rpm, {args.torque_Nm:g} N m")
-        _save_figure(axes[0].figure, args.plot)
+        _save_figure(axes[0].figure, args.plot, args.json)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
