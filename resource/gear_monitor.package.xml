@@ -7,7 +7,11 @@
   <maintainer email="gear-vibration-sim@example.org">gear_vibration_sim developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Runtime dependencies, the same as setup.py's install_requires; rosdep keys from
+       rosdistro's rosdep/base.yaml and python.yaml. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -16,6 +20,12 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <!-- mcap (the MCAP reader and writer, with zstandard, which it requires) has no rosdep key:
+       install it with pip ("pip install 'mcap>=1.1'"), or let
+       "pip install ." install it with the package. Optional: matplotlib for the plots
+       (rosdep key python3-matplotlib, pip extra [plot]); lz4 only to read lz4-compressed
+       recordings (pip install lz4). -->
 
   <test_depend>python3-pytest</test_depend>
 
