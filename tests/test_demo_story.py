@@ -7,6 +7,7 @@ against the recording it wrote.
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -98,14 +99,32 @@ def test_an_output_folder_that_cannot_be_made_is_one_line(tmp_path):
 
 
 def recorded(path):
-    """(samples, blocks) recorded and the first alarm time in stream time (s since sample 0)."""
+    """From the recording: samples and blocks of /gearbox1, its first block's ``sample_index``,
+    and the alarm transitions' times in stream time (``transition_time_s`` minus the ROS time
+    of sample 0, a block's stamp minus its ``time_s``)."""
     with AnyReader([path]) as reader:
         blocks = [c for c in reader.connections if c.topic == "/gearbox1/vibration/block"]
         samples = count = 0
+        origin_s = first_index = None
         for connection, _, raw in reader.messages(connections=blocks):
-            samples += msg_to_block(reader.deserialize(raw, connection.msgtype)).n_samples
+            block = msg_to_block(reader.deserialize(raw, connection.msgtype))
+            if origin_s is None:
+                origin_s = block.stamp_ns / 1e9 - float(block.column("time_s")[0])
+                first_index = int(block.column("sample_index")[0])
+            samples += block.n_samples
             count += 1
-        return samples, count
+        alarms = [c for c in reader.connections if c.topic == "/gearbox1/monitor/alarm"]
+        times = []
+        for connection, _, raw in reader.messages(connections=alarms):
+            status = reader.deserialize(raw, connection.msgtype).status[0]
+            values = {kv.key: kv.value for kv in status.values}
+            if values["state"] in ("warn", "error"):
+                times.append(float(values["transition_time_s"]) - origin_s)
+        return samples, count, first_index, times, origin_s
+
+
+def report_origin_s(json_text):
+    return json.loads(json_text)["start_stamp_ns"] / 1e9
 
 
 @pytest.mark.ros
@@ -135,17 +154,15 @@ def test_demo_story_end_to_end(tmp_path):
     for at_s, depth in ((6, 0.5), (8, 1), (10, 1.5), (12, 2)):
         assert f"[{at_s:7.2f} s] gearbox1: crack " in out and f"{depth:g} mm at 50 deg" in out
     alarms = [float(t) for t, _, text in events if text.startswith(("ERROR", "WARN"))]
-    assert alarms, out
+    samples, blocks, first_index, recorded_alarms, origin_s = recorded(mcap)
+    # The alarm lines are the recorded transitions in the stream's time (even when the recorder
+    # missed the first blocks: first_index > 0), the time base analyze reports.
+    assert alarms and alarms == pytest.approx(recorded_alarms, abs=0.01), (alarms, recorded_alarms)
     analysis = subprocess.run([sys.executable, "-m", "gear_monitor.cli.main", "analyze", str(mcap),
-                               "--baseline-revolutions", "120"], capture_output=True, text=True,
-                              timeout=120)
-    first = re.search(r"t =\s+([\d.]+) s: ok -> (warn|error)", analysis.stdout)
-    assert first, analysis.stdout + analysis.stderr
-    # Same data, same detector: the same window ends (a live monitor that missed a block on a
-    # busy machine may judge a window later).
-    assert abs(alarms[0] - float(first.group(1))) < 0.5, (alarms[0], analysis.stdout)
+                               "--baseline-revolutions", "120", "--json"], capture_output=True,
+                              text=True, timeout=120)
+    assert report_origin_s(analysis.stdout) == pytest.approx(origin_s, abs=1e-6), first_index
     # The summary's counts are the recording's.
-    samples, blocks = recorded(mcap)
     published, in_file, in_blocks, lost = map(int, re.search(
         r"gearbox1: (\d+) samples published .*?, (\d+) recorded in (\d+) blocks, lost (\d+)", out).groups())
     assert (in_file, in_blocks) == (samples, blocks)

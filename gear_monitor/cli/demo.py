@@ -329,7 +329,9 @@ def _watch(story: Story, stop: threading.Event) -> None:
     context = rclpy.Context()
     rclpy.init(context=context, args=[])
     node = rclpy.create_node("gear_demo_launcher", context=context)
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    # Latched (the current state at once); a depth of 10 keeps two transitions a window apart
+    # while the callbacks are busy with blocks.
+    latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
     monitors = {status_name(name): name for name in story.gearboxes}
@@ -515,8 +517,8 @@ def run(options: argparse.Namespace) -> int:
         plan = ", ".join(f"{d:g} mm at {a:g} deg from {t:g} s" for t, d, a in
                          zip(schedule.times_s, schedule.depths_mm, schedule.angles_deg)) or "healthy"
         print(f"  /{name}: {plan}", flush=True)
-    print("  times below: seconds since the simulators' first sample (the recording's time, as in "
-          "gear-monitor analyze)", flush=True)
+    print("  times below: seconds since each simulator's first sample (the stream's own time, as "
+          "gear-monitor analyze reports it)", flush=True)
     print("starting the nodes; the simulator compiles its kernels on the first run after an install "
           "(up to a minute)...", flush=True)
 

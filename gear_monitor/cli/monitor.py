@@ -220,7 +220,7 @@ def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
         return 0
     summary = report["summary"]
     print(f"{analysis.recording}: {analysis.topic}, {analysis.samples} samples, "
-          f"{summary['windows']} windows in {analysis.wall_s:.2f} s (times: s since its first sample)")
+          f"{summary['windows']} windows in {analysis.wall_s:.2f} s (times: s since the simulator's first sample)")
     print(f"baseline: {report['baseline']['source'] if report['baseline'] else 'none'}")
     for transition in report["transitions"]:
         print(f"  t = {transition['time_s']:9.3f} s: {transition['previous']} -> "

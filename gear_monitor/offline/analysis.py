@@ -94,7 +94,10 @@ class Analysis:
     gearbox : str
         Gearbox (blocks' ``frame_id``) whose simulator status gave the operating point.
     start_stamp_ns : int
-        Stamp of the first sample analysed; the ``time_s`` of :meth:`as_dict` count from it.
+        ROS time of the simulator's sample 0: the first block's stamp minus its ``time_s`` (its
+        stamp if the blocks have no ``time_s``), so that a recording that starts late, or
+        misses the first blocks, keeps the simulator's time; the ``time_s`` of :meth:`as_dict`
+        count from it, as the lines of ``gear-monitor demo`` do.
     config : DetectorConfig
         Detector parameters.
     baseline : Baseline or None
@@ -133,11 +136,11 @@ class Analysis:
         return [event for event in self.events if isinstance(event, AlarmTransition)]
 
     def relative_s(self, time_s: float) -> float:
-        """A ROS time in s as seconds since the first sample analysed."""
+        """A ROS time in s as seconds since the simulator's first sample (``start_stamp_ns``)."""
         return time_s - self.start_stamp_ns / NS_PER_S
 
     def as_dict(self) -> dict[str, Any]:
-        """Everything as JSON-ready data; times in s since the first sample, rounded to
+        """Everything as JSON-ready data; times in s since the simulator's first sample, rounded to
         :data:`TIME_DECIMALS` decimals, NaN as null."""
         def relative(time_s: float) -> float:
             # ROS times are ~1e9 s: the float difference carries ~1e-7 s of rounding noise.
@@ -208,7 +211,7 @@ class Analysis:
             ax.annotate(label, (0.0, threshold), xycoords=("axes fraction", "data"),
                         fontsize="x-small", va="bottom")
         ax.set_yscale("log")
-        ax.set_xlabel(f"time since the first sample, s ({self.topic})")
+        ax.set_xlabel(f"time since the simulator's first sample, s ({self.topic})")
         ax.set_ylabel(f"|z-score| of the indicators ({self.config.channel})")
         ax.set_title(f"{Path(self.recording).name}: {len(self.windows)} windows, "
                      f"{len(self.transitions)} alarm transitions", fontsize="medium")
@@ -307,7 +310,11 @@ def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = N
             gearbox = gearbox or block.frame_id
             monitor = StreamMonitor(config, baseline,
                                     operating_point=operating_point, batch_samples=BATCH_SAMPLES)
-            start_stamp_ns = block.stamp_ns
+            # The stream's own origin, sample 0 (a recorder started late, or one that missed the
+            # first blocks, does not shift the times), as the demo's lines count.
+            start_stamp_ns = block.stamp_ns - (
+                round(float(block.column("time_s")[0]) * NS_PER_S)
+                if "time_s" in block.channel_names else 0)
             for status in early_statuses:
                 report(status)
         collect(monitor.on_block(block))
