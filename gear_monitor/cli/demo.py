@@ -456,16 +456,20 @@ def _prepare_output(output: Path, overwrite: bool) -> Path:
     return log
 
 
-def recorded_counts(path: Path, gearboxes: Sequence[str]) -> dict[str, tuple[int, int]]:
-    """(blocks, samples) of each gearbox's block topic in a recording, counted from the blocks."""
+def recorded_counts(path: Path, gearboxes: Sequence[str]) -> dict[str, tuple[int, int, int]]:
+    """(blocks, samples, first sample_index) of each gearbox's block topic in a recording,
+    counted from the blocks."""
     from gear_vibration_sim.bag.reader import BagReader
     from gear_vibration_sim.messages.block_cdr import decode_block
     topics = {f"/{name}/vibration/block": name for name in gearboxes}
-    counts = dict.fromkeys(gearboxes, (0, 0))
+    counts = dict.fromkeys(gearboxes, (0, 0, 0))
     with BagReader(path) as reader:
         for message in reader.messages(topics, deserialize=False):
-            blocks, samples = counts[topics[message.topic]]
-            counts[topics[message.topic]] = (blocks + 1, samples + decode_block(message.message).n_samples)
+            block = decode_block(message.message)
+            blocks, samples, first = counts[topics[message.topic]]
+            if not blocks:
+                first = int(block.column("sample_index")[0])
+            counts[topics[message.topic]] = (blocks + 1, samples + block.n_samples, first)
     return counts
 
 
@@ -478,16 +482,19 @@ def _summary(story: Story, output: Path, log: Path | None, wall_s: float, interr
         except Exception as error:  # a damaged file must not hide the rest of the summary
             print(f"  the recording could not be read back: {error}")
     for name, gearbox in story.gearboxes.items():
-        blocks, samples = recorded.get(name, (0, 0))
+        blocks, samples, first = recorded.get(name, (0, 0, 0))
         lost = max(gearbox.samples - samples, 0)
         share = f"{100 * lost / gearbox.samples:.1f} %" if gearbox.samples else "-"
         alarms = (f"{gearbox.alarms} alarm transition(s), highest {STATE_LABELS[gearbox.highest]}, "
                   f"severity {gearbox.severity}" if gearbox.alarms else "no alarm")
         print(f"  {name}: {gearbox.samples} samples published ({gearbox.last_time_s:.1f} s of stream), "
               f"{samples} recorded in {blocks} blocks, lost {lost} ({share}); {alarms}")
-        if lost:
-            print(f"    {name}: the recorder missed {lost} samples (a busy machine: fewer gearboxes "
-                  "or a shorter run help); see the log")
+        if first:
+            print(f"    {name}: the first {first} samples were published before the recorder had "
+                  "discovered the simulator")
+        if lost > first:
+            print(f"    {name}: the recorder missed {lost - first} samples during the run (a busy "
+                  "machine: fewer gearboxes help); see the log")
     if output.exists():
         print(f"  file written: {output} ({output.stat().st_size / 1e6:.1f} MB); "
               f"gear-monitor info {output}")
