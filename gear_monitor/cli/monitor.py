@@ -23,6 +23,7 @@ import argparse
 import contextlib
 import json
 import math
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator, Sequence
 
@@ -33,6 +34,7 @@ from gear_vibration_sim.cli.output_files import atomic_output, check_output_path
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, check_ros_args
 from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.shutdown import stop_on_signals
 from gear_vibration_sim.validation import require_int
 
 if TYPE_CHECKING:
@@ -46,8 +48,8 @@ def _require_matplotlib() -> None:
     try:
         import matplotlib
     except ImportError:
-        raise GearSimError("--plot needs matplotlib: pip install "
-                           "'gear_vibration_sim[plot]'") from None
+        raise GearSimError("--plot needs matplotlib, which is not installed: pip install "
+                           "'gear_vibration_sim[plot]' (or pip install matplotlib)") from None
     matplotlib.use("Agg")
 
 
@@ -88,10 +90,13 @@ def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
 
 def _run_monitor(options: argparse.Namespace, argv: Sequence[str]) -> int:
     check_ros_args(argv)
-    from rclpy.parameter import Parameter
+    with stop_on_signals() as stopped:
+        from rclpy.parameter import Parameter
 
-    from gear_monitor.nodes.monitor_node import MonitorNode
-    from gear_vibration_sim.nodes.runner import spin_node
+        from gear_monitor.nodes.monitor_node import MonitorNode
+        from gear_vibration_sim.nodes.runner import spin_node
+    if stopped:
+        return 0
     overrides = ([] if options.baseline_file is None
                  else [Parameter("baseline_file", value=options.baseline_file)])
     return spin_node(lambda: MonitorNode(parameter_overrides=overrides), f"{PROG} monitor", argv)
@@ -211,13 +216,14 @@ def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
                                      baseline_source=source, **_recording_options(options))
     if options.plot:
         analysis.plot(options.plot)
+        _figure_written(options.plot, options.json)
     report = analysis.as_dict()
     if options.json:
         print(json.dumps(report, indent=1))
         return 0
     summary = report["summary"]
     print(f"{analysis.recording}: {analysis.topic}, {analysis.samples} samples, "
-          f"{summary['windows']} windows in {analysis.wall_s:.2f} s")
+          f"{summary['windows']} windows in {analysis.wall_s:.2f} s (times: s since the simulator's first sample)")
     print(f"baseline: {report['baseline']['source'] if report['baseline'] else 'none'}")
     lines = [(t["time_s"], f"{t['previous']} -> {t['level']} (severity {t['severity']}): "
                            f"{t['reason']}") for t in report["transitions"]]
@@ -226,8 +232,31 @@ def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
         print(f"  t = {'?' if time_s is None else format(time_s, '9.3f')} s: {text}")
     if summary["bad_samples"]:
         print(f"bad data: {summary['bad_samples']} samples dropped, not judged")
+    if not analysis.windows:
+        print(f"no window judged: {_why_no_window(analysis)}")
+        return 0
     print(f"highest level: {summary['highest_level']}, final level: {summary['final_level']}")
     return 0
+
+
+def _why_no_window(analysis) -> str:
+    """Why an analysis judged no window, with what to do about it."""
+    from gear_monitor.detection.stream_events import StreamEvent
+    discontinuities = sum(isinstance(event, StreamEvent) for event in analysis.events)
+    restarts = (f"; {discontinuities} stream discontinuities (lost or repeated blocks) restarted "
+                f"it" if discontinuities else "")
+    collected, needed = analysis.learning_progress
+    if analysis.baseline is None:
+        return (f"the baseline was not learned: {collected} of {needed} revolutions of "
+                f"{analysis.gearbox} when the recording ended{restarts}. Give a longer recording, "
+                f"a smaller --baseline-revolutions, or --baseline FILE")
+    return (f"the recording ends before a full window after the baseline "
+            f"({analysis.config.window_revolutions} revolutions){restarts}")
+
+
+def _figure_written(path: Path, json_output: bool) -> None:
+    """Say where a figure went (on stderr when stdout carries JSON)."""
+    print(f"figure written: {path}", file=sys.stderr if json_output else sys.stdout)
 
 
 def _add_baseline_arguments(parser: argparse.ArgumentParser) -> None:
@@ -281,6 +310,7 @@ def _run_fig13(options: argparse.Namespace, argv: Sequence[str]) -> int:
                    options.noise_std)
     if options.plot:
         result.plot(options.plot)
+        _figure_written(options.plot, options.json)
     if options.json:
         print(json.dumps(result.as_dict(), indent=2))
         return 0

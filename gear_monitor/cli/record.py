@@ -13,6 +13,7 @@ from gear_monitor.nodes.defaults import RECORDER_QUEUE_DEPTH
 from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
 from gear_vibration_sim.cli.commands import Command, run_single_command
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE
+from gear_vibration_sim.shutdown import stop_on_signals
 
 HELP = "record topics to an MCAP file (rosbag2-compatible)"
 EPILOG = f"""\
@@ -46,8 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
     """Record until SIGINT or SIGTERM (:func:`gear_monitor.nodes.recorder.run`)."""
-    from gear_monitor.nodes import recorder
-    return recorder.run(options, argv)
+    with stop_on_signals() as stopped:  # Ctrl-C while rclpy imports: exit 0
+        from gear_monitor.nodes import recorder
+    return 0 if stopped else recorder.run(options, argv)
 
 
 COMMAND = Command(HELP, add_arguments, run, EPILOG, ros_args=True)

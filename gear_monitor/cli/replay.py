@@ -12,6 +12,7 @@ from typing import Sequence
 from gear_monitor.nodes.defaults import PLAYER_CLOCK_HZ, PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH
 from gear_vibration_sim.cli.commands import Command, run_single_command
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE
+from gear_vibration_sim.shutdown import stop_on_signals
 
 HELP = "republish a recording with its recorded timing"
 EPILOG = f"""\
@@ -50,8 +51,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
     """Play the recording (:func:`gear_monitor.nodes.player.run`)."""
-    from gear_monitor.nodes import player
-    return player.run(options, argv)
+    with stop_on_signals() as stopped:  # Ctrl-C while rclpy imports: exit 0
+        from gear_monitor.nodes import player
+    return 0 if stopped else player.run(options, argv)
 
 
 COMMAND = Command(HELP, add_arguments, run, EPILOG, ros_args=True)

@@ -41,7 +41,7 @@ from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
 from gear_vibration_sim.bag.reader import BagMessage, BagReader
 from gear_vibration_sim.bag.schema import message_class
 from gear_vibration_sim.errors import GearSimError, ParameterError
-from gear_vibration_sim.nodes.runner import stop_on_signals
+from gear_vibration_sim.shutdown import stop_on_signals
 from gear_vibration_sim.units import NS_PER_S
 
 from .defaults import PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS

@@ -55,7 +55,7 @@ from gear_vibration_sim.bag.schema import message_class
 from gear_vibration_sim.bag.writer import BagWriter
 from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.nodes.parameters import descriptor
-from gear_vibration_sim.nodes.runner import stop_on_signals
+from gear_vibration_sim.shutdown import stop_on_signals
 
 from .defaults import RECORDER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS
 

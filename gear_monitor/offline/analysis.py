@@ -63,18 +63,24 @@ def find_block_topic(reader: BagReader, topic: str | None = None) -> str:
             raise RecordingError(f"{reader.path} has no {BLOCK_TOPIC} topic (topics: "
                                  f"{', '.join(sorted(topics)) or 'none'})")
         if len(candidates) > 1:
-            raise RecordingError(f"{reader.path} has several block topics ({', '.join(candidates)})"
-                                 f": choose one")
+            raise RecordingError(f"{reader.path} has several block topics; choose one with "
+                                 f"--topic: {', '.join(candidates)}")
         topic = candidates[0]
     if topic not in topics:
-        raise RecordingError(f"{reader.path} has no topic {topic} (topics: "
-                             f"{', '.join(sorted(topics)) or 'none'})")
+        blocks = sorted(name for name in topics if name.rstrip("/").endswith(BLOCK_TOPIC))
+        raise RecordingError(f"{reader.path} has no topic {topic}; its block topics (--topic): "
+                             f"{', '.join(blocks) or 'none'}")
     if topics[topic].type_name != _BLOCK_TYPE:
         raise RecordingError(f"{topic} in {reader.path} is {topics[topic].type_name}, not "
                              f"{_BLOCK_TYPE}")
     if topics[topic].message_count == 0:
         raise RecordingError(f"{topic} in {reader.path} holds no messages")
     return topic
+
+
+#: Decimals of the times in :meth:`Analysis.as_dict`: 1 us, finer than a sample period at
+#: every allowed sample rate, coarse enough to drop the float noise of epoch-sized stamps.
+TIME_DECIMALS = 6
 
 
 @dataclass(frozen=True)
@@ -90,7 +96,10 @@ class Analysis:
     gearbox : str
         Gearbox (blocks' ``frame_id``) whose simulator status gave the operating point.
     start_stamp_ns : int
-        Stamp of the first sample analysed; the ``time_s`` of :meth:`as_dict` count from it.
+        ROS time of the simulator's sample 0: the first block's stamp minus its ``time_s`` (its
+        stamp if the blocks have no ``time_s``), so that a recording that starts late, or
+        misses the first blocks, keeps the simulator's time; the ``time_s`` of :meth:`as_dict`
+        count from it, as the lines of ``gear-monitor demo`` do.
     config : DetectorConfig
         Detector parameters.
     baseline : Baseline or None
@@ -111,6 +120,8 @@ class Analysis:
     ends_blind : bool
         Whether bad data came after the last judged window: the final level is then
         ``bad_data``, not the last window's.
+    learning_progress : tuple of int
+        Baseline revolutions collected and needed at the end (equal once a baseline is in use).
     """
 
     recording: str
@@ -127,6 +138,7 @@ class Analysis:
     wall_s: float
     bad_samples: int = 0
     ends_blind: bool = False
+    learning_progress: tuple[int, int] = (0, 0)
 
     @property
     def transitions(self) -> list[AlarmTransition]:
@@ -134,19 +146,22 @@ class Analysis:
         return [event for event in self.events if isinstance(event, AlarmTransition)]
 
     def relative_s(self, time_s: float) -> float:
-        """A ROS time in s as seconds since the first sample analysed."""
+        """A ROS time in s as seconds since the simulator's first sample (``start_stamp_ns``)."""
         return time_s - self.start_stamp_ns / NS_PER_S
 
     def as_dict(self) -> dict[str, Any]:
-        """Everything as JSON-ready data; times in s since the first sample, NaN as null."""
-        relative = self.relative_s
+        """Everything as JSON-ready data; times in s since the simulator's first sample, rounded to
+        :data:`TIME_DECIMALS` decimals, NaN as null."""
+        def relative(time_s: float) -> float:
+            # ROS times are ~1e9 s: the float difference carries ~1e-7 s of rounding noise.
+            return round(self.relative_s(time_s), TIME_DECIMALS)
         alarms = [t for t in self.transitions if t.level.is_alarm]
         levels = [w.level for w in self.windows]
         order = (AlarmLevel.NOT_APPLICABLE, AlarmLevel.OK, AlarmLevel.WARN, AlarmLevel.ERROR)
         return _finite({
             "recording": self.recording, "topic": self.topic, "gearbox": self.gearbox,
             "start_stamp_ns": self.start_stamp_ns, "blocks": self.blocks,
-            "samples": self.samples, "wall_s": self.wall_s,
+            "samples": self.samples, "wall_s": round(self.wall_s, 3),
             "config": dataclasses.asdict(self.config),
             "baseline": None if self.baseline is None else {
                 "source": self.baseline_source, "channel": self.baseline.channel,
@@ -162,6 +177,7 @@ class Analysis:
                                 levels[-1].value if levels else None),
                 "bad_samples": self.bad_samples,
                 "first_alarm_time_s": relative(alarms[0].time_s) if alarms else None,
+                "learning_progress": list(self.learning_progress),
                 "transitions": len(self.transitions)},
             "windows": [{
                 "start_time_s": relative(w.start_time_s), "end_time_s": relative(w.end_time_s),
@@ -207,7 +223,7 @@ class Analysis:
             ax.annotate(label, (0.0, threshold), xycoords=("axes fraction", "data"),
                         fontsize="x-small", va="bottom")
         ax.set_yscale("log")
-        ax.set_xlabel(f"time since the first sample, s ({self.topic})")
+        ax.set_xlabel(f"time since the simulator's first sample, s ({self.topic})")
         ax.set_ylabel(f"|z-score| of the indicators ({self.config.channel})")
         ax.set_title(f"{Path(self.recording).name}: {len(self.windows)} windows, "
                      f"{len(self.transitions)} alarm transitions", fontsize="medium")
@@ -321,7 +337,11 @@ def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = N
             gearbox = gearbox or block.frame_id
             monitor = StreamMonitor(config, baseline,
                                     operating_point=operating_point, batch_samples=BATCH_SAMPLES)
-            start_stamp_ns = block.stamp_ns
+            # The stream's own origin, sample 0 (a recorder started late, or one that missed the
+            # first blocks, does not shift the times), as the demo's lines count.
+            start_stamp_ns = block.stamp_ns - (
+                round(float(block.column("time_s")[0]) * NS_PER_S)
+                if "time_s" in block.channel_names else 0)
             for status in early_statuses:
                 report(status)
         collect(monitor.on_block(block))
@@ -345,7 +365,8 @@ def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = N
         baseline_source="learned from the recording" if learned else baseline_source,
         windows=windows, events=events, blocks=blocks, samples=samples,
         wall_s=time.perf_counter() - started, bad_samples=detector.bad_samples_total,
-        ends_blind=detector.bad_samples > 0)
+        ends_blind=detector.bad_samples > 0,
+        learning_progress=detector.learning_progress)
 
 
 def learn_baseline(path: str | os.PathLike, config: DetectorConfig | None = None, *,

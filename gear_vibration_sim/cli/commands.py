@@ -24,6 +24,8 @@ Run = Callable[[argparse.Namespace, Sequence[str]], int]
 
 #: Exit status of a refused command line or setting (argparse's).
 USAGE_ERROR = 2
+#: Exit status of a command (not a node) stopped by Ctrl-C, as the shell reports SIGINT.
+INTERRUPTED = 130
 
 
 @dataclass(frozen=True)
@@ -159,3 +161,10 @@ def _run(label: str, command: Command, options: argparse.Namespace, argv: Sequen
     except GearSimError as error:
         print(f"{label}: error: {error}", file=sys.stderr)
         return USAGE_ERROR
+    except KeyboardInterrupt:
+        # Ctrl-C before a command installs its own handling (while rclpy, numba... import):
+        # a node stops as it would a second later (exit 0), any other command is interrupted.
+        if command.ros_args:
+            return 0
+        print(f"{label}: interrupted", file=sys.stderr)
+        return INTERRUPTED

@@ -1,16 +1,11 @@
-"""How the project's nodes run and stop.
-
-:func:`spin_node` runs a node until Ctrl-C or SIGTERM, the way every node of the project runs.
-:func:`stop_on_signals` serves the tools that write or pace (recorder, player, demo): SIGINT and
-SIGTERM only raise a flag. rclpy's own handlers (and Python's KeyboardInterrupt) would interrupt
-whatever runs, possibly in the middle of a write to a recording; with a flag the main loop stops
-between two iterations and closes everything in order.
+"""How the project's nodes run and stop: :func:`spin_node` runs a node until Ctrl-C or SIGTERM,
+the way every node of the project runs (the tools that write or pace use
+:func:`gear_vibration_sim.shutdown.stop_on_signals` instead).
 """
 
 from __future__ import annotations
 
 import contextlib
-import signal
 import sys
 from typing import Callable, Iterator, Sequence
 
@@ -22,20 +17,6 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from gear_vibration_sim.errors import GearSimError
-
-
-@contextlib.contextmanager
-def stop_on_signals() -> Iterator[list[bool]]:
-    """Within the block, SIGINT and SIGTERM append to the yielded list instead of stopping the
-    process; the previous handlers are restored on exit."""
-    stop: list[bool] = []
-    previous = {sig: signal.signal(sig, lambda *_: stop.append(True))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield stop
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 @contextlib.contextmanager
@@ -60,8 +41,9 @@ def default_gearbox_name(namespace: str) -> str:
 def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
     """Create a node and spin it until Ctrl-C or SIGTERM, the way every node of the project runs.
 
-    Returns 0, or 2 with one line on stderr when the node refuses its start-up parameters
-    (``GearSimError`` or rclpy's ``ParameterException``).
+    Returns 0 (also for Ctrl-C or SIGTERM during start-up), or 2 with one line on stderr when
+    the node refuses its start-up parameters (``GearSimError`` or rclpy's
+    ``ParameterException``).
     """
     try:
         rclpy.init(args=None if args is None else list(args))
@@ -70,6 +52,12 @@ def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | No
         except (GearSimError, ParameterException) as error:
             print(f"{name}: error: {error}", file=sys.stderr)
             return 2
+        except RCLError:
+            # Ctrl-C while the node is created: rclpy's handler has shut the context down, and
+            # the next publisher or timer creation raises this; a stop, not an error.
+            if rclpy.ok():
+                raise
+            return 0
         try:
             rclpy.spin(node)
         except RCLError:

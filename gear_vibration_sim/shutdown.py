@@ -1,0 +1,29 @@
+"""Stopping cleanly on SIGINT and SIGTERM: within :func:`stop_on_signals` they only raise a flag.
+
+rclpy's own handlers (and Python's KeyboardInterrupt) would interrupt whatever runs: a write to a
+recording, or an import of rclpy or of a compiled module (a Ctrl-C there turns into an
+``ImportError`` or a traceback). With a flag, the tools that write or pace (recorder, player,
+demo) stop between two iterations and close everything in order, and a node whose start-up was
+interrupted returns 0, as it would a moment later. Pure standard library: the command lines use
+it before anything heavy is imported.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+from typing import Iterator
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[list[bool]]:
+    """Within the block, SIGINT and SIGTERM append to the yielded list instead of stopping the
+    process; the previous handlers are restored on exit."""
+    stop: list[bool] = []
+    previous = {sig: signal.signal(sig, lambda *_: stop.append(True))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
