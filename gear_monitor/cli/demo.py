@@ -47,6 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+from gear_monitor.dashboard import DEFAULT_PORT
 from gear_vibration_sim.cli.commands import Command
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.operating import DEMO_PROFILE, OperatingProfile
@@ -414,6 +415,16 @@ def network_settings(domain_id: int | None, environ=os.environ) -> dict[str, str
             "ROS_AUTOMATIC_DISCOVERY_RANGE": environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"}
 
 
+def dashboard_process(port: int, baseline_revolutions: int | None) -> ProcessSpec:
+    """The live dashboard, started before the simulators so that it learns its baseline average
+    from the healthy start of the run."""
+    command = [sys.executable, "-m", "gear_monitor.nodes.dashboard_node", "--ros-args",
+               "-p", f"port:={port}"]
+    if baseline_revolutions is not None:
+        command += ["-p", f"baseline_revolutions:={baseline_revolutions}"]
+    return ProcessSpec("dashboard", tuple(command))
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``gear-monitor demo``."""
     parser.add_argument("--duration-s", type=float, default=45.0, metavar="S",
@@ -437,6 +448,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"ROS domain of the demo's nodes (default: ROS_DOMAIN_ID if set, else "
                              f"{DEFAULT_DOMAIN_ID}); discovery stays on this machine unless "
                              "ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise")
+    parser.add_argument("--dashboard-port", type=int, default=DEFAULT_PORT, metavar="PORT",
+                        help=f"port of the live dashboard on 127.0.0.1 (default {DEFAULT_PORT}; "
+                             "0 = no dashboard)")
     parser.add_argument("-v", "--verbose", action="store_true",
                         help="show the nodes' own output (ROS log lines) on the terminal instead of "
                              "the log file")
@@ -513,8 +527,10 @@ def run(options: argparse.Namespace) -> int:
     network = network_settings(options.domain_id)
     output = options.output or default_output()
     log_path = _prepare_output(output, options.overwrite)
+    port = require_int("--dashboard-port", options.dashboard_port, 0, 65535)
+    dashboard = [] if port == 0 else [dashboard_process(port, options.baseline_revolutions)]
     specs = demo_processes(gearboxes, onset, step, output, options.overwrite, options.baseline_revolutions,
-                           options.seed)
+                           options.seed, extra=dashboard)
     schedules = {f"gearbox{k}": scenario_schedule(k, onset, step) for k in range(1, gearboxes + 1)}
     print(f"gear-monitor demo: {gearboxes} gearbox(es), {duration:g} s, recording to {output}", flush=True)
     print(f"  private: ROS_DOMAIN_ID={network['ROS_DOMAIN_ID']}, ROS_AUTOMATIC_DISCOVERY_RANGE="
@@ -524,6 +540,8 @@ def run(options: argparse.Namespace) -> int:
         plan = ", ".join(f"{d:g} mm at {a:g} deg from {t:g} s" for t, d, a in
                          zip(schedule.times_s, schedule.depths_mm, schedule.angles_deg)) or "healthy"
         print(f"  /{name}: {plan}", flush=True)
+    if port:
+        print(f"  live dashboard: http://127.0.0.1:{port}/ (open it in a browser)", flush=True)
     print("  times below: seconds since each simulator's first sample (the stream's own time, as "
           "gear-monitor analyze reports it)", flush=True)
     print("starting the nodes; the simulator compiles its kernels on the first run after an install "
