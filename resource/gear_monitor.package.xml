@@ -21,6 +21,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-aiohttp</exec_depend>
   <!-- mcap (the MCAP reader and writer, with zstandard, which it requires) has no rosdep key:
        install it with pip ("pip install 'mcap>=1.1'"), or let
        "pip install ." install it with the package. Optional: matplotlib for the plots

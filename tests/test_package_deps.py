@@ -15,7 +15,7 @@ REPO = Path(__file__).resolve().parent.parent
 MANIFESTS = [REPO / "package.xml", REPO / "resource" / "gear_monitor.package.xml"]
 #: rosdep keys of the pip requirements (rosdistro rosdep/python.yaml); None: no key exists.
 ROSDEP_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "PyYAML": "python3-yaml",
-               "numba": "python3-numba", "mcap": None}
+               "numba": "python3-numba", "aiohttp": "python3-aiohttp", "mcap": None}
 #: Imported top-level modules that are ROS packages (message packages and client library).
 ROS_MODULE = re.compile(r"^(rclpy|builtin_interfaces|rcl_interfaces|\w+_msgs)$")
 
