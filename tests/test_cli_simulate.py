@@ -66,3 +66,14 @@ def test_operating_profile_options_vary_the_speed_and_are_reported():
     assert varied["parameters"]["torque_band_fraction"] == 0.1
     assert steady["parameters"]["speed_wander_fraction"] == 0.0
     assert varied["rms_pinion_y_acc_m_s2"] != steady["rms_pinion_y_acc_m_s2"]
+
+
+def test_seed_is_random_unless_given_and_always_reported():
+    """As the node's: a run not given a seed draws one and reports it; the same seed repeats the run."""
+    first, second = (json.loads(gear_sim("simulate", "--duration-s", "0.05", "--json").stdout)
+                     for _ in range(2))
+    assert first["parameters"]["seed"] != second["parameters"]["seed"]
+    again = json.loads(gear_sim("simulate", "--duration-s", "0.05", "--json", "--seed",
+                                str(first["parameters"]["seed"])).stdout)
+    assert again["rms_pinion_y_acc_m_s2"] == first["rms_pinion_y_acc_m_s2"]
+    assert again["parameters"]["seed"] == first["parameters"]["seed"]

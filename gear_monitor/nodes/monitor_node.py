@@ -54,6 +54,7 @@ from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
 from gear_vibration_sim.nodes.runner import default_gearbox_name, publishing_until_shutdown, spin_node
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.numerics.limits import MAX_SPEED_RPM, MAX_TORQUE_NM
 from gear_vibration_sim.numerics.sample_block import BlockFormatError
 from gear_vibration_sim.units import NS_PER_S
 
@@ -189,10 +190,10 @@ class MonitorNode(Node):
             ("speed_rpm", 0.0,
              descriptor("Pinion speed of the operating point, rpm; 0 = take speed and torque "
                          "from the simulator's status on /diagnostics.",
-                         value_range=(0.0, 20000.0))),
+                         value_range=(0.0, MAX_SPEED_RPM))),
             ("torque_Nm", 0.0,
              descriptor("Torque of the operating point, N m (used when speed_rpm > 0).",
-                         value_range=(0.0, 1.0e4))),
+                         value_range=(0.0, MAX_TORQUE_NM))),
             ("stale_timeout_s", 2.0,
              descriptor("Seconds without a block after which the status is STALE.",
                          value_range=(0.1, 3600.0))),

@@ -30,6 +30,7 @@ from gear_vibration_sim.numerics.limits import (
     check_offline_duration_s,
     check_sample_rate_hz,
     check_speed_rpm,
+    random_seed,
 )
 from gear_vibration_sim.numerics.operating import OperatingProfile
 
@@ -217,8 +218,9 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.plot:
         _require_plot_backend()
     profile = OperatingProfile(**{name: getattr(args, name) for name in _PROFILE_FIELDS})
+    seed = random_seed() if args.seed is None else args.seed
     engine = StreamingEngine(pair, speed_rpm=args.speed_rpm, torque_Nm=args.torque_Nm, crack=crack,
-                             sample_rate_hz=args.sample_rate_hz, noise_std=args.noise_std, seed=args.seed,
+                             sample_rate_hz=args.sample_rate_hz, noise_std=args.noise_std, seed=seed,
                              profile=profile)
     long_run = args.duration_s * engine.internal_rate > 2e6
     progress = ProgressBar("simulate", True if args.progress else (None if long_run else False))
@@ -240,7 +242,7 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
         "crack_angle_deg": args.crack_angle_deg, "cracked_tooth": args.cracked_tooth,
         "torque_Nm": args.torque_Nm, "speed_rpm": args.speed_rpm,
         "sample_rate_hz": args.sample_rate_hz, "internal_rate_hz": engine.internal_rate,
-        "noise_std": args.noise_std, "seed": args.seed, "out": str(args.out) if args.out else None,
+        "noise_std": args.noise_std, "seed": seed, "out": str(args.out) if args.out else None,
         **{name: getattr(profile, name) for name in _PROFILE_FIELDS}}
     if args.plot:
         axes = result.plot()
@@ -251,7 +253,8 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     else:
         print(f"{_case_label(crack)}: peak delta {report['max_mesh_displacement_m']:.4g} m, "
               f"peak |y_p| {report['max_abs_pinion_y_m']:.4g} m, impact period {report['impact_period_s']:.4g} s, "
-              f"{report['steps']} steps in {report['wall_s']:.3g} s ({report['realtime_factor']:.1f}x real time)")
+              f"{report['steps']} steps in {report['wall_s']:.3g} s ({report['realtime_factor']:.1f}x real time), "
+              f"seed {seed}")
     return 0
 
 
@@ -285,7 +288,9 @@ def _add_simulate_arguments(sim: argparse.ArgumentParser) -> None:
                      help=f"output sample rate (default {DEFAULT_SAMPLE_RATE_HZ:g})")
     sim.add_argument("--noise-std", type=float, default=DEFAULT_NOISE_STD, metavar="F",
                      help=f"measurement noise, fraction of the healthy RMS (default {DEFAULT_NOISE_STD:g}; 0 = off)")
-    sim.add_argument("--seed", type=int, default=0, help="noise and operating-profile seed (default 0)")
+    sim.add_argument("--seed", type=int, default=None,
+                     help="noise and operating-profile seed (default: a random one, as the node's, "
+                          "printed in the report)")
     from gear_vibration_sim.numerics.operating import OperatingProfile
     defaults = OperatingProfile()
     for name, text in _PROFILE_FIELDS.items():

@@ -24,7 +24,6 @@ always show the crack in force.
 from __future__ import annotations
 
 import math
-import secrets
 import time
 from dataclasses import dataclass
 from fractions import Fraction
@@ -58,6 +57,7 @@ from gear_vibration_sim.numerics.limits import (
     DEFAULT_SPEED_RPM,
     DEFAULT_TORQUE_NM,
     MAX_SAMPLE_RATE_HZ,
+    MAX_SEED,
     MAX_SPEED_RPM,
     MAX_TORQUE_NM,
     MIN_SAMPLE_RATE_HZ,
@@ -65,6 +65,7 @@ from gear_vibration_sim.numerics.limits import (
     check_noise_std,
     check_speed_rpm,
     check_torque_nm,
+    random_seed,
 )
 from gear_vibration_sim.numerics.operating import OperatingProfile
 from gear_vibration_sim.units import NS_PER_S
@@ -79,7 +80,6 @@ PROFILE_PARAMETERS = ("speed_wander_fraction", "speed_wander_time_s", "speed_jit
 DEFAULT_CRACK_ANGLE_DEG = 50.0
 DIAGNOSTICS_PERIOD_S = 1.0
 
-_MAX_SEED = 2**63 - 1
 
 # Double parameters (an integer set at run time is taken as the double it means), the schedule
 # arrays, and every parameter the set-parameters callback applies.
@@ -133,7 +133,7 @@ class SimNode(Node):
 
         self.gearbox_name = self._value("gearbox_name")
         seed = self._value("seed")
-        self.seed = secrets.randbits(63) if seed == -1 else seed
+        self.seed = random_seed() if seed == -1 else seed
         sample_rate_hz = self._value("sample_rate_hz")
         dashboard_rate_hz = self._value("dashboard_rate_hz")
         dashboard_decimation(sample_rate_hz, dashboard_rate_hz)
@@ -215,7 +215,7 @@ class SimNode(Node):
                       "dashboard_rate_hz samples, a whole number)." + fixed,
                       read_only=True, value_range=(1.0, MAX_SAMPLE_RATE_HZ))
         self._declare("seed", -1, "Seed of the measurement noise and of the operating profile; -1 = a "
-                      "random seed (logged)." + fixed, read_only=True, value_range=(-1, _MAX_SEED))
+                      "random seed (logged)." + fixed, read_only=True, value_range=(-1, MAX_SEED))
         # The operating profile (OperatingProfile's fields): speed wander and jitter, torque band.
         defaults = OperatingProfile()
         for name, description, high in (

@@ -7,6 +7,8 @@ Pure Python: a command line's ``--help`` imports this module without numpy.
 
 from __future__ import annotations
 
+import secrets
+
 from gear_vibration_sim.validation import require_range
 
 DEFAULT_SPEED_RPM = 2400.0
@@ -32,6 +34,9 @@ DEFAULT_TORQUE_RAMP_S = 0.02
 MIN_SPEED_RPM = 10.0
 MAX_SPEED_RPM = 20_000.0
 MAX_TORQUE_NM = 1.0e4
+#: Largest seed of the noise and the operating profile (numpy seeds are unbounded; ROS integer
+#: parameters are int64).
+MAX_SEED = 2**63 - 1
 #: Output sample rates, Hz: one range for the node and the command line.
 MIN_SAMPLE_RATE_HZ = 1_000.0
 MAX_SAMPLE_RATE_HZ = 100_000.0
@@ -72,3 +77,8 @@ def check_offline_duration_s(duration_s: float, sample_rate_hz: float) -> float:
                          unit=f"s at {rate:g} Hz (an offline run holds at most "
                               f"{MAX_OFFLINE_SAMPLES} samples in memory; stream longer runs "
                               f"with gear-sim run and gear-monitor record)")
+
+
+def random_seed() -> int:
+    """A fresh seed in [0, MAX_SEED] for a run not given one (reported, so it can be repeated)."""
+    return secrets.randbits(63)
