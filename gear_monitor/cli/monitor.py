@@ -23,16 +23,16 @@ import argparse
 import contextlib
 import json
 import math
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator, Sequence
 
 from gear_vibration_sim.bag.errors import BagTruncatedError
 from gear_vibration_sim.cli import commands
 from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.figures import require_matplotlib, save_figure
 from gear_vibration_sim.cli.output_files import atomic_output, check_output_path
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, check_ros_args
-from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.shutdown import stop_on_signals
 from gear_vibration_sim.validation import require_int
@@ -42,15 +42,6 @@ if TYPE_CHECKING:
     from gear_monitor.detection.detector import DetectorConfig
 
 PROG = "gear-monitor"
-
-
-def _require_matplotlib() -> None:
-    try:
-        import matplotlib
-    except ImportError:
-        raise GearSimError("--plot needs matplotlib, which is not installed: pip install "
-                           "'gear_vibration_sim[plot]' (or pip install matplotlib)") from None
-    matplotlib.use("Agg")
 
 
 # -- monitor ------------------------------------------------------------------------------------
@@ -203,7 +194,7 @@ def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
     from gear_monitor.offline.analysis import analyze_recording, learn_baseline
     if options.plot:
         check_output_path("--plot", options.plot)
-        _require_matplotlib()
+        require_matplotlib()
     baseline, source = None, ""
     if options.baseline is not None and Path(options.baseline).suffix == ".npz":
         baseline, source = Baseline.load(options.baseline), options.baseline
@@ -215,8 +206,7 @@ def _run_analyze(options: argparse.Namespace, argv: Sequence[str]) -> int:
         analysis = analyze_recording(options.file, config, baseline=baseline,
                                      baseline_source=source, **_recording_options(options))
     if options.plot:
-        analysis.plot(options.plot)
-        _figure_written(options.plot, options.json)
+        save_figure(analysis.plot().figure, options.plot, options.json)
     report = analysis.as_dict()
     if options.json:
         print(json.dumps(report, indent=1))
@@ -252,11 +242,6 @@ def _why_no_window(analysis) -> str:
                 f"a smaller --baseline-revolutions, or --baseline FILE")
     return (f"the recording ends before a full window after the baseline "
             f"({analysis.config.window_revolutions} revolutions){restarts}")
-
-
-def _figure_written(path: Path, json_output: bool) -> None:
-    """Say where a figure went (on stderr when stdout carries JSON)."""
-    print(f"figure written: {path}", file=sys.stderr if json_output else sys.stdout)
 
 
 def _add_baseline_arguments(parser: argparse.ArgumentParser) -> None:
@@ -305,12 +290,11 @@ def _run_fig13(options: argparse.Namespace, argv: Sequence[str]) -> int:
     require_int("--revolutions", options.revolutions, 1)
     check_noise_std(options.noise_std)
     if options.plot:
-        _require_matplotlib()
+        require_matplotlib()
     result = fig13(load_gear_pair(options.config), options.channel, options.revolutions,
                    options.noise_std)
     if options.plot:
-        result.plot(options.plot)
-        _figure_written(options.plot, options.json)
+        save_figure(result.plot()[0].figure, options.plot, options.json)
     if options.json:
         print(json.dumps(result.as_dict(), indent=2))
         return 0

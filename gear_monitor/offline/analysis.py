@@ -193,14 +193,23 @@ class Analysis:
                        for e in self.events if isinstance(e, (StreamEvent, DetectorEvent))],
         })
 
-    def plot(self, path: str | os.PathLike) -> None:
-        """Draw ``|z|`` of every indicator over time, alarm levels shaded, thresholds dashed."""
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+    def plot(self, ax=None):
+        """Draw ``|z|`` of every indicator over time, alarm levels shaded, thresholds dashed.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Draw into these (default: a new figure).
+
+        Returns
+        -------
+        Axes
+        """
+        import matplotlib.pyplot as plt  # optional dependency, only for plotting
         import numpy as np
 
-        fig, ax = plt.subplots(figsize=(11, 5))
+        if ax is None:
+            _, ax = plt.subplots(figsize=(11, 5))
         ends = np.array([self.relative_s(w.end_time_s) for w in self.windows])
         if len(ends):
             z = np.abs(np.array([w.z_scores.as_array() for w in self.windows]))
@@ -229,9 +238,7 @@ class Analysis:
                      f"{len(self.transitions)} alarm transitions", fontsize="medium")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize="x-small", ncol=3, loc="upper left")
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        return ax
 
 
 def _finite(value: Any) -> Any:

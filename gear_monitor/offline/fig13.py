@@ -50,12 +50,22 @@ class Fig13Result:
                 "grades": [0, 1, 2, 3, 4], "depth_series_mm_at_50_deg": list(DEPTH_SERIES_MM),
                 "angle_series_deg_at_1_mm": list(ANGLE_SERIES_DEG), "depth": self.depth, "angle": self.angle}
 
-    def plot(self, path=None):
+    def plot(self, ax=None):
         """Two panels as the paper's Fig. 13: indicators (normalised by their largest magnitude
-        in the series) against grade, (a) depth series, (b) angle series."""
+        in the series) against grade, (a) depth series, (b) angle series.
+
+        Parameters
+        ----------
+        ax : sequence of two matplotlib Axes, optional
+            Draw into these (default: a new figure).
+
+        Returns
+        -------
+        ndarray of two Axes
+        """
         import matplotlib.pyplot as plt  # optional dependency, only for plotting
 
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+        axes = ax if ax is not None else plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)[1]
         for ax, series, title in ((axes[0], self.depth, "(a) crack depth 0.5-2.0 mm at 50 deg"),
                                   (axes[1], self.angle, "(b) crack angle 20-50 deg at 1.0 mm")):
             for name in PAPER_INDICATORS:
@@ -68,11 +78,7 @@ class Fig13Result:
             ax.grid(alpha=0.3)
         axes[0].set_ylabel(f"indicator / max |indicator|  ({self.channel})")
         axes[1].legend(fontsize="small")
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=120)
-            plt.close(fig)
-        return fig
+        return axes
 
 
 def synchronous_average(pair: GearPair, crack: RootCrack | None, channel: str, revolutions: int,

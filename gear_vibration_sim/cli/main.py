@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.limits import (
     DEFAULT_NOISE_STD,
     DEFAULT_SAMPLE_RATE_HZ,
@@ -37,6 +37,7 @@ from gear_vibration_sim.numerics.operating import OperatingProfile
 from . import run as node_command
 from .commands import Command, run_command_line
 from .commands import build_parser as build_program_parser
+from .figures import require_matplotlib, save_figure
 from .output_files import atomic_output, check_output_path
 
 if TYPE_CHECKING:
@@ -65,25 +66,6 @@ def _pair_dict(pair: GearPair) -> dict:
     """Gear-pair parameters as plain JSON-able data."""
     import dataclasses
     return dataclasses.asdict(pair)
-
-
-def _require_plot_backend() -> None:
-    try:
-        import matplotlib
-    except ImportError:
-        raise GearSimError("--plot needs matplotlib, which is not installed: pip install "
-                           "'gear_vibration_sim[plot]' (or pip install matplotlib)") from None
-    matplotlib.use("Agg")
-
-
-def _save_figure(fig, path: Path, json_output: bool) -> None:
-    """Save and close ``fig``; say where it went (on stderr when stdout carries JSON)."""
-    import matplotlib.pyplot as plt
-    fig.tight_layout()
-    with atomic_output("--plot", path) as temporary:
-        fig.savefig(temporary, dpi=120, format=path.suffix.lstrip(".") or "png")
-    plt.close(fig)
-    print(f"figure written: {path}", file=sys.stderr if json_output else sys.stdout)
 
 
 def _tvms_cases(args: argparse.Namespace) -> list[RootCrack]:
@@ -128,7 +110,7 @@ def cmd_tvms(args: argparse.Namespace, argv: Sequence[str]) -> int:
     pair = load_gear_pair(args.config)
     cases = _tvms_cases(args)
     if args.plot:
-        _require_plot_backend()
+        require_matplotlib()
     healthy = MeshStiffnessModel(pair)
     results = [(crack, healthy.with_crack(crack).revolution(args.points_per_mesh)) for crack in cases]
     report = dict(results[0][1].as_dict())
@@ -151,7 +133,7 @@ def cmd_tvms(args: argparse.Namespace, argv: Sequence[str]) -> int:
         for crack, result in results:
             result.plot(axes, label=_case_label(crack), tooth=tooth)
         axes[0].set_title(f"TVMS and LSR, pinion tooth {tooth} (contact ratio {healthy.contact_ratio:.3f})")
-        _save_figure(fig, args.plot, args.json)
+        save_figure(fig, args.plot, args.json)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -216,7 +198,7 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     pair = load_gear_pair(args.config)
     crack = RootCrack.from_mm_deg(args.crack_depth_mm, args.crack_angle_deg, args.cracked_tooth)
     if args.plot:
-        _require_plot_backend()
+        require_matplotlib()
     profile = OperatingProfile(**{name: getattr(args, name) for name in _PROFILE_FIELDS})
     seed = random_seed() if args.seed is None else args.seed
     engine = StreamingEngine(pair, speed_rpm=args.speed_rpm, torque_Nm=args.torque_Nm, crack=crack,
@@ -247,7 +229,7 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.plot:
         axes = result.plot()
         axes[0].set_title(f"{_case_label(crack)}, {args.speed_rpm:g} rpm, {args.torque_Nm:g} N m")
-        _save_figure(axes[0].figure, args.plot, args.json)
+        save_figure(axes[0].figure, args.plot, args.json)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
