@@ -88,11 +88,13 @@ def test_topics_are_relative_except_diagnostics_and_qos_is_reliable_with_one_sec
         "vibration/block": PointCloud2, "dashboard/pinion_accel": AccelStamped,
         "dashboard/gear_accel": AccelStamped, "dashboard/pinion_displacement": Vector3Stamped,
         "dashboard/gear_displacement": Vector3Stamped, "dashboard/mesh": Vector3Stamped,
-        "tach": TimeReference, "/diagnostics": DiagnosticArray}
+        "tach": TimeReference, "/diagnostics": DiagnosticArray, "sim/truth": DiagnosticArray}
     for spec in layout.values():
         assert spec.qos.reliability == ReliabilityPolicy.RELIABLE
         assert spec.qos.history == HistoryPolicy.KEEP_LAST
-        assert spec.qos.durability == DurabilityPolicy.VOLATILE
+        assert spec.qos.durability == (DurabilityPolicy.TRANSIENT_LOCAL if spec.name == "sim/truth"
+                                       else DurabilityPolicy.VOLATILE)
+    assert layout["sim/truth"].qos.depth == 1
     assert layout[BLOCK_TOPIC].qos.depth == 20              # 1 s of 50 ms blocks
     assert layout[MESH_TOPIC].qos.depth == DASHBOARD_RATE   # 1 s of dashboard messages
     assert layout[TACH_TOPIC].qos.depth == 334              # 1 s at 20 000 rpm
@@ -280,12 +282,14 @@ def test_offline_file_has_the_node_topics_types_and_qos(recording):
         "/gearbox3/dashboard/gear_displacement": "geometry_msgs/msg/Vector3Stamped",
         "/gearbox3/dashboard/mesh": "geometry_msgs/msg/Vector3Stamped",
         "/gearbox3/tach": "sensor_msgs/msg/TimeReference",
-        "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+        "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+        "/gearbox3/sim/truth": "diagnostic_msgs/msg/DiagnosticArray"}
     counts = {name: info.message_count for name, info in topics.items()}
     assert counts["/gearbox3/vibration/block"] == 50
     assert counts["/gearbox3/dashboard/mesh"] == round(2.5 * DASHBOARD_RATE)
     assert counts["/gearbox3/tach"] == 100           # revolutions starting in [0, 2.5 s)
     assert counts["/diagnostics"] == 2               # at 1 s and 2 s
+    assert counts["/gearbox3/sim/truth"] == 3        # the start, then at 1 s and 2 s
     block_qos, = qos_profiles_from_yaml(topics["/gearbox3/vibration/block"].offered_qos_profiles)
     assert (block_qos.reliability, block_qos.depth) == (ReliabilityPolicy.RELIABLE, 20)
     assert fractions[-1] == 1.0 and len(fractions) == 50

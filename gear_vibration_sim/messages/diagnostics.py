@@ -42,6 +42,64 @@ def operating_point(engine: StreamingEngine) -> dict[str, float | int]:
     }
 
 
+def true_state(engine: StreamingEngine, seed: int | None) -> dict[str, float | int]:
+    """What the simulator is doing, as the ``sim/truth`` topic states it: the crack (depth 0,
+    angle 0 and tooth -1 when healthy), the speed and torque set points, the noise level and the
+    seed (-1 if the run has none)."""
+    point = operating_point(engine)
+    return {key: point[key] for key in ("crack_depth_mm", "crack_angle_deg", "cracked_tooth",
+                                        "speed_rpm", "torque_Nm", "noise_std")} | {
+        "seed": -1 if seed is None else int(seed)}
+
+
+class TruthTracker:
+    """When the ``sim/truth`` topic publishes, and what: one builder for the node and the writer.
+
+    The state is compared with the last one published at every point where it may have changed
+    (before each block, after each crack schedule step); a new state is stamped with the sample
+    it took effect at and keeps that stamp when it is repeated once a second.
+
+    Parameters
+    ----------
+    gearbox_name : str
+        ``hardware_id`` and part of the status name.
+    seed : int or None
+        The run's seed (stated in every message).
+    """
+
+    def __init__(self, gearbox_name: str, seed: int | None):
+        self._gearbox_name = gearbox_name
+        self._seed = seed
+        self._state: dict[str, float | int] | None = None
+        self._latest: DiagnosticArray | None = None
+
+    def observe(self, engine: StreamingEngine, sample_index: int,
+                stamp_ns: int) -> DiagnosticArray | None:
+        """The message of the engine's state if it differs from the last one published.
+
+        Parameters
+        ----------
+        engine : StreamingEngine
+            Its state from sample ``sample_index`` on.
+        sample_index : int
+            First sample simulated in this state.
+        stamp_ns : int
+            That sample's stamp, ns (the message's ``header.stamp``).
+        """
+        state = true_state(engine, self._seed)
+        if state == self._state:
+            return None
+        self._state = state
+        self._latest = diagnostics_message(stamp_ns, self._gearbox_name, DiagnosticStatus.OK,
+                                           "true state", state | {"sample_index": sample_index})
+        return self._latest
+
+    @property
+    def latest(self) -> DiagnosticArray | None:
+        """The last message of :meth:`observe` (``None`` before the first), for the 1 Hz repeat."""
+        return self._latest
+
+
 def diagnostics_message(stamp_ns: int, gearbox_name: str, level: bytes, message: str,
                         values: Mapping[str, float | int | str]) -> DiagnosticArray:
     """A ``DiagnosticArray`` with the one status of a simulated gearbox.

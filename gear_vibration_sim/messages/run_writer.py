@@ -7,6 +7,11 @@ record`` of the node therefore differ only in ``log_time`` (the receive time the
 only a live run has: the ``/diagnostics`` status here carries the operating point and the counts
 but no ``lag_s``, ``overruns``, ``cpu_percent`` or ``seed``, and is stamped at every whole simulated second
 after the start.
+
+Ground truth: ``sim/truth`` holds the engine's state before the first block and whenever it has
+changed since the previous block (a change made to the engine between two :meth:`McapRunWriter.write_block`
+calls, before the next ``advance``, takes effect at that block's first sample), and the state in
+force again at every whole simulated second (logged then, ``header.stamp`` still the change's).
 """
 
 from __future__ import annotations
@@ -22,8 +27,14 @@ from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
 from gear_vibration_sim.units import NS_PER_S
 from gear_vibration_sim.validation import require_int
 
-from .diagnostics import diagnostics_message, operating_point
-from .topics import DEFAULT_DASHBOARD_RATE_HZ, DIAGNOSTICS_TOPIC, MessageBuilder, topic_layout
+from .diagnostics import TruthTracker, diagnostics_message, operating_point
+from .topics import (
+    DEFAULT_DASHBOARD_RATE_HZ,
+    DIAGNOSTICS_TOPIC,
+    TRUTH_TOPIC,
+    MessageBuilder,
+    topic_layout,
+)
 
 
 def absolute_topic(namespace: str, name: str) -> str:
@@ -69,6 +80,8 @@ class McapRunWriter:
         self._namespace = namespace
         self._builder = MessageBuilder.for_engine(engine, frame_id, dashboard_rate_hz, start_stamp_ns)
         self._bag = BagWriter(path, overwrite=overwrite)
+        self._truth = TruthTracker(frame_id, engine.seed)
+        self._truth_topic = absolute_topic(namespace, TRUTH_TOPIC)
         self._topics_added = False
         self._blocks = 0
         self._samples = 0
@@ -84,6 +97,10 @@ class McapRunWriter:
                 self._bag.add_topic(absolute_topic(self._namespace, spec.name), spec.msg_type, spec.qos)
             self._topics_added = True
             self._start_index = block.start_index
+        stamp_ns = self._builder.sample_stamp_ns(block.start_index)
+        truth = self._truth.observe(self._engine, block.start_index, stamp_ns)
+        if truth is not None:
+            self._bag.write(self._truth_topic, truth, stamp_ns)
         for topic, msg, stamp_ns in self._builder.build(block):
             self._bag.write(absolute_topic(self._namespace, topic), msg, stamp_ns)
         self._blocks += 1
@@ -100,6 +117,7 @@ class McapRunWriter:
             self._bag.write(DIAGNOSTICS_TOPIC,
                             diagnostics_message(stamp_ns, self._frame_id, DiagnosticStatus.OK,
                                                 "offline simulation", values), stamp_ns)
+            self._bag.write(self._truth_topic, self._truth.latest, stamp_ns)
             self._next_status_s += 1
 
     def close(self) -> None:

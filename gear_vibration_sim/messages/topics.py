@@ -14,7 +14,11 @@ Topic names are relative, so ``--ros-args -r __ns:=/gearbox1`` moves all of them
   ``y`` = mesh force in N, ``z`` = mesh stiffness in N/m;
 * ``tach`` (``sensor_msgs/TimeReference``): once per pinion revolution;
 * ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``): 1 Hz status, built by the node and the
-  offline writer with :func:`diagnostics_message`.
+  offline writer with :func:`diagnostics_message`;
+* ``sim/truth`` (``diagnostic_msgs/DiagnosticArray``): the simulator's true state, published when
+  it changes and repeated once a second, stamped with the sample it took effect at (built by
+  :class:`~.diagnostics.TruthTracker`; transient local, depth 1: a late subscriber gets the
+  state in force).
 
 Time stamps. Sample ``k`` of a run was acquired at ``start_stamp_ns + k / sample_rate`` (exact
 integer arithmetic, rounded to the nanosecond), whatever clock the start stamp comes from.
@@ -42,7 +46,8 @@ publishes it; ``time_ref`` is the pulse instant; ``source`` is ``"pinion"``.
 QoS. Every publisher is reliable, keep-last, volatile (REP 2003: a reliable publisher serves both
 reliable and best-effort subscribers, e.g. ``qos_profile_sensor_data``). The histories hold one
 second of messages, the most the node publishes in one catch-up burst, so a reliable subscriber
-that keeps up never loses a message even when the node catches up.
+that keeps up never loses a message even when the node catches up. The exception is ``sim/truth``:
+transient local with depth 1, a latched state rather than a stream.
 """
 
 from __future__ import annotations
@@ -76,6 +81,7 @@ GEAR_DISPLACEMENT_TOPIC = "dashboard/gear_displacement"
 MESH_TOPIC = "dashboard/mesh"
 TACH_TOPIC = "tach"
 DIAGNOSTICS_TOPIC = "/diagnostics"
+TRUTH_TOPIC = "sim/truth"
 
 TACH_SOURCE = "pinion"
 DEFAULT_DASHBOARD_RATE_HZ = 800.0
@@ -140,6 +146,9 @@ def topic_layout(sample_rate_hz: float, block_samples: int,
         TopicSpec(TACH_TOPIC, TimeReference, _reliable(tach_depth)),
         # rclpy's default depth, as diagnostic_updater publishers use.
         TopicSpec(DIAGNOSTICS_TOPIC, DiagnosticArray, _reliable(10)),
+        TopicSpec(TRUTH_TOPIC, DiagnosticArray, QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL)),
     )
 
 

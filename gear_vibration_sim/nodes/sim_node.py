@@ -30,19 +30,20 @@ from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any, Mapping
 
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.messages.diagnostics import diagnostics_message, operating_point
+from gear_vibration_sim.messages.diagnostics import TruthTracker, diagnostics_message, operating_point
 from gear_vibration_sim.messages.topics import (
     BLOCK_TOPIC,
     BURST_S,
     DEFAULT_DASHBOARD_RATE_HZ,
     DIAGNOSTICS_TOPIC,
+    TRUTH_TOPIC,
     MessageBuilder,
     dashboard_decimation,
     topic_layout,
@@ -160,10 +161,12 @@ class SimNode(Node):
         self._topic_publishers = {
             spec.name: self.create_publisher(
                 spec.msg_type, spec.name, spec.qos,
-                qos_overriding_options=None if spec.name == DIAGNOSTICS_TOPIC
+                qos_overriding_options=None if spec.name in (DIAGNOSTICS_TOPIC, TRUTH_TOPIC)
                 else QoSOverridingOptions.with_default_policies())
             for spec in topic_layout(sample_rate_hz, self.block_samples, dashboard_rate_hz)}
         self._builder: MessageBuilder | None = None
+        self._truth = TruthTracker(self.gearbox_name, self.seed)
+        self._due_truth: list[DiagnosticArray] = []
         self._dashboard_rate_hz = dashboard_rate_hz
 
         self.blocks_published = 0
@@ -316,16 +319,24 @@ class SimNode(Node):
         engine = self._engine
         end = engine.samples_emitted + self.block_samples
         parts, applied = [], None
+        self._observe_truth(engine.samples_emitted)
         while self._pending_changes and self._pending_changes[0].sample_index < end:
             applied = self._pending_changes.pop(0)
             if applied.sample_index > engine.samples_emitted:
                 parts.append(engine.advance(applied.sample_index - engine.samples_emitted))
             engine.set_crack(applied.crack)
             self._crack = applied.crack
+            self._observe_truth(applied.sample_index)
         parts.append(engine.advance(end - engine.samples_emitted))
         if applied is not None:
             self._show_crack_in_parameters(applied)
         return SimulationBlock.concatenate(parts)
+
+    def _observe_truth(self, sample_index: int) -> None:
+        """Queue a ``sim/truth`` message if the engine's state changed before ``sample_index``."""
+        truth = self._truth.observe(self._engine, sample_index, self._builder.sample_stamp_ns(sample_index))
+        if truth is not None:
+            self._due_truth.append(truth)
 
     def _show_crack_in_parameters(self, change: CrackChange) -> None:
         """Make crack_depth_mm / crack_angle_deg show the crack the schedule put in force (the
@@ -350,6 +361,10 @@ class SimNode(Node):
         with publishing_until_shutdown(self.context):
             for _ in range(min(due, self._max_blocks_per_tick)):
                 block = self._next_block()
+                # The state first: a subscriber knows what a block shows when the block arrives.
+                for truth in self._due_truth:
+                    self._topic_publishers[TRUTH_TOPIC].publish(truth)
+                self._due_truth.clear()
                 for topic, msg, _ in self._builder.build(block):
                     self._topic_publishers[topic].publish(msg)
                 self.blocks_published += 1
@@ -389,3 +404,5 @@ class SimNode(Node):
         with publishing_until_shutdown(self.context):
             self._topic_publishers[DIAGNOSTICS_TOPIC].publish(
                 diagnostics_message(now_ns, self.gearbox_name, level, message, values))
+            if self._truth.latest is not None:
+                self._topic_publishers[TRUTH_TOPIC].publish(self._truth.latest)
