@@ -19,7 +19,7 @@ FOUNDATION = {"gear_vibration_sim.errors", "gear_vibration_sim.validation",
               "gear_vibration_sim.units", "gear_vibration_sim.resources", "gear_monitor.errors",
               "gear_vibration_sim", "gear_monitor"}
 RANKS = {"model": 1, "numerics": 2, "detection": 3, "bag": 4, "messages": 5, "offline": 6,
-         "nodes": 7, "dashboard": 7, "cli": 8}
+         "scoring": 6.5, "nodes": 7, "dashboard": 7, "cli": 8}
 CORE_FOLDERS = ("gear_vibration_sim/model", "gear_vibration_sim/numerics", "gear_monitor/detection")
 #: Packages a core module must run without.
 ROS_AND_MCAP = ("rclpy", "rcl_interfaces", "rosidl_runtime_py", "builtin_interfaces", "std_msgs",

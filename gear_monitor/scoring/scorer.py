@@ -1,0 +1,283 @@
+"""Score a detector against the ground truth of simulated recordings.
+
+Each recording's truth is its ``sim/truth`` topic (see docs/ros_interface.md): the crack depth in
+force from each stamp on. The detector (:mod:`.detectors`) is run block by block over the
+recording and its decisions are judged by the truth at their ``time_s``:
+
+* a **crack episode** is a stretch of one crack grade: the depth binned to the nearest of
+  :data:`GRADES_MM` (0.5, 1.0, 1.5, 2.0 mm), from the stamp the truth enters the grade (the
+  onset) to the next change of grade or the end of the recording. It is detected at WARN by the
+  first decision of level warn or error in it, at ERROR by the first of level error; the delay
+  is that decision's ``time_s`` minus the onset. The probability of detection (POD) of a grade is
+  the fraction of its episodes detected.
+* **healthy running** is the time the truth's depth is 0; every warn or error decision in it is
+  a false alarm (``false_alarms_per_hour``), and so is every rise from ok to warn or error
+  (``false_alarm_onsets_per_hour``: the alarms an operator would see).
+
+Reading: the truth and the blocks are cut out of their chunks through the message indexes
+(:func:`gear_vibration_sim.bag.indexed.recorded_messages`), blocks decoded from their CDR bytes
+(:func:`gear_vibration_sim.messages.block_cdr.decode_block`), as :mod:`gear_monitor.offline.analysis` does.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import os
+import statistics
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message
+
+from gear_monitor.errors import MonitorError
+from gear_monitor.offline.analysis import RecordingError, find_block_topic
+from gear_vibration_sim.bag.indexed import recorded_messages
+from gear_vibration_sim.bag.reader import BagReader
+from gear_vibration_sim.messages.block_cdr import decode_block
+from gear_vibration_sim.messages.topics import TRUTH_TOPIC
+from gear_vibration_sim.units import NS_PER_S
+
+from .detectors import Decision, Detector, StreamInfo, block_times_s
+
+#: Crack grades, mm: a depth counts as the nearest of them.
+GRADES_MM = (0.5, 1.0, 1.5, 2.0)
+_S_PER_HOUR = 3600.0
+
+
+class TruthError(MonitorError):
+    """A recording has no ground truth to score against."""
+
+
+def grade_mm(depth_mm: float) -> float:
+    """The grade of a crack depth: 0 when healthy, else the nearest of :data:`GRADES_MM`."""
+    if depth_mm <= 0.0:
+        return 0.0
+    return min(GRADES_MM, key=lambda grade: (abs(grade - depth_mm), grade))
+
+
+@dataclass(frozen=True)
+class TruthChange:
+    """The state in force from ``time_s`` (stream time, s) on."""
+
+    time_s: float
+    values: dict[str, str]
+
+    @property
+    def depth_mm(self) -> float:
+        return float(self.values["crack_depth_mm"])
+
+
+def read_truth(path: str | os.PathLike) -> tuple[str, list[TruthChange]]:
+    """The truth topic of a recording and its changes in time order (repeats dropped).
+
+    Raises
+    ------
+    TruthError
+        If the recording has no (single) ``.../sim/truth`` topic or it is empty.
+    """
+    with BagReader(path) as reader:
+        topics = sorted(name for name in reader.topics if name.rstrip("/").endswith(TRUTH_TOPIC))
+    if len(topics) != 1:
+        raise TruthError(f"{path}: {'no' if not topics else 'several'} {TRUTH_TOPIC} topic"
+                         f"{'' if not topics else 's (' + ', '.join(topics) + ')'}: record with "
+                         f"gear-sim simulate --out, which writes the ground truth")
+    changes: dict[int, TruthChange] = {}
+    for _, payload in recorded_messages(path, topics):
+        status = deserialize_message(payload, DiagnosticArray)
+        stamp_ns = status.header.stamp.sec * NS_PER_S + status.header.stamp.nanosec
+        changes[stamp_ns] = TruthChange(stamp_ns / NS_PER_S, {kv.key: kv.value for kv in status.status[0].values})
+    if not changes:
+        raise TruthError(f"{path}: {topics[0]} holds no messages")
+    return topics[0], [changes[stamp] for stamp in sorted(changes)]
+
+
+@dataclass
+class Episode:
+    """One stretch of one crack grade, and what the detector said in it."""
+
+    grade_mm: float
+    depth_mm: float
+    onset_s: float
+    end_s: float
+    first_warn_s: float | None = None
+    first_error_s: float | None = None
+    score_at_warn: float | None = None
+    score_at_error: float | None = None
+    severity_at_warn: float | None = None
+    severity_at_error: float | None = None
+
+    def take(self, decision: Decision) -> None:
+        if decision.rank >= 1 and self.first_warn_s is None:
+            self.first_warn_s, self.score_at_warn = decision.time_s, decision.score
+            self.severity_at_warn = decision.severity
+        if decision.rank == 2 and self.first_error_s is None:
+            self.first_error_s, self.score_at_error = decision.time_s, decision.score
+            self.severity_at_error = decision.severity
+
+
+@dataclass
+class RecordingScore:
+    """One recording: its crack episodes, its healthy time and false alarms."""
+
+    recording: str
+    duration_s: float
+    healthy_s: float
+    decisions: int
+    false_alarms: int
+    false_alarm_onsets: int
+    episodes: list[Episode] = field(default_factory=list)
+
+
+def _segments(truth: list[TruthChange], end_s: float) -> list[tuple[float, float, float, float]]:
+    """``(start_s, end_s, grade_mm, depth_mm)`` of each stretch of one grade."""
+    segments: list[list[float]] = []
+    for k, change in enumerate(truth):
+        stop = truth[k + 1].time_s if k + 1 < len(truth) else end_s
+        grade = grade_mm(change.depth_mm)
+        if segments and segments[-1][2] == grade:
+            segments[-1][1] = stop
+        else:
+            segments.append([change.time_s, stop, grade, change.depth_mm])
+    return [tuple(s) for s in segments if s[1] > s[0]]
+
+
+def score_recording(path: str | os.PathLike, detector: Detector) -> RecordingScore:
+    """Run ``detector`` over one recording and judge its decisions by the recording's truth.
+
+    Raises
+    ------
+    TruthError
+        No ground truth in the recording.
+    RecordingError
+        No (single) block topic, or no blocks.
+    """
+    _, truth = read_truth(path)
+    with BagReader(path) as reader:
+        topic = find_block_topic(reader)
+    decisions: list[Decision] = []
+    start_s = end_s = math.nan
+    for _, payload in recorded_messages(path, [topic]):
+        block = decode_block(payload)
+        times = block_times_s(block)
+        if math.isnan(start_s):
+            start_s = float(times[0])
+            rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 else math.nan
+            first = truth[0].values
+            detector.reset(StreamInfo(os.fspath(path), block.frame_id, float(rate),
+                                      float(first["speed_rpm"]), float(first["torque_Nm"])))
+        decision = detector.update(block)
+        if decision is not None:
+            decisions.append(decision)
+        end_s = float(times[-1])
+    if math.isnan(start_s):
+        raise RecordingError(f"{path}: {topic} holds no blocks")
+    segments = _segments(truth, end_s)
+    starts = [s[0] for s in segments]
+    episodes = {k: Episode(grade, depth, start, stop)
+                for k, (start, stop, grade, depth) in enumerate(segments) if grade > 0}
+    false_alarms = onsets = 0
+    previous_rank = 0
+    for decision in decisions:
+        k = bisect.bisect_right(starts, decision.time_s) - 1
+        if k < 0:
+            continue            # before the first truth: not judged
+        if k in episodes:
+            episodes[k].take(decision)
+        elif decision.rank >= 1:
+            false_alarms += 1
+            onsets += previous_rank == 0
+        previous_rank = decision.rank
+    healthy_s = sum(stop - start for start, stop, grade, _ in segments if grade == 0)
+    return RecordingScore(os.fspath(path), end_s - start_s, healthy_s, len(decisions), false_alarms,
+                          onsets, list(episodes.values()))
+
+
+def _stats(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"mean": None, "median": None, "max": None}
+    return {"mean": statistics.fmean(values), "median": statistics.median(values), "max": max(values)}
+
+
+def summarize(scores: Iterable[RecordingScore]) -> dict[str, Any]:
+    """The suite's figures: per grade POD and delays at WARN and ERROR, the score and severity
+    at detection; false alarms per hour of healthy running. JSON-ready (``None`` for none)."""
+    scores = list(scores)
+    healthy_h = sum(s.healthy_s for s in scores) / _S_PER_HOUR
+    grades = []
+    for grade in GRADES_MM:
+        episodes = [e for s in scores for e in s.episodes if e.grade_mm == grade]
+        if not episodes:
+            continue
+        row: dict[str, Any] = {"grade_mm": grade, "episodes": len(episodes)}
+        for level in ("warn", "error"):
+            detected = [e for e in episodes if getattr(e, f"first_{level}_s") is not None]
+            row[f"pod_{level}"] = len(detected) / len(episodes)
+            row[f"delay_{level}_s"] = _stats([getattr(e, f"first_{level}_s") - e.onset_s for e in detected])
+            scored = [getattr(e, f"score_at_{level}") for e in detected]
+            scored = [x for x in scored if x is not None and math.isfinite(x)]
+            row[f"score_at_{level}"] = statistics.fmean(scored) if scored else None
+            graded = [getattr(e, f"severity_at_{level}") for e in detected]
+            graded = [x for x in graded if x is not None]
+            row[f"severity_at_{level}"] = statistics.fmean(graded) if graded else None
+        grades.append(row)
+    false_alarms = sum(s.false_alarms for s in scores)
+    onsets = sum(s.false_alarm_onsets for s in scores)
+    return _finite({
+        "recordings": len(scores),
+        "healthy_hours": healthy_h,
+        "false_alarms": false_alarms,
+        "false_alarms_per_hour": false_alarms / healthy_h if healthy_h > 0 else None,
+        "false_alarm_onsets": onsets,
+        "false_alarm_onsets_per_hour": onsets / healthy_h if healthy_h > 0 else None,
+        "grades": grades,
+        "per_recording": [asdict(s) for s in scores],
+    })
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with every non-finite float as None, for JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _finite(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_finite(item) for item in value]
+    return value
+
+
+def score_suite(directory: str | os.PathLike, detector: Detector) -> dict[str, Any]:
+    """:func:`summarize` of :func:`score_recording` over every ``.mcap`` in ``directory``.
+
+    Raises
+    ------
+    TruthError
+        If the directory holds no ``.mcap``, or as :func:`score_recording`.
+    """
+    paths = sorted(Path(directory).glob("*.mcap"))
+    if not paths:
+        raise TruthError(f"{directory}: no .mcap recordings")
+    return summarize(score_recording(path, detector) for path in paths)
+
+
+def report_text(summary: dict[str, Any], detector_name: str) -> str:
+    """A table a person reads at a glance."""
+    def number(value: Any, fmt: str) -> str:
+        return "-" if value is None else format(value, fmt)
+
+    lines = [f"{detector_name}: {summary['recordings']} recordings, "
+             f"{summary['healthy_hours'] * _S_PER_HOUR:.1f} s healthy",
+             "grade_mm  episodes  POD_warn  delay_warn_s  POD_error  delay_error_s  score@warn  severity@warn"]
+    for row in summary["grades"]:
+        lines.append(f"{row['grade_mm']:8.1f}  {row['episodes']:8d}  {row['pod_warn']:8.2f}  "
+                     f"{number(row['delay_warn_s']['median'], '12.3f'):>12}  {row['pod_error']:9.2f}  "
+                     f"{number(row['delay_error_s']['median'], '13.3f'):>13}  "
+                     f"{number(row['score_at_warn'], '10.3g'):>10}  {number(row['severity_at_warn'], '13.2f'):>13}")
+    lines.append(f"false alarms: {summary['false_alarms']} decisions "
+                 f"({number(summary['false_alarms_per_hour'], '.3g')} /h), "
+                 f"{summary['false_alarm_onsets']} onsets "
+                 f"({number(summary['false_alarm_onsets_per_hour'], '.3g')} /h of healthy running)")
+    lines.append("(delays: median over the detected episodes, s from the truth onset)")
+    return "\n".join(lines)
