@@ -12,6 +12,8 @@ info
 monitor, analyze, baseline, fig13
     The crack monitor node, its offline analysis of a recording, a baseline file from a healthy
     recording, and the paper's Fig. 13 (:mod:`gear_monitor.cli.monitor`).
+score
+    A detector scored against the ground truth of simulated recordings (:mod:`gear_monitor.cli.score`).
 dashboard
     The live web dashboard (:mod:`gear_monitor.nodes.dashboard_node`).
 demo
@@ -34,7 +36,7 @@ from typing import Sequence
 from gear_vibration_sim.cli.commands import Command, run_command_line
 from gear_vibration_sim.cli.commands import build_parser as build_program_parser
 
-from . import dashboard, demo, monitor, record, replay
+from . import dashboard, demo, monitor, record, replay, score
 
 PROG = "gear-monitor"
 DESCRIPTION = """\
@@ -85,6 +87,7 @@ COMMANDS: dict[str, Command] = {
                            "  gear-monitor info --recover killed.mcap"),
     "demo": demo.COMMAND,
     **monitor.COMMANDS,
+    "score": score.COMMAND,
     "dashboard": Command("the live web dashboard of every gearbox found",
                          dashboard.add_arguments, dashboard.run,
                          epilog="examples:\n  gear-monitor dashboard\n"

@@ -1,0 +1,71 @@
+"""``gear-monitor score DIR --detector module:Class``: a detector scored against the ground truth
+of the recordings in a directory (:mod:`gear_monitor.scoring.scorer`).
+
+Light module: the scorer, the detector and their numpy/rclpy/mcap imports load in :func:`run`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any, Sequence
+
+from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.errors import ParameterError
+
+DEFAULT_DETECTOR = "gear_monitor.scoring.detectors:MonitorDetector"
+HELP = "score a detector against the ground truth of simulated recordings"
+DESCRIPTION = """\
+Runs a detector block by block over every .mcap in DIR (recordings of 'gear-sim simulate --out',
+which carry the simulator's true state on <ns>/sim/truth) and scores its decisions: per crack
+grade (depth binned to 0.5, 1.0, 1.5, 2.0 mm) the probability of detection and the delay from
+the truth's onset to the first WARN and the first ERROR, and false alarms per hour of healthy
+running. A detector is any class with reset(info) and update(block) -> Decision | None
+(gear_monitor.scoring.detectors.Detector)."""
+EPILOG = f"""\
+examples:
+  gear-monitor score suite/
+  gear-monitor score suite/ --detector gear_monitor.scoring.detectors:RmsDetector --json
+  gear-monitor score suite/ --detector {DEFAULT_DETECTOR} --option baseline_revolutions=80"""
+
+
+def _option(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE``, the value read as JSON when it is JSON (numbers, true, lists), else as text."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected KEY=VALUE")
+    try:
+        return key, json.loads(value)
+    except ValueError:
+        return key, value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("directory", metavar="DIR", help="directory of .mcap recordings with ground truth")
+    parser.add_argument("--detector", default=DEFAULT_DETECTOR, metavar="MODULE:CLASS",
+                        help=f"detector class, made with the --option arguments (default {DEFAULT_DETECTOR})")
+    parser.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
+                        help="keyword argument of the detector class (repeatable)")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+
+
+def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
+    from pathlib import Path
+
+    from gear_monitor.scoring.detectors import load_detector
+    from gear_monitor.scoring.scorer import report_text, score_suite
+
+    if not Path(options.directory).is_dir():
+        raise ParameterError("DIR", options.directory, "an existing directory")
+    detector = load_detector(options.detector, dict(options.option))
+    summary = score_suite(options.directory, detector)
+    summary["detector"] = options.detector
+    summary["options"] = dict(options.option)
+    if options.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(report_text(summary, options.detector.rpartition(":")[2]))
+    return 0
+
+
+COMMAND = Command(HELP, add_arguments, run, EPILOG, DESCRIPTION)

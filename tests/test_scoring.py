@@ -1,0 +1,184 @@
+"""The scorer on detectors of known behaviour, the two built-in detectors, and ``gear-monitor score``
+(small recordings written as ``gear-sim simulate --out`` writes them; no ROS processes)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from gear_monitor.cli.main import main
+from gear_monitor.scoring.detectors import (
+    Decision,
+    Detector,
+    DetectorLoadError,
+    MonitorDetector,
+    RmsDetector,
+    StreamInfo,
+    block_times_s,
+    load_detector,
+)
+from gear_monitor.scoring.scorer import TruthError, grade_mm, read_truth, score_recording, score_suite
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.messages.run_writer import McapRunWriter
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
+
+RATE = DEFAULT_SAMPLE_RATE_HZ
+BLOCK = round(0.05 * RATE)
+BLOCKS_PER_S = 20
+#: name: (seconds, seed, {block index: crack depth from that block on, mm})
+SUITE = {
+    "healthy.mcap": (5.0, 1, {}),
+    "cracked.mcap": (6.0, 2, {70: 2.0}),                 # 2.0 mm from 3.5 s
+    "growing.mcap": (4.0, 3, {40: 1.0, 60: 2.0}),        # 1.0 mm from 2 s, 2.0 mm from 3 s
+}
+HEALTHY_BLOCKS = 100 + 70 + 40
+#: Short recordings: the monitor learns from 80 revolutions (2 s at 2400 rpm).
+MONITOR_OPTIONS = {"baseline_revolutions": 80}
+
+
+@pytest.fixture(scope="module")
+def suite(paper_pair, tmp_path_factory):
+    directory = tmp_path_factory.mktemp("suite")
+    for name, (seconds, seed, changes) in SUITE.items():
+        engine = StreamingEngine(paper_pair, seed=seed)
+        with McapRunWriter(directory / name, engine, frame_id="gb") as writer:
+            for k in range(round(seconds * BLOCKS_PER_S)):
+                if k in changes:
+                    engine.set_crack(RootCrack.from_mm_deg(changes[k], 50.0))
+                writer.write_block(engine.advance(BLOCK))
+    return directory
+
+
+class AlwaysAlarms:
+    """ERROR at the end of every block."""
+
+    def reset(self, info: StreamInfo) -> None:
+        pass
+
+    def update(self, block) -> Decision:
+        return Decision(float(block_times_s(block)[-1]), "error", 1.0)
+
+
+class NeverAlarms:
+    """OK at the end of every block."""
+
+    def reset(self, info: StreamInfo) -> None:
+        pass
+
+    def update(self, block) -> Decision:
+        return Decision(float(block_times_s(block)[-1]), "ok", 0.0)
+
+
+class Oracle:
+    """ERROR from the first sample of a cracked block on, OK before: it reads the truth."""
+
+    def reset(self, info: StreamInfo) -> None:
+        self.truth = read_truth(info.recording)[1]
+
+    def update(self, block) -> Decision:
+        start_s = float(block_times_s(block)[0])
+        depth = [change.depth_mm for change in self.truth if change.time_s <= start_s][-1]
+        return Decision(start_s, "error" if depth > 0 else "ok", depth)
+
+
+def _grades(summary):
+    return {row["grade_mm"]: row for row in summary["grades"]}
+
+
+def test_the_test_detectors_are_detectors():
+    for detector in (AlwaysAlarms(), NeverAlarms(), Oracle(), MonitorDetector(), RmsDetector()):
+        assert isinstance(detector, Detector)
+
+
+def test_always_alarms_detects_every_grade_one_block_late_and_false_alarms_at_its_rate(suite):
+    summary = score_suite(suite, AlwaysAlarms())
+    grades = _grades(summary)
+    assert sorted(grades) == [1.0, 2.0]
+    assert grades[2.0]["episodes"] == 2 and grades[1.0]["episodes"] == 1
+    for row in grades.values():
+        assert row["pod_warn"] == row["pod_error"] == 1.0
+        # The first decision in an episode ends the block that starts at its onset.
+        assert row["delay_warn_s"]["max"] == pytest.approx((BLOCK - 1) / RATE, abs=1e-6)
+        assert row["delay_error_s"]["median"] == pytest.approx((BLOCK - 1) / RATE, abs=1e-6)
+    assert summary["false_alarms"] == HEALTHY_BLOCKS
+    assert summary["false_alarm_onsets"] == len(SUITE)        # one rise per recording
+    # Healthy time runs from each recording's first sample to its onset (or last sample).
+    healthy_s = HEALTHY_BLOCKS / BLOCKS_PER_S - 1 / RATE
+    assert summary["healthy_hours"] * 3600 == pytest.approx(healthy_s, abs=1e-6)
+    assert summary["false_alarms_per_hour"] == pytest.approx(BLOCKS_PER_S * 3600, rel=1e-3)
+
+
+def test_never_alarms_detects_nothing_and_never_false_alarms(suite):
+    summary = score_suite(suite, NeverAlarms())
+    for row in summary["grades"]:
+        assert row["pod_warn"] == row["pod_error"] == 0.0
+        assert row["delay_warn_s"]["median"] is None
+    assert summary["false_alarms"] == summary["false_alarm_onsets"] == 0
+    assert summary["false_alarms_per_hour"] == 0.0
+
+
+def test_an_alarm_exactly_at_onset_has_no_delay_and_no_false_alarm(suite):
+    summary = score_suite(suite, Oracle())
+    for row in summary["grades"]:
+        assert row["pod_warn"] == row["pod_error"] == 1.0
+        assert row["delay_error_s"]["max"] == pytest.approx(0.0, abs=1e-9)
+        assert row["score_at_error"] == row["grade_mm"]            # the oracle's score is the depth
+    assert summary["false_alarms"] == 0
+
+
+def test_the_monitor_raises_error_on_the_crack_and_nothing_on_the_healthy_run(suite):
+    detector = MonitorDetector(**MONITOR_OPTIONS)
+    cracked = score_recording(suite / "cracked.mcap", detector)
+    episode, = cracked.episodes
+    assert (episode.grade_mm, episode.onset_s) == (2.0, pytest.approx(3.5))
+    assert episode.first_error_s is not None and episode.first_error_s > episode.onset_s
+    assert episode.severity_at_error >= 1
+    assert cracked.false_alarms == 0
+    healthy = score_recording(suite / "healthy.mcap", detector)       # reset between recordings
+    assert healthy.decisions > 0 and healthy.false_alarms == 0 and healthy.episodes == []
+
+
+def test_the_rms_detector_warns_on_the_crack_and_nothing_on_the_healthy_run(suite):
+    detector = RmsDetector()
+    cracked = score_recording(suite / "cracked.mcap", detector)
+    episode, = cracked.episodes
+    assert episode.first_warn_s is not None and episode.score_at_warn >= detector.k_warn
+    assert cracked.false_alarms == 0
+    healthy = score_recording(suite / "healthy.mcap", detector)
+    # One decision per block once learned (2.25 s of the 5 s): revolutions of 640 samples.
+    assert healthy.decisions == 5 * BLOCKS_PER_S - 45 and healthy.false_alarms == 0
+
+
+def test_score_command_prints_a_table_and_json(suite, capsys):
+    assert main(["score", str(suite), "--detector", "gear_monitor.scoring.detectors:RmsDetector",
+                 "--option", "k_warn=3"]) == 0
+    table = capsys.readouterr().out
+    assert table.startswith("RmsDetector: 3 recordings") and "false alarms:" in table
+    assert main(["score", str(suite), "--detector", f"{__name__}:NeverAlarms", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["recordings"] == 3 and summary["false_alarms"] == 0
+    assert {row["grade_mm"] for row in summary["grades"]} == {1.0, 2.0}
+
+
+def test_bad_detectors_and_suites_are_refused(tmp_path, capsys):
+    with pytest.raises(DetectorLoadError, match="module:Class"):
+        load_detector("RmsDetector")
+    with pytest.raises(DetectorLoadError, match="No module named"):
+        load_detector("no_such_module:X")
+    with pytest.raises(DetectorLoadError, match="reset"):
+        load_detector("builtins:dict")
+    with pytest.raises(ParameterError, match="k_error"):
+        RmsDetector(k_warn=5.0, k_error=2.0)
+    with pytest.raises(ParameterError, match="level"):
+        Decision(0.0, "alarm")
+    with pytest.raises(TruthError, match="no .mcap"):
+        score_suite(tmp_path, NeverAlarms())
+    assert main(["score", str(tmp_path / "missing")]) == 2
+    assert "DIR" in capsys.readouterr().err
+
+
+def test_depths_count_as_the_nearest_grade():
+    assert [grade_mm(d) for d in (0.0, 0.2, 0.74, 0.76, 1.3, 1.9, 2.38)] == [0.0, 0.5, 0.5, 1.0, 1.5, 2.0, 2.0]
