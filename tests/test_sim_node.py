@@ -55,6 +55,7 @@ TOPICS = {
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 BLOCKS = f"{NAMESPACE}/vibration/block"
+TRUTH = f"{NAMESPACE}/sim/truth"
 
 
 def _last_index(received) -> int:
@@ -77,6 +78,7 @@ def run():
     """Run the main scenario; returns what was recorded and answered."""
     recorder = TopicRecorder(TOPICS)
     best_effort = TopicRecorder({BLOCKS: TOPICS[BLOCKS]}, qos="sensor_data")
+    truth = TopicRecorder({TRUTH: "diagnostic_msgs/msg/DiagnosticArray"})
     node = RosProcess.python_module(NODE_MODULE, [
         "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", f"seed:={SEED}", *RATE_ARGS,
         "-p", "crack_schedule_times_s:=[2.0125]", "-p", "crack_schedule_depths_mm:=[1.0]",
@@ -109,8 +111,10 @@ def run():
         stderr = node.stderr
         node.close()
         messages = {topic: recorder.messages(topic) for topic in TOPICS}
+        messages[TRUTH] = truth.messages(TRUTH)
         recorder.close()
         best_effort.close()
+        truth.close()
     blocks = [(m.receive_ns, msg_to_block(m.msg), m.msg) for m in messages[BLOCKS]]
     return dict(messages=messages, blocks=blocks, publisher_qos=publisher_qos, block_depth=block_depth,
                 topic_names=topic_names, after_schedule=after_schedule, rejected=rejected,
@@ -243,6 +247,28 @@ def test_schedule_changes_the_crack_at_its_sample_and_the_parameters_show_it(run
     assert reference["changed"] > SCHEDULE_SAMPLE
     assert run["after_schedule"]["crack_depth_mm"] == pytest.approx(1.0)
     assert run["after_schedule"]["crack_angle_deg"] == pytest.approx(50.0)
+
+
+@pytest.mark.ros
+def test_truth_names_the_sample_of_each_crack_change_and_repeats_once_a_second(run, reference):
+    received = run["messages"][TRUTH]
+    start_ns = run["blocks"][0][1].stamp_ns - _first_index(run["blocks"][0][1]) * SAMPLE_NS
+    states = {}
+    for m in received:
+        values = {kv.key: kv.value for kv in m.msg.status[0].values}
+        states.setdefault(int(values["sample_index"]), []).append((values, _stamp_ns(TRUTH, m.msg)))
+    changes = sorted(states)
+    # The schedule step (mid-block) and the runtime change (at the next block), in that order.
+    assert [index for index in changes if index > 0] == [SCHEDULE_SAMPLE, reference["changed"]]
+    for index in changes:
+        values, stamp_ns = states[index][0]
+        assert stamp_ns == start_ns + index * SAMPLE_NS
+        assert values["seed"] == str(SEED) and values["speed_rpm"] == "2400"
+    assert states[SCHEDULE_SAMPLE][0][0]["crack_depth_mm"] == "1"
+    assert states[reference["changed"]][0][0]["crack_depth_mm"] == "2"
+    # The 1.0 mm state held from 2.0 s for more than a second: repeated with its own stamp.
+    assert len(states[SCHEDULE_SAMPLE]) >= 2
+    assert {stamp for _, stamp in states[SCHEDULE_SAMPLE]} == {start_ns + SCHEDULE_SAMPLE * SAMPLE_NS}
 
 
 @pytest.mark.ros
