@@ -33,6 +33,7 @@ setup(
         ("share/gear_monitor", ["resource/gear_monitor.package.xml"]),
         # Each package's share holds its own configuration (the gear pairs belong to the simulator).
         ("share/gear_vibration_sim/config", ["config/paper_table2.yaml", "config/sim.yaml"]),
+        ("share/gear_vibration_sim/config/scenarios", ["config/scenarios/smoke.yaml"]),
         ("share/gear_monitor/config", ["config/monitor.yaml"]),
     ] + [(f"lib/{package}", sorted(glob(f"ros2_executables/{package}/*")))
          for package in ROS_PACKAGES if glob(f"ros2_executables/{package}/*")],

@@ -8,6 +8,8 @@ simulate
     Offline run of the 6-DOF dynamics, faster than real time.
 run
     The ROS 2 simulator node (:mod:`gear_vibration_sim.cli.run`).
+scenario
+    Labelled recordings of a scenario file, in parallel (:mod:`gear_vibration_sim.cli.scenario`).
 
 The parser is built from light modules only; each command imports what it needs (numpy for
 ``tvms``; scipy and numba through the engine for ``simulate``; rclpy for ``run``) when it runs.
@@ -31,6 +33,7 @@ from gear_vibration_sim.numerics.limits import (
 from gear_vibration_sim.numerics.operating import OperatingProfile
 
 from . import run as node_command
+from . import scenario as scenario_command
 from .commands import Command, run_command_line
 from .commands import build_parser as build_program_parser
 
@@ -293,6 +296,7 @@ COMMANDS: dict[str, Command] = {
                "  gear-sim simulate --duration-s 1 --crack-depth-mm 1.0 --json\n"
                "  gear-sim simulate --duration-s 10 --out run.mcap --plot run.png"),
     "run": node_command.COMMAND,
+    "scenario": scenario_command.COMMAND,
 }
 
 
