@@ -18,7 +18,14 @@ from gear_monitor.scoring.detectors import (
     block_times_s,
     load_detector,
 )
-from gear_monitor.scoring.scorer import TruthError, grade_mm, read_truth, score_recording, score_suite
+from gear_monitor.scoring.scorer import (
+    TruthError,
+    auc,
+    grade_mm,
+    read_truth,
+    score_recording,
+    score_suite,
+)
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.run_writer import McapRunWriter
 from gear_vibration_sim.model.crack import RootCrack
@@ -116,6 +123,7 @@ def test_never_alarms_detects_nothing_and_never_false_alarms(suite):
     for row in summary["grades"]:
         assert row["pod_warn"] == row["pod_error"] == 0.0
         assert row["delay_warn_s"]["median"] is None
+        assert row["auc"] == 0.5                            # every score ties: no better than chance
     assert summary["false_alarms"] == summary["false_alarm_onsets"] == 0
     assert summary["false_alarms_per_hour"] == 0.0
 
@@ -126,6 +134,7 @@ def test_an_alarm_exactly_at_onset_has_no_delay_and_no_false_alarm(suite):
         assert row["pod_warn"] == row["pod_error"] == 1.0
         assert row["delay_error_s"]["max"] == pytest.approx(0.0, abs=1e-9)
         assert row["score_at_error"] == row["grade_mm"]            # the oracle's score is the depth
+        assert row["auc"] == 1.0
     assert summary["false_alarms"] == 0
 
 
@@ -178,6 +187,11 @@ def test_bad_detectors_and_suites_are_refused(tmp_path, capsys):
         score_suite(tmp_path, NeverAlarms())
     assert main(["score", str(tmp_path / "missing")]) == 2
     assert "DIR" in capsys.readouterr().err
+
+
+def test_auc_counts_pairs_ranked_right_and_ties_half():
+    assert auc([2.0, 3.0], [1.0, 2.0]) == 0.875
+    assert auc([0.0], [1.0, 2.0]) == 0.0 and auc([], [1.0]) is None
 
 
 def test_depths_count_as_the_nearest_grade():

@@ -13,6 +13,10 @@ recording and its decisions are judged by the truth at their ``time_s``:
 * **healthy running** is the time the truth's depth is 0; every warn or error decision in it is
   a false alarm (``false_alarms_per_hour``), and so is every rise from ok to warn or error
   (``false_alarm_onsets_per_hour``: the alarms an operator would see).
+* the **AUC** of a grade is the area under the ROC curve of the decisions' scores, the threshold
+  swept: the probability that a decision in an episode of the grade scores higher than one in
+  healthy running (ties count half; the Mann-Whitney form, Hanley & McNeil 1982). It judges the
+  score, not the levels.
 
 Reading: the truth and the blocks are cut out of their chunks through the message indexes
 (:func:`gear_vibration_sim.bag.indexed.recorded_messages`), blocks decoded from their CDR bytes
@@ -29,6 +33,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 
@@ -108,8 +113,11 @@ class Episode:
     score_at_error: float | None = None
     severity_at_warn: float | None = None
     severity_at_error: float | None = None
+    scores: list[float] = field(default_factory=list)
 
     def take(self, decision: Decision) -> None:
+        if math.isfinite(decision.score):
+            self.scores.append(decision.score)
         if decision.rank >= 1 and self.first_warn_s is None:
             self.first_warn_s, self.score_at_warn = decision.time_s, decision.score
             self.severity_at_warn = decision.severity
@@ -129,6 +137,8 @@ class RecordingScore:
     false_alarms: int
     false_alarm_onsets: int
     episodes: list[Episode] = field(default_factory=list)
+    #: Finite scores of the decisions in healthy running.
+    healthy_scores: list[float] = field(default_factory=list)
 
 
 def _segments(truth: list[TruthChange], end_s: float) -> list[tuple[float, float, float, float]]:
@@ -179,6 +189,7 @@ def score_recording(path: str | os.PathLike, detector: Detector) -> RecordingSco
     episodes = {k: Episode(grade, depth, start, stop)
                 for k, (start, stop, grade, depth) in enumerate(segments) if grade > 0}
     false_alarms = onsets = 0
+    healthy_scores: list[float] = []
     previous_rank = 0
     for decision in decisions:
         k = bisect.bisect_right(starts, decision.time_s) - 1
@@ -186,13 +197,16 @@ def score_recording(path: str | os.PathLike, detector: Detector) -> RecordingSco
             continue            # before the first truth: not judged
         if k in episodes:
             episodes[k].take(decision)
-        elif decision.rank >= 1:
-            false_alarms += 1
-            onsets += previous_rank == 0
+        else:
+            if math.isfinite(decision.score):
+                healthy_scores.append(decision.score)
+            if decision.rank >= 1:
+                false_alarms += 1
+                onsets += previous_rank == 0
         previous_rank = decision.rank
     healthy_s = sum(stop - start for start, stop, grade, _ in segments if grade == 0)
     return RecordingScore(os.fspath(path), end_s - start_s, healthy_s, len(decisions), false_alarms,
-                          onsets, list(episodes.values()))
+                          onsets, list(episodes.values()), healthy_scores)
 
 
 def _stats(values: list[float]) -> dict[str, float | None]:
@@ -201,17 +215,30 @@ def _stats(values: list[float]) -> dict[str, float | None]:
     return {"mean": statistics.fmean(values), "median": statistics.median(values), "max": max(values)}
 
 
+def auc(positive: list[float], negative: list[float]) -> float | None:
+    """P(a positive scores above a negative) + P(tie) / 2; ``None`` if either is empty."""
+    if not positive or not negative:
+        return None
+    neg = np.sort(np.asarray(negative, dtype=float))
+    pos = np.asarray(positive, dtype=float)
+    below = np.searchsorted(neg, pos, side="left")
+    ties = np.searchsorted(neg, pos, side="right") - below
+    return float((below.sum() + 0.5 * ties.sum()) / (len(pos) * len(neg)))
+
+
 def summarize(scores: Iterable[RecordingScore]) -> dict[str, Any]:
     """The suite's figures: per grade POD and delays at WARN and ERROR, the score and severity
     at detection; false alarms per hour of healthy running. JSON-ready (``None`` for none)."""
     scores = list(scores)
     healthy_h = sum(s.healthy_s for s in scores) / _S_PER_HOUR
+    healthy = [x for s in scores for x in s.healthy_scores]
     grades = []
     for grade in GRADES_MM:
         episodes = [e for s in scores for e in s.episodes if e.grade_mm == grade]
         if not episodes:
             continue
-        row: dict[str, Any] = {"grade_mm": grade, "episodes": len(episodes)}
+        row: dict[str, Any] = {"grade_mm": grade, "episodes": len(episodes),
+                               "auc": auc([x for e in episodes for x in e.scores], healthy)}
         for level in ("warn", "error"):
             detected = [e for e in episodes if getattr(e, f"first_{level}_s") is not None]
             row[f"pod_{level}"] = len(detected) / len(episodes)
@@ -233,7 +260,10 @@ def summarize(scores: Iterable[RecordingScore]) -> dict[str, Any]:
         "false_alarm_onsets": onsets,
         "false_alarm_onsets_per_hour": onsets / healthy_h if healthy_h > 0 else None,
         "grades": grades,
-        "per_recording": [asdict(s) for s in scores],
+        # Without the score lists: they are summarized by the AUC.
+        "per_recording": [{key: value for key, value in asdict(s).items() if key != "healthy_scores"}
+                          | {"episodes": [{k: v for k, v in asdict(e).items() if k != "scores"}
+                                          for e in s.episodes]} for s in scores],
     })
 
 
@@ -269,12 +299,14 @@ def report_text(summary: dict[str, Any], detector_name: str) -> str:
 
     lines = [f"{detector_name}: {summary['recordings']} recordings, "
              f"{summary['healthy_hours'] * _S_PER_HOUR:.1f} s healthy",
-             "grade_mm  episodes  POD_warn  delay_warn_s  POD_error  delay_error_s  score@warn  severity@warn"]
+             "grade_mm  episodes  POD_warn  delay_warn_s  POD_error  delay_error_s  score@warn  "
+             "severity@warn    AUC"]
     for row in summary["grades"]:
         lines.append(f"{row['grade_mm']:8.1f}  {row['episodes']:8d}  {row['pod_warn']:8.2f}  "
                      f"{number(row['delay_warn_s']['median'], '12.3f'):>12}  {row['pod_error']:9.2f}  "
                      f"{number(row['delay_error_s']['median'], '13.3f'):>13}  "
-                     f"{number(row['score_at_warn'], '10.3g'):>10}  {number(row['severity_at_warn'], '13.2f'):>13}")
+                     f"{number(row['score_at_warn'], '10.3g'):>10}  {number(row['severity_at_warn'], '13.2f'):>13}  "
+                     f"{number(row['auc'], '5.3f'):>5}")
     lines.append(f"false alarms: {summary['false_alarms']} decisions "
                  f"({number(summary['false_alarms_per_hour'], '.3g')} /h), "
                  f"{summary['false_alarm_onsets']} onsets "
