@@ -34,7 +34,7 @@ DESCRIPTION = (
     "The ROS 2 node 'sim': the 6-DOF model run in real time, publishing <ns>/vibration/block\n"
     f"(every channel, {1.0 / DEFAULT_BLOCK_DURATION_S:g} blocks/s of "
     f"{round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)} samples by default), <ns>/dashboard/*, "
-    "<ns>/tach and /diagnostics.\n"
+    "<ns>/tach,\n/diagnostics and its true state on <ns>/sim/truth.\n"
     "Ctrl-C or SIGTERM stop it (exit 0); a bad start-up parameter stops it with one line (exit 2).")
 
 #: The node's parameters in brief; the full table is docs/ros_interface.md. The defaults not
