@@ -172,6 +172,16 @@ def test_score_command_prints_a_table_and_json(suite, capsys):
     assert {row["grade_mm"] for row in summary["grades"]} == {1.0, 2.0}
 
 
+def test_worker_processes_give_the_figures_of_one_process(suite, capsys):
+    spec = "gear_monitor.scoring.detectors:RmsDetector"
+    summaries = []
+    for jobs in ("1", "2"):
+        assert main(["score", str(suite), "--detector", spec, "--jobs", jobs, "--json"]) == 0
+        summaries.append(json.loads(capsys.readouterr().out))
+    assert summaries[0] == summaries[1]
+    assert summaries[0]["grades"][0]["episodes"] == 1
+
+
 def test_bad_detectors_and_suites_are_refused(tmp_path, capsys):
     with pytest.raises(DetectorLoadError, match="module:Class"):
         load_detector("RmsDetector")

@@ -12,6 +12,7 @@ from typing import Any, Sequence
 
 from gear_vibration_sim.cli.commands import Command
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.validation import require_int
 
 DEFAULT_DETECTOR = "gear_monitor.scoring.detectors:MonitorDetector"
 HELP = "score a detector against the ground truth of simulated recordings"
@@ -46,6 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"detector class, made with the --option arguments (default {DEFAULT_DETECTOR})")
     parser.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
                         help="keyword argument of the detector class (repeatable)")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N",
+                        help="score N recordings at a time in worker processes (0: one per core; "
+                             "default 1: in this process)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -53,12 +57,16 @@ def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
     from pathlib import Path
 
     from gear_monitor.scoring.detectors import load_detector
-    from gear_monitor.scoring.scorer import report_text, score_suite
+    from gear_monitor.scoring.scorer import report_text, score_suite, score_suite_parallel
 
     if not Path(options.directory).is_dir():
         raise ParameterError("DIR", options.directory, "an existing directory")
-    detector = load_detector(options.detector, dict(options.option))
-    summary = score_suite(options.directory, detector)
+    jobs = require_int("--jobs", options.jobs, 0)
+    if jobs == 1:
+        summary = score_suite(options.directory, load_detector(options.detector, dict(options.option)))
+    else:
+        summary = score_suite_parallel(options.directory, options.detector, dict(options.option),
+                                       jobs=jobs or None)
     summary["detector"] = options.detector
     summary["options"] = dict(options.option)
     if options.json:

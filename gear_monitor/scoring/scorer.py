@@ -29,6 +29,7 @@ import bisect
 import math
 import os
 import statistics
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -45,7 +46,7 @@ from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.topics import TRUTH_TOPIC
 from gear_vibration_sim.units import NS_PER_S
 
-from .detectors import Decision, Detector, StreamInfo, block_times_s
+from .detectors import Decision, Detector, StreamInfo, block_times_s, load_detector
 
 #: Crack grades, mm: a depth counts as the nearest of them.
 GRADES_MM = (0.5, 1.0, 1.5, 2.0)
@@ -290,6 +291,33 @@ def score_suite(directory: str | os.PathLike, detector: Detector) -> dict[str, A
     if not paths:
         raise TruthError(f"{directory}: no .mcap recordings")
     return summarize(score_recording(path, detector) for path in paths)
+
+
+def _score_with(path: str, spec: str, options: dict[str, Any]) -> RecordingScore:
+    return score_recording(path, load_detector(spec, options))
+
+
+def score_suite_parallel(directory: str | os.PathLike, spec: str, options: dict[str, Any] | None = None,
+                         *, jobs: int | None = None) -> dict[str, Any]:
+    """:func:`score_suite` with the detector ``spec`` (``module:Class``, made with ``options``,
+    see :func:`~.detectors.load_detector`) on ``jobs`` processes, one recording each at a time
+    (``None``: one per core); the figures are the same as in one process.
+
+    Raises
+    ------
+    DetectorLoadError
+        If ``spec`` does not make a detector (checked here before any process starts).
+    TruthError
+        As :func:`score_suite`.
+    """
+    load_detector(spec, options)
+    paths = sorted(Path(directory).glob("*.mcap"))
+    if not paths:
+        raise TruthError(f"{directory}: no .mcap recordings")
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        scores = list(pool.map(_score_with, [os.fspath(p) for p in paths], [spec] * len(paths),
+                               [options or {}] * len(paths)))
+    return summarize(scores)
 
 
 def report_text(summary: dict[str, Any], detector_name: str) -> str:
