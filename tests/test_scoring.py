@@ -80,7 +80,8 @@ class NeverAlarms:
 
 
 class Oracle:
-    """ERROR from the first sample of a cracked block on, OK before: it reads the truth."""
+    """ERROR from the first sample of a cracked block on, OK before: it reads the truth, and
+    estimates the grade right (1-4 for 0.5-2.0 mm)."""
 
     def reset(self, info: StreamInfo) -> None:
         self.truth = read_truth(info.recording)[1]
@@ -88,7 +89,7 @@ class Oracle:
     def update(self, block) -> Decision:
         start_s = float(block_times_s(block)[0])
         depth = [change.depth_mm for change in self.truth if change.time_s <= start_s][-1]
-        return Decision(start_s, "error" if depth > 0 else "ok", depth)
+        return Decision(start_s, "error" if depth > 0 else "ok", depth, depth / 0.5)
 
 
 def _grades(summary):
@@ -124,6 +125,7 @@ def test_never_alarms_detects_nothing_and_never_false_alarms(suite):
         assert row["pod_warn"] == row["pod_error"] == 0.0
         assert row["delay_warn_s"]["median"] is None
         assert row["auc"] == 0.5                            # every score ties: no better than chance
+        assert row["severity_error"] is None                # no estimate made
     assert summary["false_alarms"] == summary["false_alarm_onsets"] == 0
     assert summary["false_alarms_per_hour"] == 0.0
 
@@ -135,6 +137,7 @@ def test_an_alarm_exactly_at_onset_has_no_delay_and_no_false_alarm(suite):
         assert row["delay_error_s"]["max"] == pytest.approx(0.0, abs=1e-9)
         assert row["score_at_error"] == row["grade_mm"]            # the oracle's score is the depth
         assert row["auc"] == 1.0
+        assert row["severity_error"] == row["severity_abs_error"] == 0.0
     assert summary["false_alarms"] == 0
 
 

@@ -17,6 +17,10 @@ recording and its decisions are judged by the truth at their ``time_s``:
   swept: the probability that a decision in an episode of the grade scores higher than one in
   healthy running (ties count half; the Mann-Whitney form, Hanley & McNeil 1982). It judges the
   score, not the levels.
+* the **severity error** of a grade: for detectors that estimate the grade (``Decision.severity``
+  on Ren et al.'s scale, grade 1-4 = the ``GRADES_MM`` depths at 50 deg, as the monitor's
+  severity), the mean of (estimate - true grade) and of its absolute value over every decision
+  in the grade's episodes.
 
 Reading: the truth and the blocks are cut out of their chunks through the message indexes
 (:func:`gear_vibration_sim.bag.indexed.recorded_messages`), blocks decoded from their CDR bytes
@@ -115,10 +119,13 @@ class Episode:
     severity_at_warn: float | None = None
     severity_at_error: float | None = None
     scores: list[float] = field(default_factory=list)
+    severities: list[float] = field(default_factory=list)
 
     def take(self, decision: Decision) -> None:
         if math.isfinite(decision.score):
             self.scores.append(decision.score)
+        if decision.severity is not None:
+            self.severities.append(decision.severity)
         if decision.rank >= 1 and self.first_warn_s is None:
             self.first_warn_s, self.score_at_warn = decision.time_s, decision.score
             self.severity_at_warn = decision.severity
@@ -250,6 +257,9 @@ def summarize(scores: Iterable[RecordingScore]) -> dict[str, Any]:
             graded = [getattr(e, f"severity_at_{level}") for e in detected]
             graded = [x for x in graded if x is not None]
             row[f"severity_at_{level}"] = statistics.fmean(graded) if graded else None
+        errors = [x - (GRADES_MM.index(grade) + 1) for e in episodes for x in e.severities]
+        row["severity_error"] = statistics.fmean(errors) if errors else None
+        row["severity_abs_error"] = statistics.fmean(abs(x) for x in errors) if errors else None
         grades.append(row)
     false_alarms = sum(s.false_alarms for s in scores)
     onsets = sum(s.false_alarm_onsets for s in scores)
@@ -263,7 +273,7 @@ def summarize(scores: Iterable[RecordingScore]) -> dict[str, Any]:
         "grades": grades,
         # Without the score lists: they are summarized by the AUC.
         "per_recording": [{key: value for key, value in asdict(s).items() if key != "healthy_scores"}
-                          | {"episodes": [{k: v for k, v in asdict(e).items() if k != "scores"}
+                          | {"episodes": [{k: v for k, v in asdict(e).items() if k not in ("scores", "severities")}
                                           for e in s.episodes]} for s in scores],
     })
 
@@ -328,13 +338,13 @@ def report_text(summary: dict[str, Any], detector_name: str) -> str:
     lines = [f"{detector_name}: {summary['recordings']} recordings, "
              f"{summary['healthy_hours'] * _S_PER_HOUR:.1f} s healthy",
              "grade_mm  episodes  POD_warn  delay_warn_s  POD_error  delay_error_s  score@warn  "
-             "severity@warn    AUC"]
+             "severity@warn    AUC  severity_err"]
     for row in summary["grades"]:
         lines.append(f"{row['grade_mm']:8.1f}  {row['episodes']:8d}  {row['pod_warn']:8.2f}  "
                      f"{number(row['delay_warn_s']['median'], '12.3f'):>12}  {row['pod_error']:9.2f}  "
                      f"{number(row['delay_error_s']['median'], '13.3f'):>13}  "
                      f"{number(row['score_at_warn'], '10.3g'):>10}  {number(row['severity_at_warn'], '13.2f'):>13}  "
-                     f"{number(row['auc'], '5.3f'):>5}")
+                     f"{number(row['auc'], '5.3f'):>5}  {number(row['severity_error'], '+12.2f'):>12}")
     lines.append(f"false alarms: {summary['false_alarms']} decisions "
                  f"({number(summary['false_alarms_per_hour'], '.3g')} /h), "
                  f"{summary['false_alarm_onsets']} onsets "
