@@ -53,7 +53,8 @@ class StreamInfo:
     sample_rate_hz : float
         Sample rate of the blocks.
     speed_rpm, torque_Nm : float
-        Operating point at the start, as the simulator reports it on ``/diagnostics``.
+        Set points at the start: the values the simulator reports on ``/diagnostics``, taken from
+        the first ``sim/truth`` message, which holds them from the first sample on.
     """
 
     recording: str
