@@ -4,7 +4,7 @@ A scenario is a YAML mapping with one key, ``runs``, a list of runs::
 
     runs:
       - name: healthy              # file stem; one file per seed: healthy_s1.mcap ...
-        duration_s: 15             # (0, 3600]
+        duration_s: 15             # (0, 3600], rounded to whole blocks
         seeds: [1, 2]              # integers >= 0, at least one
         speed_rpm: 2400            # optional, the engine's defaults otherwise
         torque_Nm: 50
