@@ -266,9 +266,15 @@ def test_truth_names_the_sample_of_each_crack_change_and_repeats_once_a_second(r
         assert values["seed"] == str(SEED) and values["speed_rpm"] == "2400"
     assert states[SCHEDULE_SAMPLE][0][0]["crack_depth_mm"] == "1"
     assert states[reference["changed"]][0][0]["crack_depth_mm"] == "2"
-    # The 1.0 mm state held from 2.0 s for more than a second: repeated with its own stamp.
-    assert len(states[SCHEDULE_SAMPLE]) >= 2
-    assert {stamp for _, stamp in states[SCHEDULE_SAMPLE]} == {start_ns + SCHEDULE_SAMPLE * SAMPLE_NS}
+    # Repeated once a second (wall clock) with the stamp of the change it repeats: every state
+    # held long enough is repeated, and a repeat never moves the stamp.
+    repeated = {index: stamps for index, stamps in states.items() if len(stamps) >= 2}
+    assert repeated
+    for index, stamps in repeated.items():
+        assert {stamp for _, stamp in stamps} == {start_ns + index * SAMPLE_NS}
+    held_s = (reference["changed"] - SCHEDULE_SAMPLE) * SAMPLE_NS / 1e9
+    if held_s >= 2.5:   # the runtime change follows the schedule step after a wall-clock wait
+        assert SCHEDULE_SAMPLE in repeated
 
 
 @pytest.mark.ros
