@@ -27,11 +27,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gear_monitor.detection.detector import DetectorConfig
 from gear_monitor.detection.resampling import TWO_PI, RevolutionResampler
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlock
 from gear_vibration_sim.units import NS_PER_S
-from gear_vibration_sim.validation import require_int
+from gear_vibration_sim.validation import require_int, require_range
 
 #: Samples held before they are resampled in one call (0.2 s at 20 kHz).
 RESAMPLE_BATCH = 4000
@@ -117,6 +118,10 @@ def mesh_marks(shaft_hz: float, teeth: int, max_hz: float,
     return harmonics, [f for f in bands if 0.0 < f < max_hz]
 
 
+#: The monitor's defaults, which the dashboard's averages follow unless told otherwise.
+_MONITOR = DetectorConfig()
+
+
 @dataclass(frozen=True)
 class DashboardConfig:
     """Settings of the reduction for display.
@@ -142,20 +147,19 @@ class DashboardConfig:
         baseline average is given (the monitor's defaults).
     """
 
-    channel: str = "pinion_y_acc_m_s2"
+    channel: str = _MONITOR.channel
     pinion_teeth: int = 25
     waveform_seconds: float = 1.0
     waveform_columns: int = 1000
     spectrum_bins: int = 2000
-    points_per_revolution: int = 512
-    window_revolutions: int = 20
-    settle_revolutions: int = 10
-    baseline_revolutions: int = 400
+    points_per_revolution: int = _MONITOR.points_per_revolution
+    window_revolutions: int = _MONITOR.window_revolutions
+    settle_revolutions: int = _MONITOR.settle_revolutions
+    baseline_revolutions: int = _MONITOR.baseline_revolutions
 
     def __post_init__(self) -> None:
         require_int("pinion_teeth", self.pinion_teeth, 1, 10000)
-        if not (isinstance(self.waveform_seconds, (int, float)) and 0.05 <= self.waveform_seconds <= 10.0):
-            raise ParameterError("waveform_seconds", self.waveform_seconds, "[0.05, 10] s")
+        require_range("waveform_seconds", self.waveform_seconds, 0.05, 10.0, unit="s")
         require_int("waveform_columns", self.waveform_columns, 10, 10000)
         require_int("spectrum_bins", self.spectrum_bins, 10, 100000)
         require_int("points_per_revolution", self.points_per_revolution, 8, 1 << 16)
