@@ -22,7 +22,8 @@ TORQUE_NM = 0.68
 
 
 def _reference(engine, beta, rate_hz, steps):
-    """(delta, theta_p, y_g acceleration) at every step of a numpy Newmark loop."""
+    """(delta, theta_p, y_g acceleration) at every step of a numpy Newmark loop; the
+    acceleration's jumps at mesh events are band-limited as ``kernel.integrate`` promises."""
     dyn, tables = engine.dynamics, engine._tables
     h, gamma = 1.0 / rate_hz, kernel.GAMMA
     omega = engine.speed_rpm * math.pi / 30.0
@@ -54,18 +55,26 @@ def _reference(engine, beta, rate_hz, steps):
     v = np.zeros(6)
     stiffness, damping = matrices(0.0)
     a = without_rigid(np.linalg.solve(mass, load - damping @ v - stiffness @ d))
-    rows = [(dyn.mesh_vector @ d, d[2], a[4])]
+    rows = [[dyn.mesh_vector @ d, d[2], a[4]]]
     for n in range(steps - 1):
         t, t_end = n * h, (n + 1) * h
+        end_correction = 0.0
         for event in events[(events > omega * t + 1e-9 * period) & (events <= omega * t_end + 1e-9 * period)]:
             # Up to the event with its left-hand limit, then restart from the right-hand limit.
             d, v, a = step(d, v, a, event / omega - t, event - offset)
             t = event / omega
             stiffness, damping = matrices(event + offset)
+            before = a[4]
             a = without_rigid(np.linalg.solve(mass, load - damping @ v - stiffness @ d))
+            # The acceleration's jump, sampled through the linear B-spline (the hat function of
+            # the step's width) centred on each sample: the sample before the event sees the
+            # share (1 - f)^2 / 2 of it, the sample after misses f^2 / 2.
+            f = t / h - n
+            rows[n][2] += 0.5 * (1 - f) ** 2 * (a[4] - before)
+            end_correction -= 0.5 * f ** 2 * (a[4] - before)
         if t_end - t > 1e-9 * h:
             d, v, a = step(d, v, a, t_end - t, omega * t_end)
-        rows.append((dyn.mesh_vector @ d, d[2], a[4]))
+        rows.append([dyn.mesh_vector @ d, d[2], a[4] + end_correction])
     return np.array(rows)
 
 

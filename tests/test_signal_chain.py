@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from gear_monitor.detection.resampling import resample_revolutions
+from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.channels import MEASURED_CHANNELS
 from gear_vibration_sim.numerics.engine import (
     PASS_FRACTION,
@@ -70,3 +72,33 @@ def test_pinion_acceleration_statistics_change_smoothly_with_speed(paper_pair):
         rms.append(_band_rms(x, engine.sample_rate, engine.usable_band_hz))
     steps = np.abs(np.diff(rms)) / np.array(rms[:-1])
     assert np.all(steps < 0.01), (rms, steps)
+
+
+def _non_mesh_rms(pair, speed_rpm: float, crack=None, revolutions: int = 40) -> float:
+    """RMS of the non-mesh orders in the usable band of the channel's synchronous average."""
+    engine = StreamingEngine(pair, speed_rpm=speed_rpm, crack=crack, **QUIET)
+    engine.advance(round(0.05 * engine.sample_rate))                     # start-up transient
+    block = engine.advance(round(revolutions * 60.0 / speed_rpm * engine.sample_rate))
+    samples = resample_revolutions(block.column("time_s"), block.column("pinion_angle_rad"),
+                                   block.column("pinion_y_acc_m_s2"), 1024,
+                                   sample_rate_hz=engine.sample_rate).revolutions.samples
+    amplitude = 2.0 * np.abs(np.fft.rfft(samples.mean(axis=0))) / 1024
+    orders = np.arange(amplitude.size)
+    top = 0.95 * engine.usable_band_hz * 60.0 / speed_rpm
+    non_mesh = (orders > 0) & (orders < top) & (orders % pair.pinion.teeth != 0)
+    return float(np.sqrt(np.sum(amplitude[non_mesh] ** 2) / 2.0))
+
+
+# 204.8 internal steps per mesh period at 2400 rpm (1024 / 5), 163.84 at 3000 (4096 / 25).
+@pytest.mark.parametrize("speed_rpm", [2400.0, 3000.0])
+def test_a_healthy_gear_at_a_grid_locked_speed_does_not_look_cracked(paper_pair, speed_rpm):
+    """A mesh jump point-sampled on the internal grid is quantised to a step; where the steps
+    per mesh period are a ratio of small integers the error repeats every few teeth and survived
+    synchronous averaging as non-mesh content ten times that of a 0.5 mm crack (0.43 m/s^2 at
+    2400 rpm, ``benchmarks/grid_lock.py --against 4d18de9``). Band-limited jumps (kernel.py)
+    leave a small fraction, of the order of the averaging's own noise floor or less."""
+    healthy = _non_mesh_rms(paper_pair, speed_rpm)
+    cracked = _non_mesh_rms(paper_pair, speed_rpm, crack=RootCrack.from_mm_deg(0.5, 50.0))
+    off_lock = _non_mesh_rms(paper_pair, speed_rpm + 0.37)
+    assert healthy < 0.3 * cracked, (healthy, cracked)
+    assert off_lock < 0.05 * cracked, (off_lock, cracked)

@@ -447,7 +447,7 @@ class StreamingEngine:
             kernel.integrate(self._d, self._v, self._a, self._clock, self._steps, chunk, self._h, self.beta,
                              self._omega, *self._drive, self._model, self._geometry, self._events,
                              self._phase_table, self._step_table, self._variant_of,
-                             self._history[:, self._history_fill:need])
+                             self._history[:, self._history_fill - 1:need])
             self._steps += chunk
             self._history_fill = need
 
@@ -456,7 +456,8 @@ class StreamingEngine:
         (``channels.MEASURED_CHANNELS``, noise added), the stiffness and the angle into ``out[:, columns]``."""
         first = self._emitted * self.decimation                 # internal index of the first sample
         last_needed = (self._emitted + n - 1) * self.decimation + self._lead
-        new = last_needed - self._steps if n > 0 else 0
+        # One step more than the filter needs: a jump in the next step corrects the last sample.
+        new = last_needed + 1 - self._steps if n > 0 else 0
         if new > 0:
             self._integrate(new)
         offset = first - self._lead - self._history_start      # history column of the first tap
@@ -464,7 +465,8 @@ class StreamingEngine:
                        self._noise_std * self.noise_reference, self._rng, out, columns)
         self._emitted += n
         # Keep the columns the next output sample's filter still needs, moved to the front.
-        keep_from = self._emitted * self.decimation - self._lead - self._history_start
+        keep_from = min(self._emitted * self.decimation - self._lead - self._history_start,
+                        self._history_fill - 1)
         kept = self._history_fill - keep_from
         self._history[:, :kept] = self._history[:, keep_from:self._history_fill]
         self._history_fill = kept

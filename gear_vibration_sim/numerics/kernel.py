@@ -30,6 +30,21 @@ re-evaluated from the equation of motion with the right-hand limit (a Newmark st
 and integration goes on. Accuracy then depends on the step only through the smooth parts of the
 response (convergence study in ``docs/dynamics.md``).
 
+Band-limited jumps: the accelerations and the mesh force jump at those events, and a jump
+point-sampled on the internal grid lands on the grid point after it whatever its instant, so its
+timing is quantised to a step. The quantisation error is periodic wherever the steps per mesh
+period form a ratio of small integers (1024 / 5 at 204.8 kHz and 2400 rpm) and folds onto
+non-mesh orders of the synchronous average, where a crack shows. The stored samples of those
+rows are therefore the signal seen through the linear B-spline of the step's width (the hat
+function): a jump ``J`` at the fraction ``f`` of a step adds ``J (1 - f)^2 / 2`` to the sample
+before it and ``-J f^2 / 2`` to the sample after it, the two-point band-limited step
+("polyBLEP") of Valimaki & Huovilainen (2007, "Antialiasing oscillators in subtractive
+synthesis", IEEE Signal Processing Magazine 24(2)). Its images near multiples of the internal
+rate are attenuated by ``sinc^2``, so the error no longer depends on where the event falls
+between two samples. Only the jumps go through the hat (the smooth part stays point-sampled);
+in the usable band, below 5 % of the internal rate at the default rates, the hat's droop on them
+is under 0.1 dB.
+
 Output: :func:`integrate` stores the independent rows of every internal step (``OUTPUT_ROWS``);
 :func:`measure` filters them to the output rate, completes the channels that are exact linear
 combinations of them and adds the measurement noise.
@@ -439,7 +454,9 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
     ``first_step * h``).
 
     ``d, v, a`` and the mesh ``clock`` (see :func:`new_clock`) are updated in place and the
-    ``OUTPUT_ROWS`` of every step are written to ``out[:, step]``; ``model`` comes from
+    ``OUTPUT_ROWS`` of step ``n`` are written to ``out[:, n + 1]``; ``out[:, 0]`` holds the
+    sample before the first step, to which a jump in the first step adds its share (see
+    "Band-limited jumps" above), so it must not have been filtered yet; ``model`` comes from
     :func:`pack_model`, ``table, variant_of`` from :func:`phase_table` and ``steps`` from
     :func:`step_table` (of the same ``h`` and ``beta``). Returns the number of steps split at
     events.
@@ -468,6 +485,7 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
     splits = 0
     stiffness = 0.0
     force = 0.0
+    pending_ax = pending_atheta = pending_force = 0.0   # jump corrections of the step's end sample
     # The current segment's rows of the two tables (they change at events only).
     table_row, step_row = table[base + seg], steps[base + seg]
     seg_first, seg_scale = first[seg], scale[seg]
@@ -498,8 +516,20 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
                 seg_first, seg_scale = first[seg], scale[seg]
                 # ... and restart from the equation of motion with the right-hand limit.
                 mesh = _end_point(table_row, False)
+                jump_ax, jump_atheta, jump_force = a[0], a[2], force
                 d, v, a, force = _newmark(d, v, a, 0.0, beta, inv_0, c_s, k_s, c_m, lever,
                                           _coefficients(mesh, 0.0, beta, inv_0, c_m, r_bp, r_bg, rigid), drive)
+                jump_ax, jump_atheta, jump_force = a[0] - jump_ax, a[2] - jump_atheta, force - jump_force
+                # The jump sits at the fraction ``f`` of the step: spread it over the step's two
+                # samples as the linear B-spline prefilter does (see "Band-limited jumps").
+                f = 1.0 - remaining / h
+                w_start, w_end = 0.5 * (1.0 - f) * (1.0 - f), -0.5 * f * f
+                out[_AX_P_ROW, n] += w_start * jump_ax
+                out[_ATHETA_P_ROW, n] += w_start * jump_atheta
+                out[_FORCE_ROW, n] += w_start * jump_force
+                pending_ax += w_end * jump_ax
+                pending_atheta += w_end * jump_atheta
+                pending_force += w_end * jump_force
                 stiffness = mesh[0]
                 splits += 1
                 if remaining <= 1e-9 * h:
@@ -521,14 +551,16 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
                 d, v, a, force = _newmark(d, v, a, hs, beta, inv, c_s, k_s, c_m, lever, coefficients, drive)
                 stiffness = coefficients[0]
                 break
+        column = n + 1
         for i in range(5):                    # x_p .. y_g and vx_p .. vy_g
-            out[i, n] = d[i]
-            out[_VX_P_ROW + i, n] = v[i]
-        out[_AX_P_ROW, n] = a[0]
-        out[_ATHETA_P_ROW, n] = a[2]
-        out[_FORCE_ROW, n] = force
-        out[_STIFFNESS_ROW, n] = stiffness
-        out[_ANGLE_ROW, n] = newest * period + phase
+            out[i, column] = d[i]
+            out[_VX_P_ROW + i, column] = v[i]
+        out[_AX_P_ROW, column] = a[0] + pending_ax
+        out[_ATHETA_P_ROW, column] = a[2] + pending_atheta
+        out[_FORCE_ROW, column] = force + pending_force
+        out[_STIFFNESS_ROW, column] = stiffness
+        out[_ANGLE_ROW, column] = newest * period + phase
+        pending_ax = pending_atheta = pending_force = 0.0
     _store(d, rho, d_in)
     _store(v, rho, v_in)
     _store(a, rho, a_in)
