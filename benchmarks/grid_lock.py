@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/grid_lock.py [--channel NAME] [--revolutions N] [--against REV]
+    python benchmarks/grid_lock.py [--channel NAME] [--revolutions N] [--internal-rate-hz R] [--against REV]
 
 For each speed (pairs: one where the 204.8 kHz internal grid locks to the mesh, one 0.37 rpm
 off it) the simulator runs noise-free at the defaults, the channel is resampled onto 1024 points
@@ -29,11 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
+from gear_vibration_sim.numerics.limits import DEFAULT_INTERNAL_RATE_HZ
+
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDS_RPM = (1920.0, 2400.0, 2400.37, 3000.0, 3000.37, 4800.0, 4800.37)
 
 
-def measure(channel: str, revolutions: int) -> dict[str, dict[str, float]]:
+def measure(channel: str, revolutions: int, internal_rate_hz: float) -> dict[str, dict[str, float]]:
     """``{speed: {"healthy", "crack_0.5mm", "noise"}}`` non-mesh RMS (the channel's unit)."""
     from gear_monitor.detection.resampling import resample_revolutions
     from gear_vibration_sim.model.crack import RootCrack
@@ -43,6 +45,7 @@ def measure(channel: str, revolutions: int) -> dict[str, dict[str, float]]:
 
     pair = load_gear_pair()
     quiet = dict(noise_std=0.0, noise_reference=np.zeros(len(MEASURED_CHANNELS)))
+    quiet["internal_rate_hz"] = internal_rate_hz
     points = 1024
 
     def non_mesh_rms(speed_rpm: float, **options) -> float:
@@ -60,11 +63,12 @@ def measure(channel: str, revolutions: int) -> dict[str, dict[str, float]]:
 
     return {f"{speed:g}": {"healthy": non_mesh_rms(speed, **quiet),
                            "crack_0.5mm": non_mesh_rms(speed, crack=RootCrack.from_mm_deg(0.5, 50.0), **quiet),
-                           "noise": non_mesh_rms(speed)}
+                           "noise": non_mesh_rms(speed, internal_rate_hz=internal_rate_hz)}
             for speed in SPEEDS_RPM}
 
 
-def measure_at(revision: str, channel: str, revolutions: int) -> dict[str, dict[str, float]]:
+def measure_at(revision: str, channel: str, revolutions: int, internal_rate_hz: float
+               ) -> dict[str, dict[str, float]]:
     """:func:`measure` run on ``revision`` of the repository, in a temporary worktree."""
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "tree"
@@ -73,7 +77,8 @@ def measure_at(revision: str, channel: str, revolutions: int) -> dict[str, dict[
         try:
             env = dict(os.environ, PYTHONPATH=str(tree))
             done = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--channel", channel,
-                                   "--revolutions", str(revolutions), "--json"],
+                                   "--revolutions", str(revolutions), "--internal-rate-hz",
+                                   repr(internal_rate_hz), "--json"],
                                   cwd=tree, env=env, check=True, capture_output=True, text=True)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
@@ -85,15 +90,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--channel", default="pinion_y_acc_m_s2")
     parser.add_argument("--revolutions", type=int, default=80)
+    parser.add_argument("--internal-rate-hz", type=float, default=DEFAULT_INTERNAL_RATE_HZ)
     parser.add_argument("--against", metavar="REV", help="also measure this revision and compare")
     parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    table = measure(args.channel, args.revolutions)
+    table = measure(args.channel, args.revolutions, args.internal_rate_hz)
     if args.json:
         print(json.dumps(table))
         return 0
-    other = measure_at(args.against, args.channel, args.revolutions) if args.against else None
-    print(f"non-mesh RMS of the {args.revolutions}-revolution TSA of {args.channel}, usable band")
+    other = measure_at(args.against, args.channel, args.revolutions, args.internal_rate_hz) if args.against else None
+    print(f"non-mesh RMS of the {args.revolutions}-revolution TSA of {args.channel}, usable band, "
+          f"internal rate {args.internal_rate_hz:g} Hz")
     header = f"{'speed rpm':>10} {'healthy':>10} {'0.5 mm':>10} {'noise':>10} {'healthy/0.5 mm':>15}"
     print(header + (f" {args.against + ' healthy':>16} {'ratio':>8}" if other else ""))
     for speed, row in table.items():
