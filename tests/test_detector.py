@@ -166,7 +166,7 @@ def test_baseline_save_load_round_trip(baseline, tmp_path):
     for name in ("average", "indicator_mean", "indicator_std", "indicator_spread"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(baseline, name))
     for name in ("na4_reference_variance", "regular_rms", "operating_point", "channel", "revolution_count",
-                 "window_revolutions", "hop_revolutions", "components"):
+                 "window_revolutions", "hop_revolutions", "components", "top_order"):
         assert getattr(loaded, name) == getattr(baseline, name)
     windows = np.random.default_rng(9).standard_normal((3, baseline.points_per_revolution))
     np.testing.assert_array_equal(loaded.evaluate(windows)[1], baseline.evaluate(windows)[1])
@@ -228,6 +228,8 @@ def test_baseline_of_another_configuration_is_refused(baseline):
     (dict(points_per_revolution=40), "points_per_revolution"),
     (dict(channel="pinion_speed"), "channel"),
     (dict(gap_tolerance=0.0), "gap_tolerance"),
+    (dict(band_fraction=0.0), "band_fraction"),
+    (dict(band_fraction=0.6), "band_fraction"),
 ])
 def test_invalid_detector_parameters_name_parameter_value_and_range(changes, name):
     settings = dict(baseline_revolutions=100, window_revolutions=10, hop_revolutions=5)
@@ -236,3 +238,37 @@ def test_invalid_detector_parameters_name_parameter_value_and_range(changes, nam
         DetectorConfig(**settings)
     assert raised.value.name == name and raised.value.value == changes[name]
     assert "allowed" in str(raised.value)
+
+
+def test_a_learned_baseline_analyses_the_usable_band_of_its_speed(baseline):
+    """fs / 2.56 of 500 samples per revolution: orders up to 195.3 (the default band_fraction)."""
+    assert baseline.top_order == pytest.approx(500 / 2.56, rel=1e-6)
+
+
+def test_content_above_the_analysis_band_is_no_residual(baseline):
+    """A strong non-mesh tone above the band (what an ADC's transition band folds in) changes
+    nothing; the same tone inside the band is all of the residual."""
+    points = baseline.points_per_revolution
+    angle = 2 * np.pi * np.arange(points) / points
+    regular = np.cos(TEETH * angle)
+    for order, inside in ((int(baseline.top_order) + 3, False), (130, True)):
+        tone = 0.2 * np.cos(order * angle + 0.3)
+        residual, regular_rms = normalised_residual(regular + tone, baseline.components,
+                                                    baseline.top_order)
+        assert regular_rms == pytest.approx(np.std(regular))
+        expected = tone / np.std(regular) if inside else np.zeros(points)
+        np.testing.assert_allclose(residual, expected, atol=1e-12)
+
+
+def test_baseline_file_of_version_2_is_read_without_a_band(baseline, tmp_path):
+    baseline.save(tmp_path / "v3.npz")
+    with np.load(tmp_path / "v3.npz") as archive:
+        content = {key: archive[key] for key in archive.files if key != "top_order"}
+    content["format_version"] = np.array(2)
+    np.savez(tmp_path / "v2.npz", **content)
+    old = Baseline.load(tmp_path / "v2.npz")
+    assert old.top_order is None
+    windows = np.random.default_rng(3).standard_normal((2, baseline.points_per_revolution))
+    residual, _ = normalised_residual(windows, baseline.components)
+    np.testing.assert_allclose(old.evaluate(windows)[0][:, 3],
+                               np.sqrt(np.mean(residual ** 2, axis=-1)))

@@ -9,6 +9,7 @@ from gear_monitor.detection.indicators import (
     INDICATOR_NAMES,
     Indicators,
     RegularComponents,
+    band_weights,
     compute_indicators,
     difference_signal,
     fm4,
@@ -94,3 +95,12 @@ def test_too_few_points_for_the_mesh_order_is_a_parameter_error():
         difference_signal(np.zeros(40), RegularComponents(mesh_order=25))
     with pytest.raises(ParameterError, match="mesh_sidebands"):
         RegularComponents(mesh_order=25, mesh_sidebands=13)
+
+
+def test_band_weights_pass_the_band_taper_its_top_and_stop_above():
+    weights = band_weights(1024, 250.0)
+    orders = np.arange(weights.size)
+    assert np.all(weights[orders <= 225] == 1.0) and np.all(weights[orders >= 250] == 0.0)
+    taper = weights[(orders > 225) & (orders < 250)]
+    assert np.all(np.diff(taper) < 0) and np.all((taper > 0) & (taper < 1))
+    assert np.all(band_weights(1024, None) == 1.0)

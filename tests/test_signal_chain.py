@@ -13,13 +13,12 @@ from gear_monitor.detection.resampling import resample_revolutions
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.channels import MEASURED_CHANNELS
 from gear_vibration_sim.numerics.engine import (
-    PASS_FRACTION,
     PASS_RIPPLE_DB,
     STOP_ATTENUATION_DB,
     StreamingEngine,
     anti_alias_taps,
 )
-from gear_vibration_sim.numerics.limits import DEFAULT_INTERNAL_RATE_HZ, DEFAULT_SAMPLE_RATE_HZ
+from gear_vibration_sim.numerics.limits import DEFAULT_INTERNAL_RATE_HZ, DEFAULT_SAMPLE_RATE_HZ, PASS_FRACTION
 
 QUIET = dict(noise_std=0.0, noise_reference=np.zeros(len(MEASURED_CHANNELS)))
 

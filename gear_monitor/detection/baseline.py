@@ -9,12 +9,16 @@ check from the data) and the operating point it was learned at. The synchronous 
 healthy revolutions is kept as the paper's "regular signal" (Ren et al. 2022, section 4.3) for
 plots and comparison.
 
-Format version 2 (this one) stores the statistics of the self-referenced residual and the
-regular RMS; version 1 files held those of the baseline-subtracted residual and are refused.
+Format version 3 (this one) stores the statistics of the self-referenced residual and the
+regular RMS, and the analysis band they were taken in (``top_order``). Version 2 files hold the
+same statistics over all orders and are read with ``top_order = None`` (no band limit), so a
+monitor using one behaves as before; version 1 files held those of the baseline-subtracted
+residual and are refused.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import zipfile
@@ -33,7 +37,9 @@ from .resampling import RevolutionBatch
 from .synchronous_average import window_ends, window_means
 
 BASELINE_FORMAT = "gear_monitor.baseline"
-BASELINE_FORMAT_VERSION = 2
+BASELINE_FORMAT_VERSION = 3
+#: Versions :meth:`Baseline.load` reads (2: without an analysis band).
+READABLE_FORMAT_VERSIONS = (2, 3)
 
 #: Fields of a baseline file holding one value, and those holding arrays.
 _SCALAR_FIELDS = ("format", "format_version", "na4_reference_variance", "regular_rms",
@@ -41,6 +47,8 @@ _SCALAR_FIELDS = ("format", "format_version", "na4_reference_variance", "regular
                   "speed_rpm", "torque_Nm",
                   "channel", "revolution_count", "window_revolutions", "hop_revolutions",
                   "mesh_order", "shaft_orders", "mesh_sidebands")
+#: Added in version 3; NaN stands for ``None`` (no band limit).
+_BAND_FIELD = "top_order"
 _ARRAY_FIELDS = ("indicator_names", "average", "indicator_mean", "indicator_std",
                  "indicator_spread")
 
@@ -107,6 +115,10 @@ class Baseline:
         only for windows of the same length.
     components : RegularComponents
         Regular meshing components removed to get the residual.
+    top_order : float or None
+        Upper edge, in shaft orders, of the analysis band the statistics were taken in (the
+        acquisition's usable band at the baseline's speed); monitored windows are analysed in the
+        same orders. ``None``: all orders (no band limit).
     """
 
     average: np.ndarray
@@ -122,6 +134,7 @@ class Baseline:
     window_revolutions: int
     hop_revolutions: int
     components: RegularComponents = field(default_factory=RegularComponents)
+    top_order: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.operating_point, OperatingPoint):
@@ -152,6 +165,9 @@ class Baseline:
         require_int("hop_revolutions", self.hop_revolutions, 1)
         require_int("revolution_count", self.revolution_count,
                     minimum_baseline_revolutions(self.window_revolutions, self.hop_revolutions))
+        if self.top_order is not None:
+            object.__setattr__(self, "top_order", require_range(
+                "top_order", self.top_order, 0.0, low_open=True, unit="orders"))
 
     @property
     def points_per_revolution(self) -> int:
@@ -177,7 +193,7 @@ class Baseline:
         if window_averages.ndim != 2 or window_averages.shape[1] != self.points_per_revolution:
             raise SignalShapeError(f"window_averages must have shape (W, "
                                    f"{self.points_per_revolution}), got {window_averages.shape}")
-        residual, _ = normalised_residual(window_averages, self.components)
+        residual, _ = normalised_residual(window_averages, self.components, self.top_order)
         values = indicator_array(residual, residual, self.na4_reference_variance)
         return values, (values - self.indicator_mean) / self.indicator_spread
 
@@ -210,6 +226,7 @@ class Baseline:
             "mesh_order": np.array(self.components.mesh_order),
             "shaft_orders": np.array(self.components.shaft_orders),
             "mesh_sidebands": np.array(self.components.mesh_sidebands),
+            _BAND_FIELD: np.array(math.nan if self.top_order is None else self.top_order),
         }
         descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name,
                                                  suffix=".tmp")
@@ -255,14 +272,16 @@ class Baseline:
         version = content.get("format_version")
         if (version is not None and version.ndim == 0 and "format" in content
                 and content["format"].ndim == 0 and content["format"].item() == BASELINE_FORMAT
-                and version.item() != BASELINE_FORMAT_VERSION):
-            raise BaselineFileError(name, f"format version {version.item()!r} is not the "
-                                          f"supported {BASELINE_FORMAT_VERSION}" + _VERSION_HINT)
-        missing = [key for key in _SCALAR_FIELDS + _ARRAY_FIELDS if key not in content]
+                and version.item() not in READABLE_FORMAT_VERSIONS):
+            raise BaselineFileError(name, f"format version {version.item()!r} is not one of the "
+                                          f"supported {READABLE_FORMAT_VERSIONS}" + _VERSION_HINT)
+        banded = version is not None and version.ndim == 0 and version.item() == BASELINE_FORMAT_VERSION
+        scalar_fields = _SCALAR_FIELDS + ((_BAND_FIELD,) if banded else ())
+        missing = [key for key in scalar_fields + _ARRAY_FIELDS if key not in content]
         if missing:
             raise BaselineFileError(name, "missing fields: " + ", ".join(missing))
         scalars = {}
-        for key in _SCALAR_FIELDS:
+        for key in scalar_fields:
             if content[key].ndim != 0:
                 raise BaselineFileError(name, f"field {key} has shape {content[key].shape}, "
                                               "not a scalar")
@@ -270,10 +289,11 @@ class Baseline:
         if scalars["format"] != BASELINE_FORMAT:
             raise BaselineFileError(name, f"format {scalars['format']!r} is not "
                                           f"{BASELINE_FORMAT!r}")
-        if scalars["format_version"] != BASELINE_FORMAT_VERSION:
+        if scalars["format_version"] not in READABLE_FORMAT_VERSIONS:
             raise BaselineFileError(name, f"format version {scalars['format_version']!r} is "
-                                          f"not the supported {BASELINE_FORMAT_VERSION}"
+                                          f"not one of the supported {READABLE_FORMAT_VERSIONS}"
                                           + _VERSION_HINT)
+        top_order = scalars.get(_BAND_FIELD, math.nan)
         if content["indicator_names"].tolist() != list(INDICATOR_NAMES):
             raise BaselineFileError(name, "indicator names "
                                           f"{content['indicator_names'].tolist()} differ from "
@@ -295,7 +315,8 @@ class Baseline:
                 hop_revolutions=int(scalars["hop_revolutions"]),
                 components=RegularComponents(int(scalars["mesh_order"]),
                                              int(scalars["shaft_orders"]),
-                                             int(scalars["mesh_sidebands"])))
+                                             int(scalars["mesh_sidebands"])),
+                top_order=None if math.isnan(float(top_order)) else float(top_order))
         except (GearSimError, TypeError, ValueError) as error:
             raise BaselineFileError(name, f"invalid content ({error})") from error
 
@@ -304,7 +325,8 @@ def build_baseline(revolutions: np.ndarray, operating_point: OperatingPoint, cha
                    window_revolutions: int, hop_revolutions: int,
                    components: RegularComponents = RegularComponents(),
                    spread_floor_fraction: float = 1e-6,
-                   condition_spread_fraction: float = 0.0) -> Baseline:
+                   condition_spread_fraction: float = 0.0,
+                   top_order: float | None = None) -> Baseline:
     """Learn a baseline from ``K`` healthy resampled revolutions.
 
     The indicators of every window of ``N`` revolutions (one every ``H``) are those a monitored
@@ -335,6 +357,8 @@ def build_baseline(revolutions: np.ndarray, operating_point: OperatingPoint, cha
         revolutions at one operating point do not show but neighbouring operating points within
         the tolerances do (e.g. a fixed sensor noise floor over a regular part that grows with
         load). 0 = the measured spread alone.
+    top_order : float or None
+        Upper edge of the analysis band in shaft orders (:attr:`Baseline.top_order`).
 
     Returns
     -------
@@ -352,13 +376,13 @@ def build_baseline(revolutions: np.ndarray, operating_point: OperatingPoint, cha
                                        0.0, 1.0)
 
     window_averages = window_means(samples, window_ends(0, count, window, hop), window)
-    residual, regular_rms = normalised_residual(window_averages, components)
+    residual, regular_rms = normalised_residual(window_averages, components, top_order)
     residual = np.nan_to_num(residual)
     # Floored so that signals made only of regular components still give a usable baseline.
     reference_variance = max(float(np.mean(np.var(residual, axis=-1))), np.finfo(float).tiny)
     values = indicator_array(residual, residual, reference_variance)
 
-    _, revolution_rms = normalised_residual(samples, components)
+    _, revolution_rms = normalised_residual(samples, components, top_order)
     scatter = float(np.std(revolution_rms) / max(np.mean(revolution_rms), np.finfo(float).tiny))
     mean = np.nan_to_num(values.mean(axis=0))
     floor = np.array([floor_fraction ** 2 if name == "variance" else floor_fraction
@@ -374,7 +398,8 @@ def build_baseline(revolutions: np.ndarray, operating_point: OperatingPoint, cha
                     regular_rms=max(float(np.mean(regular_rms)), np.finfo(float).tiny),
                     regular_rms_scatter=scatter,
                     operating_point=operating_point, channel=channel, revolution_count=count,
-                    window_revolutions=window, hop_revolutions=hop, components=components)
+                    window_revolutions=window, hop_revolutions=hop, components=components,
+                    top_order=top_order)
 
 
 class BaselineBuilder:
@@ -406,6 +431,7 @@ class BaselineBuilder:
                               condition_spread_fraction=condition_spread_fraction)
         self._samples: np.ndarray | None = None
         self._collected = 0
+        self._duration_s = 0.0
 
     @property
     def collected(self) -> int:
@@ -425,10 +451,18 @@ class BaselineBuilder:
                 self._samples = np.empty((self._needed, revolutions.points_per_revolution))
             self._samples[self._collected:self._collected + take] = revolutions.samples[:take]
             self._collected += take
+            self._duration_s += float(np.sum(revolutions.end_time_s[:take]
+                                             - revolutions.start_time_s[:take]))
         return revolutions.select(slice(take, None))
 
-    def build(self) -> Baseline:
-        """The baseline of the collected revolutions.
+    @property
+    def mean_revolution_s(self) -> float:
+        """Mean duration of the revolutions collected so far (NaN before the first)."""
+        return self._duration_s / self._collected if self._collected else math.nan
+
+    def build(self, top_order: float | None = None) -> Baseline:
+        """The baseline of the collected revolutions, analysed up to ``top_order``
+        (:attr:`Baseline.top_order`).
 
         Raises
         ------
@@ -438,4 +472,5 @@ class BaselineBuilder:
         if not self.is_complete or self._samples is None:
             raise ParameterError("baseline_revolutions", self._collected,
                                  f"{self._needed} collected revolutions before build()")
-        return build_baseline(self._samples, self.operating_point, **self._settings)
+        return build_baseline(self._samples, self.operating_point, top_order=top_order,
+                              **self._settings)

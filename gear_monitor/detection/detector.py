@@ -27,6 +27,7 @@ import numpy as np
 from gear_monitor.errors import BaselineMismatchError
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
+from gear_vibration_sim.numerics.limits import PASS_FRACTION
 from gear_vibration_sim.validation import require_int, require_range
 
 from .alarms import AlarmConfig, AlarmLevel, AlarmMonitor, AlarmTransition
@@ -77,8 +78,16 @@ class DetectorConfig:
         See :func:`gear_monitor.baseline.build_baseline`. Default 0.03: a load 10 % below the
         baseline's (the torque tolerance) over a fixed noise floor raises the residual RMS ratio
         by about 10 %, i.e. 3.3 such spreads, under ``k_warn``.
+    band_fraction : float
+        Analysis band as a fraction of the sample rate, in (0, 0.5]: a learned baseline takes
+        the orders up to ``band_fraction`` x the samples per revolution at its speed
+        (:attr:`~gear_monitor.detection.baseline.Baseline.top_order`), and every window is
+        analysed in those orders. Default ``PASS_FRACTION`` (fs / 2.56), the alias-free band of
+        the simulator's output and the analysers' convention; 0.5 takes everything up to the
+        Nyquist frequency (what the transition band folded in included).
     sample_rate_hz : float or None
-        Nominal sample rate for the gap check; ``None`` estimates it from the stream.
+        Nominal sample rate for the gap check and the analysis band; ``None`` estimates it from
+        the stream.
     gap_tolerance : float
         Relative time-step excess taken as a gap. Default 0.5.
     alarm : AlarmConfig
@@ -95,6 +104,7 @@ class DetectorConfig:
         default_factory=lambda: RegularComponents(mesh_sidebands=1))
     spread_floor_fraction: float = 1e-6
     condition_spread_fraction: float = 0.03
+    band_fraction: float = PASS_FRACTION
     sample_rate_hz: float | None = None
     gap_tolerance: float = 0.5
     alarm: AlarmConfig = field(default_factory=AlarmConfig)
@@ -128,6 +138,7 @@ class DetectorConfig:
         require_int("settle_revolutions", self.settle_revolutions, 0, 10 ** 7)
         require_range("spread_floor_fraction", self.spread_floor_fraction, 0.0, 1.0)
         require_range("condition_spread_fraction", self.condition_spread_fraction, 0.0, 1.0)
+        require_range("band_fraction", self.band_fraction, 0.0, 0.5, low_open=True)
         if self.sample_rate_hz is not None:
             require_range("sample_rate_hz", self.sample_rate_hz, 0.0, low_open=True, unit="Hz")
         require_range("gap_tolerance", self.gap_tolerance, 0.0, 1e3, low_open=True)
@@ -356,7 +367,8 @@ class CrackDetector:
             return DetectorOutput(results, events)
         indicator_values, z_scores = self._baseline.evaluate(windows.averages)
         speeds_rpm = windows.speed_rpm
-        _, regular_rms = normalised_residual(windows.averages, self._baseline.components)
+        _, regular_rms = normalised_residual(windows.averages, self._baseline.components,
+                                             self._baseline.top_order)
         index, revolution_speed, revolution_rms = self._revolution_stats
         window = self._config.window_revolutions
         for i in range(len(windows)):
@@ -421,7 +433,8 @@ class CrackDetector:
         """Keep speed and regular RMS of the last revolutions, for the steadiness check."""
         if not len(revolutions):
             return
-        _, rms = normalised_residual(revolutions.samples, self._config.components)
+        _, rms = normalised_residual(revolutions.samples, self._baseline.components,
+                                     self._baseline.top_order)
         speed = 60.0 / (revolutions.end_time_s - revolutions.start_time_s)
         stats = np.concatenate((self._revolution_stats,
                                 np.stack((revolutions.index.astype(np.float64), speed, rms))),
@@ -454,7 +467,10 @@ class CrackDetector:
         if not self._builder.is_complete:
             return rest
         end_time = float(revolutions.end_time_s[used - len(rest) - 1])
-        self._use(self._builder.build())
+        # The band in shaft orders at the learned speed: band_fraction x samples per revolution.
+        top_order = (config.band_fraction * self._builder.mean_revolution_s
+                     / self._resampler.sample_period_s)
+        self._use(self._builder.build(top_order))
         self._builder = None
         events.append(DetectorEvent(
             DetectorEventKind.BASELINE_LEARNED, end_time,

@@ -23,6 +23,15 @@ moment over the squared mean variance of the healthy windows. In a one-revolutio
 is a shaft harmonic, so "shaft frequency and harmonics" is read as the low orders carrying
 run-out and misalignment.
 
+**Analysis band.** Only the alias-free band is analysed: orders above ``top_order`` (the
+acquisition's usable band over the shaft frequency, :attr:`Baseline.top_order`) are left out of
+both the residual and the regular part, with a raised-cosine taper over the top
+``BAND_TAPER_FRACTION`` of the band (:func:`band_weights`). Above the usable band a sampled
+signal holds folded transition-band content of the anti-aliasing filter, whose level changes
+steeply with speed (a mesh harmonic slides along the filter's slope) and which lands on non-mesh
+orders: it would read as a residual. The taper lets an order that crosses the edge as the speed
+moves enter smoothly.
+
 All functions reduce along the last axis, so a stack of windows of shape ``(W, P)`` is evaluated
 in one vectorised call.
 """
@@ -96,6 +105,33 @@ class Indicators:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
+#: Share of the analysis band over which the order weights fall from 1 to 0 (raised cosine).
+BAND_TAPER_FRACTION = 0.1
+
+
+def band_weights(points_per_revolution: int, top_order: float | None) -> np.ndarray:
+    """Weight of each order ``0 .. P // 2`` of a ``P``-point revolution in the analysis band.
+
+    1 up to ``(1 - BAND_TAPER_FRACTION) top_order``, falling as a raised cosine to 0 at
+    ``top_order``, 0 above; all ones for ``top_order = None`` (no band limit).
+    """
+    orders = np.arange(points_per_revolution // 2 + 1, dtype=np.float64)
+    if top_order is None:
+        return np.ones(orders.size)
+    inside = np.clip((top_order - orders) / (BAND_TAPER_FRACTION * top_order), 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(np.pi * inside)
+
+
+def _split(tsa: np.ndarray, components: RegularComponents,
+           top_order: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """(difference signal, regular part) of TSA(s), both limited to the analysis band."""
+    points = tsa.shape[-1]
+    spectrum = np.fft.rfft(tsa, axis=-1) * band_weights(points, top_order)
+    removed = components.removed_orders(points)
+    return (np.fft.irfft(np.where(removed, 0.0, spectrum), n=points, axis=-1),
+            np.fft.irfft(np.where(removed, spectrum, 0.0), n=points, axis=-1))
+
+
 @dataclass(frozen=True)
 class RegularComponents:
     """The regular meshing components removed from a pinion TSA to get the difference signal.
@@ -143,7 +179,8 @@ class RegularComponents:
         return removed | (near_harmonic & (orders >= self.mesh_order - self.mesh_sidebands))
 
 
-def difference_signal(tsa: np.ndarray, components: RegularComponents) -> np.ndarray:
+def difference_signal(tsa: np.ndarray, components: RegularComponents,
+                      top_order: float | None = None) -> np.ndarray:
     """TSA with its regular meshing components removed (see the module docstring).
 
     Parameters
@@ -152,22 +189,23 @@ def difference_signal(tsa: np.ndarray, components: RegularComponents) -> np.ndar
         Synchronous average(s) of one revolution.
     components : RegularComponents
         What to remove.
+    top_order : float or None
+        Upper edge of the analysis band in shaft orders (:func:`band_weights`); ``None`` = all
+        orders.
 
     Returns
     -------
     ndarray, shape (..., P)
     """
-    points = tsa.shape[-1]
-    spectrum = np.fft.rfft(tsa, axis=-1)
-    spectrum[..., components.removed_orders(points)] = 0.0
-    return np.fft.irfft(spectrum, n=points, axis=-1)
+    return _split(tsa, components, top_order)[0]
 
 
-def normalised_residual(tsa: np.ndarray,
-                        components: RegularComponents) -> tuple[np.ndarray, np.ndarray]:
+def normalised_residual(tsa: np.ndarray, components: RegularComponents,
+                        top_order: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Self-referenced residual of window TSA(s) and the RMS of their regular part.
 
-    ``r = d / rms(tsa - d)`` with ``d`` = :func:`difference_signal` (see the module docstring).
+    ``r = d / rms(g)`` with ``d`` = :func:`difference_signal` and ``g`` the regular part, both in
+    the analysis band (see the module docstring).
 
     Parameters
     ----------
@@ -175,6 +213,8 @@ def normalised_residual(tsa: np.ndarray,
         Synchronous average(s) of one revolution.
     components : RegularComponents
         What counts as regular.
+    top_order : float or None
+        Upper edge of the analysis band in shaft orders; ``None`` = all orders.
 
     Returns
     -------
@@ -183,8 +223,8 @@ def normalised_residual(tsa: np.ndarray,
     regular_rms : ndarray, shape (...)
         RMS of the regular part (mean removed), in the signal's unit.
     """
-    difference = difference_signal(tsa, components)
-    regular_rms = np.std(tsa - difference, axis=-1)
+    difference, regular = _split(tsa, components, top_order)
+    regular_rms = np.std(regular, axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
         return difference / regular_rms[..., None], regular_rms
 

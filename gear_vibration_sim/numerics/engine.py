@@ -56,6 +56,7 @@ from .limits import (
     DEFAULT_SPEED_RPM,
     DEFAULT_TORQUE_NM,
     DEFAULT_TORQUE_RAMP_S,
+    PASS_FRACTION,
     check_noise_std,
     check_speed_rpm,
     check_torque_nm,
@@ -64,10 +65,9 @@ from .mesh_tables import MeshTables
 from .operating import UPDATE_INTERVAL_S, OperatingProfile
 from .operating_process import OperatingProcess
 
-#: Anti-aliasing filter: pass band edge as a fraction of the output rate (the usable band), its
-#: largest deviation from 0 dB in the pass band, and its least attenuation from ``1 - PASS_FRACTION``
-#: of the output rate on (everything that folds into the pass band).
-PASS_FRACTION = 1.0 / 2.56
+#: Anti-aliasing filter: largest deviation from 0 dB in its pass band (to ``PASS_FRACTION`` of
+#: the output rate, the usable band), and its least attenuation from ``1 - PASS_FRACTION`` of
+#: the output rate on (everything that folds into the pass band).
 PASS_RIPPLE_DB = 0.01
 STOP_ATTENUATION_DB = 90.0
 # Above this many taps the equiripple design is slow and may not converge: a Kaiser window

@@ -20,6 +20,10 @@ DEFAULT_TORQUE_NM = 0.62
 #: holds the first ten mesh harmonics at the default speed (docs/dynamics.md, "Output rate").
 DEFAULT_SAMPLE_RATE_HZ = 25_600.0
 DEFAULT_INTERNAL_RATE_HZ = 200_000.0
+#: Alias-free (usable) band as a fraction of the output rate: fs / 2.56, the vibration
+#: analysers' convention. The engine's anti-aliasing filter is flat to it; the monitor analyses
+#: no order above it.
+PASS_FRACTION = 1.0 / 2.56
 #: Duration of one block of the simulator node's stream (and of the offline writers' blocks).
 DEFAULT_BLOCK_DURATION_S = 0.05
 DEFAULT_NOISE_STD = 0.05
