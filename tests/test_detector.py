@@ -272,3 +272,13 @@ def test_baseline_file_of_version_2_is_read_without_a_band(baseline, tmp_path):
     residual, _ = normalised_residual(windows, baseline.components)
     np.testing.assert_allclose(old.evaluate(windows)[0][:, 3],
                                np.sqrt(np.mean(residual ** 2, axis=-1)))
+
+
+def test_the_band_ends_where_resampling_onto_fewer_points_folds():
+    """500 samples per revolution onto 400 points: orders up to 0.55 x 500 survive the kernel and
+    fold down to 400 - 275 = 125, below the 195 of the acquisition's band."""
+    config = DetectorConfig(points_per_revolution=400, baseline_revolutions=100,
+                            settle_revolutions=2, window_revolutions=10, hop_revolutions=5)
+    detector = CrackDetector(config)
+    feed(detector, gear_signal(0, 105))
+    assert detector.baseline.top_order == pytest.approx(400 - 0.55 * 500, rel=1e-6)

@@ -32,7 +32,8 @@ from gear_vibration_sim.validation import require_int, require_range
 
 from .alarms import AlarmConfig, AlarmLevel, AlarmMonitor, AlarmTransition
 from .baseline import Baseline, BaselineBuilder, OperatingPoint, minimum_baseline_revolutions
-from .indicators import Indicators, RegularComponents, normalised_residual
+from .indicators import BAND_TAPER_FRACTION, Indicators, RegularComponents, normalised_residual
+from .interpolation import SINC_STOP
 from .resampling import DEFAULT_POINTS_PER_REVOLUTION, RevolutionBatch, RevolutionResampler
 from .stream_events import StreamEvent
 from .synchronous_average import SlidingSynchronousAverage
@@ -50,7 +51,10 @@ class DetectorConfig:
     points_per_revolution : int
         Angle points ``P`` per revolution. Default ``DEFAULT_POINTS_PER_REVOLUTION`` (1024): at
         least the 640 samples per revolution of the default 25.6 kHz at 2400 rpm (no aliasing
-        there), a fast FFT size, about 41 points per mesh period.
+        there), a fast FFT size, about 41 points per mesh period. With fewer points than
+        samples per revolution ``S`` (slower speeds), orders above ``P - 0.55 S`` hold folded
+        content and the analysis band ends there (``SINC_STOP``): the whole band needs
+        ``P >= (band_fraction + 0.55) S``, so raise ``P`` for slow machines.
     baseline_revolutions : int
         Healthy revolutions ``K`` averaged into the baseline (at least ``N + 9 H``, ten windows
         for the spread). Default 400: 10 s at 2400 rpm, 39 windows (20 independent ones) for
@@ -467,9 +471,15 @@ class CrackDetector:
         if not self._builder.is_complete:
             return rest
         end_time = float(revolutions.end_time_s[used - len(rest) - 1])
-        # The band in shaft orders at the learned speed: band_fraction x samples per revolution.
-        top_order = (config.band_fraction * self._builder.mean_revolution_s
-                     / self._resampler.sample_period_s)
+        # The band in shaft orders at the learned speed: band_fraction x samples per revolution,
+        # and no higher than what resampling onto fewer points than that leaves unfolded.
+        samples_per_revolution = self._builder.mean_revolution_s / self._resampler.sample_period_s
+        top_order = min(config.band_fraction * samples_per_revolution,
+                        config.points_per_revolution - SINC_STOP * samples_per_revolution)
+        # Never so low that the first mesh harmonic leaves the band (too few points per
+        # revolution for the speed: see ``points_per_revolution``).
+        top_order = max(top_order, config.components.minimum_points() / 2.0
+                        / (1.0 - BAND_TAPER_FRACTION))
         self._use(self._builder.build(top_order))
         self._builder = None
         events.append(DetectorEvent(

@@ -36,6 +36,10 @@ SINC_HALF_WIDTH = 16
 #: and 0.55 fs is ambiguous after sampling at fs; attenuating it keeps its images out of the grid.
 SINC_KAISER_BETA = 7.2
 SINC_CUTOFF = 0.46
+#: Where the kernel's rejection reaches -70 dB, cycles per sample: content below it survives
+#: resampling, so a revolution of ``S`` samples resampled onto ``P < S`` points folds orders up
+#: to ``SINC_STOP * S`` back down to ``P - SINC_STOP * S``.
+SINC_STOP = 0.55
 #: Fractional positions are rounded to 1/SINC_PHASES of a sample: a timing error below 2.5e-4
 #: sample, -64 dB at 0.4 fs; a table of 0.5 MB still fits the cache (4096 phases are 2x slower).
 SINC_PHASES = 2048
