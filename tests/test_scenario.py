@@ -76,6 +76,19 @@ def test_the_shipped_scenarios_load():
     ({"crack": [{"time_s": 0.5}]}, ["runs[0].crack[0]", "time_s and depth_mm"]),
     ({"profile": {"torque_band_fraction": 2}}, ["runs[0].profile.torque_band_fraction", "2"]),
     ({"name": "a/b"}, ["runs[0].name", "a/b", "file stem"]),
+    ({"crack_growth": {"start_s": 0.2, "end_s": 2, "depth_from_mm": 0.2, "depth_to_mm": 1}},
+     ["runs[0].crack_growth.end_s", "2", "within duration_s"]),
+    ({"crack_growth": {"start_s": 0.2, "end_s": 0.8, "depth_from_mm": 1, "depth_to_mm": 0.5}},
+     ["runs[0].crack_growth.depth_to_mm", "0.5", "deeper than depth_from_mm"]),
+    ({"crack_growth": {"start_s": 0.2, "end_s": 0.8, "depth_from_mm": 0.2, "depth_to_mm": 1, "law": "cubic"}},
+     ["runs[0].crack_growth.law", "cubic", "linear, paris"]),
+    ({"crack_growth": {"start_s": 0.2, "end_s": 0.8, "depth_from_mm": 0.2}},
+     ["runs[0].crack_growth", "depth_to_mm"]),
+    ({"crack_growth": {"start_s": 0.2, "end_s": 0.8, "depth_from_mm": 0.2, "depth_to_mm": 3.0}},
+     ["runs[0].crack[", "depth_mm", "mm"]),
+    ({"crack": [{"time_s": 0.5, "depth_mm": 1}],
+      "crack_growth": {"start_s": 0.2, "end_s": 0.8, "depth_from_mm": 0.2, "depth_to_mm": 1}},
+     ["runs[0].crack_growth", "one of crack, crack_growth"]),
 ])
 def test_a_bad_scenario_names_the_key_the_value_and_the_range(change, words):
     run = {"name": "r", "duration_s": 1.0, "seeds": [1]} | change
@@ -93,3 +106,23 @@ def test_bad_files_are_refused_with_one_line(tmp_path, capsys):
         parse_scenario({"runs": []})
     with pytest.raises(ParameterError, match="a name no other run has"):
         parse_scenario({"runs": [{"name": "a", "duration_s": 1, "seeds": [1]}] * 2})
+
+
+def test_a_crack_growth_becomes_steps_that_follow_its_law():
+    run = {"name": "g", "duration_s": 30.0, "seeds": [1],
+           "crack_growth": {"start_s": 10, "end_s": 28, "depth_from_mm": 0.25, "depth_to_mm": 2.0,
+                            "step_s": 2}}
+    (spec,) = parse_scenario({"runs": [run]})
+    times = [t for t, _ in spec.crack]
+    depths = [c.depth_mm for _, c in spec.crack]
+    assert times == [10.0 + 2 * k for k in range(10)]
+    assert depths[0] == 0.25 and depths[-1] == 2.0
+    assert all(b > a for a, b in zip(depths, depths[1:]))
+    # Paris-law-like with m = 3: 1/sqrt(a) falls linearly in time.
+    inverse_root = [d ** -0.5 for d in depths]
+    steps = [b - a for a, b in zip(inverse_root, inverse_root[1:])]
+    assert max(steps) == pytest.approx(min(steps), rel=1e-6)
+    linear = parse_scenario({"runs": [run | {"crack_growth": run["crack_growth"] | {"law": "linear"}}]})[0]
+    linear_depths = [c.depth_mm for _, c in linear.crack]
+    assert linear_depths[5] == pytest.approx(0.25 + 1.75 * 5 / 9)
+    assert depths[5] < linear_depths[5]      # slow first, then fast

@@ -13,6 +13,9 @@ A scenario is a YAML mapping with one key, ``runs``, a list of runs::
         cracked_tooth: 0
         crack:                     # steps: from time_s on the crack is depth_mm deep
           - {time_s: 11, depth_mm: 1.5}
+        crack_growth:              # instead of crack: growth over [start_s, end_s]
+          {start_s: 11, end_s: 41, depth_from_mm: 0.2, depth_to_mm: 2.0,
+           law: paris, paris_exponent: 3, step_s: 0.5}   # law: linear or paris (Paris-law-like)
         speed_steps:               # from time_s on the set point, reached by a ramp of ramp_s
           - {time_s: 5, speed_rpm: 3000, ramp_s: 1}
         torque_steps:              # from time_s on (ramped as the engine ramps torque)
@@ -20,7 +23,8 @@ A scenario is a YAML mapping with one key, ``runs``, a list of runs::
         profile:                   # OperatingProfile fields: speed wander, jitter, torque band
           torque_band_fraction: 0.2
 
-Steps take effect at the first block boundary at or after their time (blocks of
+A growth becomes a crack step every ``step_s`` (default 0.5 s), each at the depth of
+:class:`~gear_vibration_sim.model.crack_growth.CrackGrowth` at its time. Steps take effect at the first block boundary at or after their time (blocks of
 ``DEFAULT_BLOCK_DURATION_S``), where the recording's ``sim/truth`` stamps them. A bad file
 raises :class:`~gear_vibration_sim.errors.ParameterError` naming the key as a path
 (``runs[1].crack[0].depth_mm``), the value and the allowed range.
@@ -37,6 +41,7 @@ import yaml
 
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.model.crack_growth import CrackGrowth, GrowthLaw
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 from gear_vibration_sim.validation import require_int, require_range
@@ -54,7 +59,9 @@ from .operating import OperatingProfile
 
 MAX_DURATION_S = 3600.0
 _RUN_KEYS = ("name", "duration_s", "seeds", "speed_rpm", "torque_Nm", "noise_std", "crack_angle_deg",
-             "cracked_tooth", "crack", "speed_steps", "torque_steps", "profile")
+             "cracked_tooth", "crack", "crack_growth", "speed_steps", "torque_steps", "profile")
+_GROWTH_KEYS = ("start_s", "end_s", "depth_from_mm", "depth_to_mm", "law", "paris_exponent", "step_s")
+DEFAULT_GROWTH_STEP_S = 0.5
 _STEP_KEYS = {"crack": ("time_s", "depth_mm"), "speed_steps": ("time_s", "speed_rpm", "ramp_s"),
               "torque_steps": ("time_s", "torque_Nm")}
 
@@ -130,6 +137,28 @@ def _steps(key: str, value: Any, duration_s: float) -> list[dict[str, Any]]:
     return steps
 
 
+def _growth_steps(key: str, value: Any, duration_s: float) -> list[dict[str, Any]]:
+    """The crack steps of a ``crack_growth`` mapping."""
+    value = _mapping(key, value, _GROWTH_KEYS)
+    missing = [name for name in _GROWTH_KEYS[:4] if name not in value]
+    if missing:
+        raise ParameterError(key, value, "a mapping with " + ", ".join(missing))
+    law = value.get("law", CrackGrowth.law.value)
+    if law not in [member.value for member in GrowthLaw]:
+        raise ParameterError(f"{key}.law", law, "one of " + ", ".join(m.value for m in GrowthLaw))
+    end_s = _checked(f"{key}.end_s", lambda v: require_range("end_s", v, 0.0, duration_s,
+                                                             unit="s (within duration_s)"), value["end_s"])
+    try:
+        growth = CrackGrowth(value["start_s"], end_s, value["depth_from_mm"], value["depth_to_mm"],
+                             GrowthLaw(law), value.get("paris_exponent", CrackGrowth.paris_exponent))
+        steps = growth.steps(value.get("step_s", DEFAULT_GROWTH_STEP_S))
+    except ParameterError as error:
+        raise ParameterError(f"{key}.{error.name}", error.value, error.allowed) from None
+    except TypeError:
+        raise ParameterError(key, value, "numbers for " + ", ".join(_GROWTH_KEYS[:4])) from None
+    return [{"time_s": t, "depth_mm": depth} for t, depth in steps]
+
+
 def parse_scenario(data: Any, source: str = "scenario") -> list[RunSpec]:
     """The runs of a scenario mapping (see the module docstring), one per run and seed.
 
@@ -169,7 +198,13 @@ def parse_scenario(data: Any, source: str = "scenario") -> list[RunSpec]:
         tooth = _checked(f"{where}.cracked_tooth", lambda v: require_int(
             "cracked_tooth", v, 0, tooth_profile.teeth - 1), run.get("cracked_tooth", 0))
         crack = []
-        for k, step in enumerate(_steps(f"{where}.crack", run.get("crack", []), duration_s)):
+        steps = _steps(f"{where}.crack", run.get("crack", []), duration_s)
+        if "crack_growth" in run:
+            if steps:
+                raise ParameterError(f"{where}.crack_growth", run["crack_growth"],
+                                     "absent when the run has crack steps (one of crack, crack_growth)")
+            steps = _growth_steps(f"{where}.crack_growth", run["crack_growth"], duration_s)
+        for k, step in enumerate(steps):
             depth = _checked(f"{where}.crack[{k}].depth_mm", lambda v: require_range(
                 "depth_mm", v, 0.0, None, unit="mm"), step["depth_mm"])
             fitted = None if depth == 0 else _checked(
