@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from gear_monitor.cli.main import main
+from gear_monitor.detection.indicators import INDICATOR_NAMES
 from gear_monitor.scoring.detectors import (
     Decision,
     Detector,
@@ -81,7 +83,8 @@ class NeverAlarms:
 
 class Oracle:
     """ERROR from the first sample of a cracked block on, OK before: it reads the truth, and
-    estimates the grade right (1-4 for 0.5-2.0 mm)."""
+    estimates the grade right (1-4 for 0.5-2.0 mm). Its indicator "depth" ranks every cracked
+    decision above every healthy one, "inverted" every healthy one above, "flat" ties all."""
 
     def reset(self, info: StreamInfo) -> None:
         self.truth = read_truth(info.recording)[1]
@@ -89,7 +92,8 @@ class Oracle:
     def update(self, block) -> Decision:
         start_s = float(block_times_s(block)[0])
         depth = [change.depth_mm for change in self.truth if change.time_s <= start_s][-1]
-        return Decision(start_s, "error" if depth > 0 else "ok", depth, depth / 0.5)
+        return Decision(start_s, "error" if depth > 0 else "ok", depth, depth / 0.5,
+                        {"depth": depth, "inverted": -depth, "flat": 1.0})
 
 
 def _grades(summary):
@@ -102,7 +106,7 @@ def test_the_test_detectors_are_detectors():
 
 
 def test_always_alarms_detects_every_grade_one_block_late_and_false_alarms_at_its_rate(suite):
-    summary = score_suite(suite, AlwaysAlarms())
+    summary = score_suite(suite, AlwaysAlarms()).as_dict()
     grades = _grades(summary)
     assert sorted(grades) == [1.0, 2.0]
     assert grades[2.0]["episodes"] == 2 and grades[1.0]["episodes"] == 1
@@ -120,7 +124,7 @@ def test_always_alarms_detects_every_grade_one_block_late_and_false_alarms_at_it
 
 
 def test_never_alarms_detects_nothing_and_never_false_alarms(suite):
-    summary = score_suite(suite, NeverAlarms())
+    summary = score_suite(suite, NeverAlarms()).as_dict()
     for row in summary["grades"]:
         assert row["pod_warn"] == row["pod_error"] == 0.0
         assert row["delay_warn_s"]["median"] is None
@@ -131,14 +135,43 @@ def test_never_alarms_detects_nothing_and_never_false_alarms(suite):
 
 
 def test_an_alarm_exactly_at_onset_has_no_delay_and_no_false_alarm(suite):
-    summary = score_suite(suite, Oracle())
+    summary = score_suite(suite, Oracle()).as_dict()
     for row in summary["grades"]:
         assert row["pod_warn"] == row["pod_error"] == 1.0
         assert row["delay_error_s"]["max"] == pytest.approx(0.0, abs=1e-9)
         assert row["score_at_error"] == row["grade_mm"]            # the oracle's score is the depth
         assert row["auc"] == 1.0
         assert row["severity_error"] == row["severity_abs_error"] == 0.0
+        assert row["auc_by_indicator"] == {"depth": 1.0, "inverted": 0.0, "flat": 0.5}
     assert summary["false_alarms"] == 0
+
+
+def test_roc_curves_run_from_corner_to_corner_and_their_area_is_the_auc(suite):
+    result = score_suite(suite, Oracle())
+    assert result.grades_mm == [1.0, 2.0] and result.indicator_names == ["depth", "inverted", "flat"]
+    fpr, tpr = result.roc(2.0, "depth")
+    assert (fpr[0], tpr[0], fpr[-1], tpr[-1]) == (0.0, 0.0, 1.0, 1.0)
+    assert tpr[1] == 1.0 and fpr[1] == 0.0                 # perfect: all positives before any negative
+    for indicator in (None, "inverted", "flat"):
+        fpr, tpr = result.roc(2.0, indicator)
+        assert np.all(np.diff(fpr) >= 0) and np.all(np.diff(tpr) >= 0)
+        area = float(np.sum(np.diff(fpr) * tpr[1:]))       # steps: the value after each rise
+        expected = {None: 1.0, "inverted": 0.0}.get(indicator)
+        if expected is not None:
+            assert area == pytest.approx(expected)
+    with pytest.raises(TruthError, match="grade 1.5"):
+        result.roc(1.5)
+    monitor = score_suite(suite, MonitorDetector(**MONITOR_OPTIONS))
+    assert set(monitor.indicator_names) == set(INDICATOR_NAMES)
+    assert monitor.as_dict()["grades"][-1]["auc_by_indicator"]["rms"] > 0.9
+
+
+def test_score_plot_draws_the_roc_figure(suite, tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "roc.png"
+    assert main(["score", str(suite), "--detector", f"{__name__}:Oracle", "--plot", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "figure written" in capsys.readouterr().out
 
 
 def test_the_monitor_raises_error_on_the_crack_and_nothing_on_the_healthy_run(suite):

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any, Sequence
 
 from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.figures import require_matplotlib, save_figure
+from gear_vibration_sim.cli.output_files import check_output_path
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.validation import require_int
 
@@ -21,12 +24,14 @@ Runs a detector block by block over every .mcap in DIR (recordings of 'gear-sim 
 which carry the simulator's true state on <ns>/sim/truth) and scores its decisions: per crack
 grade (depth binned to 0.5, 1.0, 1.5, 2.0 mm) the probability of detection and the delay from
 the truth's onset to the first WARN and the first ERROR, and false alarms per hour of healthy
-running. A detector is any class with reset(info) and update(block) -> Decision | None
+running; the area under the ROC curve of the detector's score and of each of its indicators per
+grade (--plot draws the curves). A detector is any class with reset(info) and update(block) -> Decision | None
 (gear_monitor.scoring.detectors.Detector)."""
 EPILOG = f"""\
 examples:
   gear-monitor score suite/
   gear-monitor score suite/ --detector gear_monitor.scoring.detectors:RmsDetector --json
+  gear-monitor score suite/ --jobs 0 --plot roc.png
   gear-monitor score suite/ --detector {DEFAULT_DETECTOR} --option baseline_revolutions=80"""
 
 
@@ -51,29 +56,52 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="score N recordings at a time in worker processes (0: one per core; "
                              "default 1: in this process)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    parser.add_argument("--plot", type=Path, metavar="FILE.png",
+                        help="draw the ROC curves: the detector's score per grade, and per indicator for each grade")
 
 
 def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
-    from pathlib import Path
-
     from gear_monitor.scoring.detectors import load_detector
     from gear_monitor.scoring.scorer import report_text, score_suite, score_suite_parallel
 
     if not Path(options.directory).is_dir():
         raise ParameterError("DIR", options.directory, "an existing directory")
     jobs = require_int("--jobs", options.jobs, 0)
+    if options.plot:
+        check_output_path("--plot", options.plot)
+        require_matplotlib()
     if jobs == 1:
-        summary = score_suite(options.directory, load_detector(options.detector, dict(options.option)))
+        result = score_suite(options.directory, load_detector(options.detector, dict(options.option)))
     else:
-        summary = score_suite_parallel(options.directory, options.detector, dict(options.option),
-                                       jobs=jobs or None)
+        result = score_suite_parallel(options.directory, options.detector, dict(options.option),
+                                      jobs=jobs or None)
+    summary = result.as_dict()
     summary["detector"] = options.detector
     summary["options"] = dict(options.option)
     if options.json:
         print(json.dumps(summary, indent=2))
     else:
         print(report_text(summary, options.detector.rpartition(":")[2]))
+    if options.plot:
+        save_figure(_roc_figure(result), options.plot, options.json)
     return 0
+
+
+def _roc_figure(result):
+    """One panel of the detector's score by grade, then one per grade by indicator."""
+    import matplotlib.pyplot as plt
+
+    grades = result.grades_mm
+    columns = min(3, len(grades) + 1)
+    rows = -(-(len(grades) + 1) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.6 * columns, 4.2 * rows), squeeze=False)
+    panels = list(axes.flat)
+    result.plot(panels[0])
+    for ax, grade in zip(panels[1:], grades):
+        result.plot(ax, grade_mm=grade)
+    for ax in panels[len(grades) + 1:]:
+        ax.set_axis_off()
+    return fig
 
 
 COMMAND = Command(HELP, add_arguments, run, EPILOG, DESCRIPTION)

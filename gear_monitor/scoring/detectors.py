@@ -25,6 +25,7 @@ import numpy as np
 from gear_monitor.detection.alarms import AlarmLevel
 from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.detection.detector import DetectorConfig
+from gear_monitor.detection.indicators import INDICATOR_DIRECTIONS
 from gear_monitor.detection.pipeline import StreamMonitor
 from gear_monitor.errors import MonitorError
 from gear_vibration_sim.errors import ParameterError
@@ -78,12 +79,16 @@ class Decision:
         The detector's own measure of how far from healthy (NaN: none).
     severity : float or None
         The detector's estimate of the crack grade, if it makes one (the monitor's 0-4).
+    indicators : dict of str to float, or None
+        Scores of the detector's separate indicators, each growing with evidence of a crack
+        (the monitor's one-sided z-scores), for ROC curves per indicator.
     """
 
     time_s: float
     level: str
     score: float = math.nan
     severity: float | None = None
+    indicators: dict[str, float] | None = None
 
     def __post_init__(self) -> None:
         if self.level not in LEVELS:
@@ -149,7 +154,8 @@ class MonitorDetector:
 
     Each decision is the first window of the highest level among the windows one block completes
     (``time_s`` its end, ``score`` its largest one-sided z-score, ``severity`` the monitor's grade
-    0-4); windows whose baseline does not apply give no decision.
+    0-4, ``indicators`` the one-sided z-score of each indicator, monitored or not); windows whose
+    baseline does not apply give no decision.
 
     Parameters
     ----------
@@ -177,7 +183,10 @@ class MonitorDetector:
         if not judged:
             return None
         window = max(judged, key=lambda w: LEVELS.index(w.level.value))
-        return Decision(window.end_time_s, window.level.value, float(window.score), float(window.severity))
+        one_sided = {name: direction * z for (name, z), direction
+                     in zip(window.z_scores.as_dict().items(), INDICATOR_DIRECTIONS)}
+        return Decision(window.end_time_s, window.level.value, float(window.score), float(window.severity),
+                        one_sided)
 
 
 class RmsDetector:

@@ -16,7 +16,9 @@ recording and its decisions are judged by the truth at their ``time_s``:
 * the **AUC** of a grade is the area under the ROC curve of the decisions' scores, the threshold
   swept: the probability that a decision in an episode of the grade scores higher than one in
   healthy running (ties count half; the Mann-Whitney form, Hanley & McNeil 1982). It judges the
-  score, not the levels.
+  score, not the levels. The same for each of the detector's indicators
+  (``Decision.indicators``): ``auc_by_indicator``, and the ROC curves of :meth:`SuiteScore.roc`
+  and :meth:`SuiteScore.plot`.
 * the **severity error** of a grade: for detectors that estimate the grade (``Decision.severity``
   on Ren et al.'s scale, grade 1-4 = the ``GRADES_MM`` depths at 50 deg, as the monitor's
   severity), the mean of (estimate - true grade) and of its absolute value over every decision
@@ -120,10 +122,12 @@ class Episode:
     severity_at_error: float | None = None
     scores: list[float] = field(default_factory=list)
     severities: list[float] = field(default_factory=list)
+    indicator_scores: dict[str, list[float]] = field(default_factory=dict)
 
     def take(self, decision: Decision) -> None:
         if math.isfinite(decision.score):
             self.scores.append(decision.score)
+        _collect(self.indicator_scores, decision)
         if decision.severity is not None:
             self.severities.append(decision.severity)
         if decision.rank >= 1 and self.first_warn_s is None:
@@ -132,6 +136,13 @@ class Episode:
         if decision.rank == 2 and self.first_error_s is None:
             self.first_error_s, self.score_at_error = decision.time_s, decision.score
             self.severity_at_error = decision.severity
+
+
+def _collect(into: dict[str, list[float]], decision: Decision) -> None:
+    """Append the finite indicator scores of ``decision`` to ``into``, by name."""
+    for name, value in (decision.indicators or {}).items():
+        if math.isfinite(value):
+            into.setdefault(name, []).append(float(value))
 
 
 @dataclass
@@ -145,8 +156,9 @@ class RecordingScore:
     false_alarms: int
     false_alarm_onsets: int
     episodes: list[Episode] = field(default_factory=list)
-    #: Finite scores of the decisions in healthy running.
+    #: Finite scores of the decisions in healthy running, overall and by indicator.
     healthy_scores: list[float] = field(default_factory=list)
+    healthy_indicator_scores: dict[str, list[float]] = field(default_factory=dict)
 
 
 def _segments(truth: list[TruthChange], end_s: float) -> list[tuple[float, float, float, float]]:
@@ -198,6 +210,7 @@ def score_recording(path: str | os.PathLike, detector: Detector) -> RecordingSco
                 for k, (start, stop, grade, depth) in enumerate(segments) if grade > 0}
     false_alarms = onsets = 0
     healthy_scores: list[float] = []
+    healthy_indicator_scores: dict[str, list[float]] = {}
     previous_rank = 0
     for decision in decisions:
         k = bisect.bisect_right(starts, decision.time_s) - 1
@@ -208,13 +221,14 @@ def score_recording(path: str | os.PathLike, detector: Detector) -> RecordingSco
         else:
             if math.isfinite(decision.score):
                 healthy_scores.append(decision.score)
+            _collect(healthy_indicator_scores, decision)
             if decision.rank >= 1:
                 false_alarms += 1
                 onsets += previous_rank == 0
         previous_rank = decision.rank
     healthy_s = sum(stop - start for start, stop, grade, _ in segments if grade == 0)
     return RecordingScore(os.fspath(path), end_s - start_s, healthy_s, len(decisions), false_alarms,
-                          onsets, list(episodes.values()), healthy_scores)
+                          onsets, list(episodes.values()), healthy_scores, healthy_indicator_scores)
 
 
 def _stats(values: list[float]) -> dict[str, float | None]:
@@ -234,6 +248,37 @@ def auc(positive: list[float], negative: list[float]) -> float | None:
     return float((below.sum() + 0.5 * ties.sum()) / (len(pos) * len(neg)))
 
 
+def roc_curve(positive: list[float], negative: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """ROC curve, thresholds swept from above the largest score down: (false-positive rate,
+    true-positive rate), from (0, 0) to (1, 1); a decision at the threshold counts as positive.
+    Its area is :func:`auc`."""
+    pos, neg = np.sort(np.asarray(positive, dtype=float)), np.sort(np.asarray(negative, dtype=float))
+    thresholds = np.unique(np.concatenate([pos, neg]))[::-1]
+    tpr = (len(pos) - np.searchsorted(pos, thresholds, side="left")) / len(pos)
+    fpr = (len(neg) - np.searchsorted(neg, thresholds, side="left")) / len(neg)
+    return np.concatenate([[0.0], fpr]), np.concatenate([[0.0], tpr])
+
+
+def _indicator_names(scores: list[RecordingScore]) -> list[str]:
+    names: dict[str, None] = {}
+    for s in scores:
+        names.update(dict.fromkeys(s.healthy_indicator_scores))
+        for e in s.episodes:
+            names.update(dict.fromkeys(e.indicator_scores))
+    return list(names)
+
+
+def _grade_scores(scores: list[RecordingScore], grade: float, indicator: str | None
+                  ) -> tuple[list[float], list[float]]:
+    """(scores in the grade's episodes, scores in healthy running) of the detector's score
+    (``indicator=None``) or of one indicator."""
+    episodes = [e for s in scores for e in s.episodes if e.grade_mm == grade]
+    if indicator is None:
+        return [x for e in episodes for x in e.scores], [x for s in scores for x in s.healthy_scores]
+    return ([x for e in episodes for x in e.indicator_scores.get(indicator, [])],
+            [x for s in scores for x in s.healthy_indicator_scores.get(indicator, [])])
+
+
 def summarize(scores: Iterable[RecordingScore]) -> dict[str, Any]:
     """The suite's figures: per grade POD and delays at WARN and ERROR, the score and severity
     at detection; false alarms per hour of healthy running. JSON-ready (``None`` for none)."""
@@ -246,7 +291,9 @@ def summarize(scores: Iterable[RecordingScore]) -> dict[str, Any]:
         if not episodes:
             continue
         row: dict[str, Any] = {"grade_mm": grade, "episodes": len(episodes),
-                               "auc": auc([x for e in episodes for x in e.scores], healthy)}
+                               "auc": auc([x for e in episodes for x in e.scores], healthy),
+                               "auc_by_indicator": {name: auc(*_grade_scores(scores, grade, name))
+                                                    for name in _indicator_names(scores)}}
         for level in ("warn", "error"):
             detected = [e for e in episodes if getattr(e, f"first_{level}_s") is not None]
             row[f"pod_{level}"] = len(detected) / len(episodes)
@@ -272,8 +319,10 @@ def summarize(scores: Iterable[RecordingScore]) -> dict[str, Any]:
         "false_alarm_onsets_per_hour": onsets / healthy_h if healthy_h > 0 else None,
         "grades": grades,
         # Without the score lists: they are summarized by the AUC.
-        "per_recording": [{key: value for key, value in asdict(s).items() if key != "healthy_scores"}
-                          | {"episodes": [{k: v for k, v in asdict(e).items() if k not in ("scores", "severities")}
+        "per_recording": [{key: value for key, value in asdict(s).items()
+                           if key not in ("healthy_scores", "healthy_indicator_scores")}
+                          | {"episodes": [{k: v for k, v in asdict(e).items()
+                                           if k not in ("scores", "severities", "indicator_scores")}
                                           for e in s.episodes]} for s in scores],
     })
 
@@ -289,8 +338,71 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def score_suite(directory: str | os.PathLike, detector: Detector) -> dict[str, Any]:
-    """:func:`summarize` of :func:`score_recording` over every ``.mcap`` in ``directory``.
+@dataclass(frozen=True)
+class SuiteScore:
+    """A detector's scores on the recordings of a suite."""
+
+    recordings: tuple[RecordingScore, ...]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The suite's figures (:func:`summarize`), JSON-ready."""
+        return summarize(self.recordings)
+
+    @property
+    def grades_mm(self) -> list[float]:
+        """The crack grades the suite holds episodes of."""
+        present = {e.grade_mm for s in self.recordings for e in s.episodes}
+        return [grade for grade in GRADES_MM if grade in present]
+
+    @property
+    def indicator_names(self) -> list[str]:
+        """The indicators the detector reported (``Decision.indicators``)."""
+        return _indicator_names(list(self.recordings))
+
+    def roc(self, grade_mm: float, indicator: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """ROC curve (:func:`roc_curve`) of a grade against healthy running, for the detector's
+        score (``indicator=None``) or one of its indicators.
+
+        Raises
+        ------
+        TruthError
+            If the grade has no scored decision, or healthy running none.
+        """
+        positive, negative = _grade_scores(list(self.recordings), grade_mm, indicator)
+        if not positive or not negative:
+            raise TruthError(f"no ROC for grade {grade_mm} mm"
+                             + (f", indicator {indicator}" if indicator else "")
+                             + f": {len(positive)} scores in its episodes, {len(negative)} healthy")
+        return roc_curve(positive, negative)
+
+    def plot(self, ax=None, grade_mm: float | None = None):
+        """ROC curves: of the detector's score for every grade (``grade_mm=None``), or of every
+        indicator for one grade. Returns the axes."""
+        if ax is None:
+            import matplotlib.pyplot as plt
+            ax = plt.figure(figsize=(5, 4.5)).add_subplot()
+        if grade_mm is None:
+            curves = [(f"{grade:g} mm", grade, None) for grade in self.grades_mm]
+            title = "detector score"
+        else:
+            curves = [("score", grade_mm, None)] + [(name, grade_mm, name) for name in self.indicator_names]
+            title = f"grade {grade_mm:g} mm"
+        for label, grade, indicator in curves:
+            try:
+                fpr, tpr = self.roc(grade, indicator)
+            except TruthError:
+                continue
+            area = auc(*_grade_scores(list(self.recordings), grade, indicator))
+            ax.step(fpr, tpr, where="post", label=f"{label} (AUC {area:.3f})")
+        ax.plot([0, 1], [0, 1], color="0.7", linestyle=":", linewidth=0.8)
+        ax.set(xlabel="false-positive rate (healthy decisions)", ylabel="true-positive rate",
+               xlim=(0, 1), ylim=(0, 1.01), title=f"ROC, {title}")
+        ax.legend(fontsize="x-small", loc="lower right")
+        return ax
+
+
+def score_suite(directory: str | os.PathLike, detector: Detector) -> SuiteScore:
+    """:func:`score_recording` over every ``.mcap`` in ``directory``.
 
     Raises
     ------
@@ -300,7 +412,7 @@ def score_suite(directory: str | os.PathLike, detector: Detector) -> dict[str, A
     paths = sorted(Path(directory).glob("*.mcap"))
     if not paths:
         raise TruthError(f"{directory}: no .mcap recordings")
-    return summarize(score_recording(path, detector) for path in paths)
+    return SuiteScore(tuple(score_recording(path, detector) for path in paths))
 
 
 def _score_with(path: str, spec: str, options: dict[str, Any]) -> RecordingScore:
@@ -308,7 +420,7 @@ def _score_with(path: str, spec: str, options: dict[str, Any]) -> RecordingScore
 
 
 def score_suite_parallel(directory: str | os.PathLike, spec: str, options: dict[str, Any] | None = None,
-                         *, jobs: int | None = None) -> dict[str, Any]:
+                         *, jobs: int | None = None) -> SuiteScore:
     """:func:`score_suite` with the detector ``spec`` (``module:Class``, made with ``options``,
     see :func:`~.detectors.load_detector`) on ``jobs`` processes, one recording each at a time
     (``None``: one per core); the figures are the same as in one process.
@@ -327,7 +439,7 @@ def score_suite_parallel(directory: str | os.PathLike, spec: str, options: dict[
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         scores = list(pool.map(_score_with, [os.fspath(p) for p in paths], [spec] * len(paths),
                                [options or {}] * len(paths)))
-    return summarize(scores)
+    return SuiteScore(tuple(scores))
 
 
 def report_text(summary: dict[str, Any], detector_name: str) -> str:
@@ -349,5 +461,11 @@ def report_text(summary: dict[str, Any], detector_name: str) -> str:
                  f"({number(summary['false_alarms_per_hour'], '.3g')} /h), "
                  f"{summary['false_alarm_onsets']} onsets "
                  f"({number(summary['false_alarm_onsets_per_hour'], '.3g')} /h of healthy running)")
+    names = sorted({name for row in summary["grades"] for name in row["auc_by_indicator"]})
+    if names:
+        lines.append("AUC per indicator: grade_mm  " + "  ".join(f"{name:>8}" for name in names))
+        for row in summary["grades"]:
+            lines.append(f"{'':19}{row['grade_mm']:8.1f}  " + "  ".join(
+                f"{number(row['auc_by_indicator'].get(name), '8.3f'):>8}" for name in names))
     lines.append("(delays: median over the detected episodes, s from the truth onset)")
     return "\n".join(lines)
