@@ -12,12 +12,8 @@ from scipy import signal
 from gear_monitor.detection.resampling import resample_revolutions
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.channels import MEASURED_CHANNELS
-from gear_vibration_sim.numerics.engine import (
-    PASS_RIPPLE_DB,
-    STOP_ATTENUATION_DB,
-    StreamingEngine,
-    anti_alias_taps,
-)
+from gear_vibration_sim.numerics.anti_alias import PASS_RIPPLE_DB, STOP_ATTENUATION_DB, anti_alias_taps
+from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_INTERNAL_RATE_HZ, DEFAULT_SAMPLE_RATE_HZ, PASS_FRACTION
 
 QUIET = dict(noise_std=0.0, noise_reference=np.zeros(len(MEASURED_CHANNELS)))
@@ -94,7 +90,7 @@ def test_a_healthy_gear_at_a_grid_locked_speed_does_not_look_cracked(paper_pair,
     """A mesh jump point-sampled on the internal grid is quantised to a step; where the steps
     per mesh period are a ratio of small integers the error repeats every few teeth and survived
     synchronous averaging as non-mesh content ten times that of a 0.5 mm crack (0.43 m/s^2 at
-    2400 rpm, ``benchmarks/grid_lock.py --against 4d18de9``). Band-limited jumps (kernel.py)
+    2400 rpm, ``benchmarks/grid_lock.py --against 4d18de9``). Band-limited jumps (kernel.py, "Band-limited jumps")
     leave a small fraction, of the order of the averaging's own noise floor or less."""
     healthy = _non_mesh_rms(paper_pair, speed_rpm)
     cracked = _non_mesh_rms(paper_pair, speed_rpm, crack=RootCrack.from_mm_deg(0.5, 50.0))

@@ -4,13 +4,10 @@ rate, with measurement noise, and changes of crack, speed, torque and noise betw
 Internal step and anti-aliasing: the model is integrated at ``D * sample_rate_hz`` with
 ``D = ceil(internal_rate_hz / sample_rate_hz)`` (200 kHz or more by default, which keeps the peak
 error of delta below 0.5 %, see ``docs/dynamics.md``). The measured channels are low-pass
-filtered by a linear-phase FIR designed like a measurement ADC's decimator: flat to
-``PASS_FRACTION`` x the output rate (fs / 2.56, the analysers' convention; ripple at most
-``PASS_RIPPLE_DB``) and at least ``STOP_ATTENUATION_DB`` down from ``fs - PASS_FRACTION fs`` on,
-i.e. over everything that folds into the pass band (equiripple, Parks-McClellan). The pass band
-is the usable band (``StreamingEngine.usable_band_hz``); content of the transition band folds
-only into (``usable_band_hz``, fs / 2). The samples are taken every D-th internal sample (``kernel.measure``; channels that are exact linear combinations
-of others, such as delta, are combined after filtering, which is the same as filtering them).
+filtered by a linear-phase FIR designed like a measurement ADC's decimator (``anti_alias.py``),
+flat to the usable band (``StreamingEngine.usable_band_hz``), and taken every D-th internal
+sample (``output_stage.measure``; channels that are exact linear combinations of others, such as
+delta, are combined after filtering, which is the same as filtering them).
 The filter's delay is compensated by integrating ``(taps - 1) / 2`` internal steps ahead, so
 sample ``k`` is the filtered response *at* ``k / sample_rate_hz``. ``mesh_stiffness_N_m``, time,
 angle and index are exact point samples (they are model state, not measurements).
@@ -38,7 +35,6 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy import signal
 
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.model.crack import RootCrack
@@ -47,7 +43,8 @@ from gear_vibration_sim.model.params import GearPair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 from gear_vibration_sim.validation import require_int, require_range
 
-from . import kernel
+from . import kernel, output_stage
+from .anti_alias import anti_alias_taps
 from .channels import CHANNEL_INDEX, CHANNEL_NAMES, MEASURED_CHANNELS, VELOCITY_NAMES
 from .limits import (
     DEFAULT_INTERNAL_RATE_HZ,
@@ -65,17 +62,8 @@ from .mesh_tables import MeshTables
 from .operating import UPDATE_INTERVAL_S, OperatingProfile
 from .operating_process import OperatingProcess
 
-#: Anti-aliasing filter: largest deviation from 0 dB in its pass band (to ``PASS_FRACTION`` of
-#: the output rate, the usable band), and its least attenuation from ``1 - PASS_FRACTION`` of
-#: the output rate on (everything that folds into the pass band).
-PASS_RIPPLE_DB = 0.01
-STOP_ATTENUATION_DB = 90.0
-# Above this many taps the equiripple design is slow and may not converge: a Kaiser window
-# (same pass-band ripple as stop-band, so far flatter) instead.
-_REMEZ_MAX_TAPS = 601
-
 _NOISY = len(MEASURED_CHANNELS)
-# Where kernel.measure writes into the buffer behind a block (the channels, then the velocities):
+# Where output_stage.measure writes into the buffer behind a block (the channels, then the velocities):
 # the measured channels, then the stiffness and the angle.
 _RECORD_COLUMNS = np.array([CHANNEL_INDEX[name] if name in CHANNEL_INDEX
                             else len(CHANNEL_NAMES) + VELOCITY_NAMES.index(name)
@@ -123,44 +111,6 @@ class SimulationBlock:
         return SimulationBlock(parts[0].start_index, parts[0].sample_rate,
                                np.concatenate([p.columns for p in parts]),
                                np.concatenate([p.velocities for p in parts]))
-
-
-def anti_alias_taps(internal_rate: float, sample_rate: float) -> np.ndarray:
-    """Symmetric low-pass FIR of the decimation (see the module docstring); a single unit tap
-    when the output rate is the internal rate (nothing to decimate).
-
-    Equiripple (Parks-McClellan, ``scipy.signal.remez``) with the stop band weighted by the ratio
-    of the allowed pass- and stop-band deviations; the shortest odd length that meets both
-    limits on a dense frequency grid, starting from Kaiser's length estimate. Very long filters
-    (low output rates) use a Kaiser window instead (``scipy.signal.firwin``).
-    """
-    if internal_rate <= sample_rate:
-        return np.ones(1)
-    pass_hz = PASS_FRACTION * sample_rate
-    stop_hz = sample_rate - pass_hz
-    pass_dev = 10.0 ** (PASS_RIPPLE_DB / 20.0) - 1.0
-    stop_dev = 10.0 ** (-STOP_ATTENUATION_DB / 20.0)
-    n, beta = signal.kaiserord(STOP_ATTENUATION_DB, (stop_hz - pass_hz) / (0.5 * internal_rate))
-    if n > _REMEZ_MAX_TAPS:
-        taps = signal.firwin(n | 1, 0.5 * (pass_hz + stop_hz), window=("kaiser", beta), fs=internal_rate)
-        if not _meets_spec(taps, internal_rate, pass_hz, stop_hz):
-            raise ParameterError("sample_rate_hz", sample_rate, "a rate whose anti-aliasing filter can be designed")
-        return taps
-    n = max(3, int(0.7 * n)) | 1              # equiripple needs about 3/4 of Kaiser's length
-    while True:
-        taps = signal.remez(n, [0.0, pass_hz, stop_hz, 0.5 * internal_rate], [1.0, 0.0],
-                            weight=[1.0, pass_dev / stop_dev], fs=internal_rate)
-        if _meets_spec(taps, internal_rate, pass_hz, stop_hz):
-            return taps
-        n += 2
-
-
-def _meets_spec(taps: np.ndarray, internal_rate: float, pass_hz: float, stop_hz: float) -> bool:
-    """Whether ``taps`` keep the pass-band ripple and the stop-band attenuation of the module."""
-    f, h = signal.freqz(taps, worN=16384, fs=internal_rate)
-    gain_db = 20.0 * np.log10(np.maximum(np.abs(h), 1e-300))
-    return bool(np.all(np.abs(gain_db[f <= pass_hz]) <= PASS_RIPPLE_DB)
-                and np.all(gain_db[f >= stop_hz] <= -STOP_ATTENUATION_DB))
 
 
 class StreamingEngine:
@@ -452,7 +402,7 @@ class StreamingEngine:
             self._history_fill = need
 
     def _advance_raw(self, n: int, out: np.ndarray, columns: np.ndarray) -> None:
-        """The next ``n`` output samples (see ``kernel.measure``): the measured channels
+        """The next ``n`` output samples (see ``output_stage.measure``): the measured channels
         (``channels.MEASURED_CHANNELS``, noise added), the stiffness and the angle into ``out[:, columns]``."""
         first = self._emitted * self.decimation                 # internal index of the first sample
         last_needed = (self._emitted + n - 1) * self.decimation + self._lead
@@ -461,7 +411,7 @@ class StreamingEngine:
         if new > 0:
             self._integrate(new)
         offset = first - self._lead - self._history_start      # history column of the first tap
-        kernel.measure(self._history, self._taps, offset, self.decimation, n, self._model, self._geometry,
+        output_stage.measure(self._history, self._taps, offset, self.decimation, n, self._model, self._geometry,
                        self._noise_std * self.noise_reference, self._rng, out, columns)
         self._emitted += n
         # Keep the columns the next output sample's filter still needs, moved to the front.

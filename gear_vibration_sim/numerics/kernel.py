@@ -46,8 +46,8 @@ in the usable band, below 5 % of the internal rate at the default rates, the hat
 is under 0.1 dB.
 
 Output: :func:`integrate` stores the independent rows of every internal step (``OUTPUT_ROWS``);
-:func:`measure` filters them to the output rate, completes the channels that are exact linear
-combinations of them and adds the measurement noise.
+``output_stage.measure`` filters them to the output rate, completes the channels that are exact
+linear combinations of them and adds the measurement noise.
 """
 
 from __future__ import annotations
@@ -59,8 +59,6 @@ import numpy as np
 from numba import njit
 
 from gear_vibration_sim.errors import GearSimError
-
-from .channels import MEASURED_CHANNELS
 
 if TYPE_CHECKING:
     from gear_vibration_sim.model.dynamics import GearDynamics
@@ -87,39 +85,15 @@ GEOMETRY_FIELDS = ("teeth", "mesh_period_angle", "contact_start", "contact_end",
 
 #: Rows of the kernel's output, one column per internal step (channel-major, so that the
 #: decimating filter reads each channel contiguously). The gear's rotation, three accelerations
-#: and delta are not stored: they are exact linear combinations of stored rows (see ``measure``).
+#: and delta are not stored: they are exact linear combinations of stored rows (see
+#: ``output_stage.measure``).
 OUTPUT_ROWS = ("x_p", "y_p", "theta_p", "x_g", "y_g",
                "ax_p", "atheta_p", "force",
                "vx_p", "vy_p", "vtheta_p", "vx_g", "vy_g",
                "stiffness", "angle")
 
-#: The channels ``measure`` produces, in order (``channels.MEASURED_CHANNELS``).
-MEASURED = MEASURED_CHANNELS
-#: The stored row each measured channel is filtered from; the others are derived from the
-#: filtered rows (see ``measure``).
-_STORED_ROW = {"pinion_x_m": "x_p", "pinion_y_m": "y_p", "pinion_theta_rad": "theta_p",
-               "gear_x_m": "x_g", "gear_y_m": "y_g", "pinion_x_acc_m_s2": "ax_p",
-               "pinion_theta_acc_rad_s2": "atheta_p", "mesh_force_N": "force",
-               "pinion_x_vel_m_s": "vx_p", "pinion_y_vel_m_s": "vy_p",
-               "pinion_theta_vel_rad_s": "vtheta_p", "gear_x_vel_m_s": "vx_g",
-               "gear_y_vel_m_s": "vy_g"}
-_MEASURED_SOURCE = tuple(OUTPUT_ROWS.index(_STORED_ROW[name]) if name in _STORED_ROW else -1
-                         for name in MEASURED)
-# Positions in MEASURED of the channels ``measure`` reads or combines (numba reads module
-# constants as compile-time values).
-_X_P, _Y_P, _THETA_P = (MEASURED.index(n) for n in ("pinion_x_m", "pinion_y_m", "pinion_theta_rad"))
-_X_G, _Y_G, _THETA_G = (MEASURED.index(n) for n in ("gear_x_m", "gear_y_m", "gear_theta_rad"))
-_AX_P, _AY_P, _ATHETA_P = (MEASURED.index(n) for n in (
-    "pinion_x_acc_m_s2", "pinion_y_acc_m_s2", "pinion_theta_acc_rad_s2"))
-_AX_G, _AY_G, _ATHETA_G = (MEASURED.index(n) for n in (
-    "gear_x_acc_m_s2", "gear_y_acc_m_s2", "gear_theta_acc_rad_s2"))
-_DELTA, _FORCE = MEASURED.index("mesh_deflection_m"), MEASURED.index("mesh_force_N")
-_VX_P, _VY_P, _VTHETA_P = (MEASURED.index(n) for n in (
-    "pinion_x_vel_m_s", "pinion_y_vel_m_s", "pinion_theta_vel_rad_s"))
-_VX_G, _VY_G, _VTHETA_G = (MEASURED.index(n) for n in (
-    "gear_x_vel_m_s", "gear_y_vel_m_s", "gear_theta_vel_rad_s"))
-_STIFFNESS_ROW = OUTPUT_ROWS.index("stiffness")
-_ANGLE_ROW = OUTPUT_ROWS.index("angle")
+STIFFNESS_ROW = OUTPUT_ROWS.index("stiffness")
+ANGLE_ROW = OUTPUT_ROWS.index("angle")
 _AX_P_ROW, _ATHETA_P_ROW, _FORCE_ROW, _VX_P_ROW = (OUTPUT_ROWS.index(n) for n in ("ax_p", "atheta_p", "force", "vx_p"))
 
 
@@ -266,7 +240,7 @@ def phase_table(geometry, events, positions, healthy, cracked, cracked_tooth, po
 def step_table(table, h, beta, model, geometry):
     """The phase table turned into the coefficients of a full step of ``h`` seconds (see
     ``_coefficients``), so that a regular step interpolates them instead of deriving them."""
-    mass, k_s, c_s, c_m, _, rigid = _unpack(model)
+    mass, k_s, c_s, c_m, _, rigid = unpack_model(model)
     inv = _inverse_diagonal(h, beta, mass, c_s, k_s)
     steps = np.empty((table.shape[0], table.shape[1], 6))
     for row in range(table.shape[0]):
@@ -371,7 +345,7 @@ def _newmark(d, v, a, hs, beta, inv, c_s, k_s, c_m, lever, coefficients, drive):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _gear_per_pinion(rigid):
+def gear_per_pinion(rigid):
     """``rho``: the gear's rotation per pinion rotation when there is no rigid rotation
     (``w_2 theta_p + w_5 theta_g = 0``)."""
     return -rigid[0] / rigid[1]
@@ -410,7 +384,7 @@ MODEL_FIELDS = ("mass[6]", "k_s[6]", "c_s[6]", "c_m", "gear_ratio", "rigid[4]")
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _unpack(model):
+def unpack_model(model):
     return model[0:6], model[6:12], model[12:18], model[18], model[19], model[20:24]
 
 
@@ -431,13 +405,13 @@ def initial_acceleration(d, v, a, clock, torque, model, geometry, events, table,
     """Fill ``a`` from the equation of motion at the current state and mesh ``clock`` (at
     start-up and after a crack change); ``model`` from :func:`pack_model`, ``table, variant_of``
     from :func:`phase_table`."""
-    mass, k_s, c_s, c_m, gear_ratio, rigid = _unpack(model)
+    mass, k_s, c_s, c_m, gear_ratio, rigid = unpack_model(model)
     n_seg = events.shape[0]
     first, last = _segment_bounds(events, geometry[_PERIOD])
     seg = int(clock[2]) - 1
     row = table[variant_of[int(clock[1])] * n_seg + seg]
     mesh = _lookup(row, clock[0], first[seg], (row.shape[0] - 1) / (last[seg] - first[seg]))
-    rho = _gear_per_pinion(rigid)
+    rho = gear_per_pinion(rigid)
     position = (d[0], d[1], d[2], d[3], d[4])
     inv = _inverse_diagonal(0.0, 0.0, mass, c_s, k_s)
     _, _, acc, _ = _newmark(position, (v[0], v[1], v[2], v[3], v[4]), position, 0.0, 0.0, inv, c_s, k_s, c_m,
@@ -461,7 +435,7 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
     :func:`step_table` (of the same ``h`` and ``beta``). Returns the number of steps split at
     events.
     """
-    mass, k_s, c_s, c_m, gear_ratio, rigid = _unpack(model)
+    mass, k_s, c_s, c_m, gear_ratio, rigid = unpack_model(model)
     teeth = int(geometry[_TEETH])
     period, r_bp, r_bg = geometry[_PERIOD], geometry[_R_BP], geometry[_R_BG]
     n_seg = events.shape[0]
@@ -474,7 +448,7 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
     seg = int(clock[2]) - 1           # segment of the mesh period the phase is in
     ahead = clock[3]                  # pinion rotation left until its end
     base = variant_of[newest] * n_seg
-    rho = _gear_per_pinion(rigid)
+    rho = gear_per_pinion(rigid)
     lever = r_bp - rho * r_bg
     d = (d_in[0], d_in[1], d_in[2], d_in[3], d_in[4])
     v = (v_in[0], v_in[1], v_in[2], v_in[3], v_in[4])
@@ -558,8 +532,8 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
         out[_AX_P_ROW, column] = a[0] + pending_ax
         out[_ATHETA_P_ROW, column] = a[2] + pending_atheta
         out[_FORCE_ROW, column] = force + pending_force
-        out[_STIFFNESS_ROW, column] = stiffness
-        out[_ANGLE_ROW, column] = newest * period + phase
+        out[STIFFNESS_ROW, column] = stiffness
+        out[ANGLE_ROW, column] = newest * period + phase
         pending_ax = pending_atheta = pending_force = 0.0
     _store(d, rho, d_in)
     _store(v, rho, v_in)
@@ -569,90 +543,3 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
     clock[2] = seg + 1
     clock[3] = ahead
     return splits
-
-
-# -- output ------------------------------------------------------------------------------------
-@njit(cache=True, fastmath=True, error_model="numpy")
-def measure(history, taps, first, step, n_out, model, geometry, noise_scale, rng, out, columns):
-    """The measured channels at every ``step``-th internal sample: anti-aliased, with noise.
-
-    Fills ``out[k, columns[c]]`` for the channels ``c`` of ``MEASURED`` and then, in
-    ``columns[-2:]``, the point samples of the stiffness and the angle, for ``k < n_out``.
-    A measured row is the linear-phase FIR ``sum_j taps[j] history[row, first + k step + j]``
-    (``taps`` symmetric, so no reversal; the point samples are taken at its centre). The
-    gear's rotation (its velocity, its acceleration) is a fixed multiple of the pinion's (no rigid
-    rotation: ``w_2 theta_p + w_5 theta_g = 0``); the equation of motion holds at every internal
-    sample, so the accelerations along the line of action are linear in filtered rows
-    (``m_y a_y = -c_y v_y - k_y y -+ F``) and so is the gear's across it (the friction forces on
-    the wheels are opposite: ``sum over the wheels of m a_x + c v_x + k x = 0``); delta is linear
-    too. These are combined from the filtered rows, exactly, instead of filtered. Then
-    ``noise_scale[c] N_kc`` is added, with the standard normal deviates ``N`` drawn from the
-    NumPy generator ``rng`` sample by sample, channel by channel (the order of
-    ``rng.standard_normal((n_out, len(MEASURED)))``), and only when some ``noise_scale`` is
-    non-zero.
-    """
-    mass, k_s, c_s, _, _, rigid = _unpack(model)
-    r_bp, r_bg = geometry[_R_BP], geometry[_R_BG]
-    rho = _gear_per_pinion(rigid)
-    n_taps = taps.shape[0]
-    n_measured = len(_MEASURED_SOURCE)
-    filtered = np.empty((n_measured, n_out))
-    for c in range(n_measured):
-        source = _MEASURED_SOURCE[c]
-        if source < 0:
-            continue
-        series = history[source]
-        row = filtered[c]
-        # Eight outputs per pass share the loads of the taps (slices, not indices, so that the
-        # dot products vectorise). A last, partial pass repeats its last window: every output
-        # goes through the same arithmetic, so the result does not depend on how a run is cut
-        # into calls.
-        last = n_out - 1
-        for k in range(0, n_out, 8):
-            b0, b1 = first + k * step, first + min(k + 1, last) * step
-            b2, b3 = first + min(k + 2, last) * step, first + min(k + 3, last) * step
-            b4, b5 = first + min(k + 4, last) * step, first + min(k + 5, last) * step
-            b6, b7 = first + min(k + 6, last) * step, first + min(k + 7, last) * step
-            w0, w1 = series[b0:b0 + n_taps], series[b1:b1 + n_taps]
-            w2, w3 = series[b2:b2 + n_taps], series[b3:b3 + n_taps]
-            w4, w5 = series[b4:b4 + n_taps], series[b5:b5 + n_taps]
-            w6, w7 = series[b6:b6 + n_taps], series[b7:b7 + n_taps]
-            a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
-            for j in range(n_taps):
-                tap = taps[j]
-                a0 += tap * w0[j]
-                a1 += tap * w1[j]
-                a2 += tap * w2[j]
-                a3 += tap * w3[j]
-                a4 += tap * w4[j]
-                a5 += tap * w5[j]
-                a6 += tap * w6[j]
-                a7 += tap * w7[j]
-            sums = (a0, a1, a2, a3, a4, a5, a6, a7)
-            for i in range(min(8, n_out - k)):
-                row[k + i] = sums[i]
-    f = filtered
-    for k in range(n_out):
-        force = f[_FORCE, k]
-        f[_THETA_G, k] = rho * f[_THETA_P, k]
-        f[_ATHETA_G, k] = rho * f[_ATHETA_P, k]
-        f[_VTHETA_G, k] = rho * f[_VTHETA_P, k]
-        f[_AY_P, k] = -(c_s[1] * f[_VY_P, k] + k_s[1] * f[_Y_P, k] + force) / mass[1]
-        f[_AY_G, k] = -(c_s[4] * f[_VY_G, k] + k_s[4] * f[_Y_G, k] - force) / mass[4]
-        f[_AX_G, k] = -(mass[0] * f[_AX_P, k] + c_s[0] * f[_VX_P, k] + k_s[0] * f[_X_P, k]
-                        + c_s[3] * f[_VX_G, k] + k_s[3] * f[_X_G, k]) / mass[3]
-        f[_DELTA, k] = f[_Y_P, k] - f[_Y_G, k] + r_bp * f[_THETA_P, k] - r_bg * f[_THETA_G, k]
-    noisy = np.any(noise_scale != 0.0)
-    deviates = rng.standard_normal(n_out * n_measured if noisy else 0)
-    centre = first + (n_taps - 1) // 2
-    for k in range(n_out):
-        record = out[k]
-        if noisy:
-            for c in range(n_measured):
-                record[columns[c]] = filtered[c, k] + noise_scale[c] * deviates[k * n_measured + c]
-        else:
-            for c in range(n_measured):
-                record[columns[c]] = filtered[c, k]
-        sample = centre + k * step
-        record[columns[n_measured]] = history[_STIFFNESS_ROW, sample]
-        record[columns[n_measured + 1]] = history[_ANGLE_ROW, sample]
