@@ -11,6 +11,7 @@
     baseline_file: ""           # .npz from `gear-monitor baseline`; "" = learn from the stream
     channel: pinion_y_acc_m_s2  # block channel monitored
     points_per_revolution: 1024
+    band_fraction: 0.390625     # analysed band / sample rate (fs / 2.56, the alias-free band)
     window_revolutions: 20      # revolutions per window (must match a baseline file's)
     hop_revolutions: 5          # revolutions between verdicts
     baseline_revolutions: 400   # healthy revolutions learned (>= window + 9 hops)

@@ -38,6 +38,6 @@ def test_monitor_yaml_holds_the_detectors_defaults():
     parameters = _parameters("monitor.yaml", "/**/monitor")
     defaults = DetectorConfig()
     assert parameters["points_per_revolution"] == DEFAULT_POINTS_PER_REVOLUTION == defaults.points_per_revolution
-    for name in ("channel", "window_revolutions", "hop_revolutions", "baseline_revolutions",
-                 "settle_revolutions"):
+    for name in ("channel", "band_fraction", "window_revolutions", "hop_revolutions",
+                 "baseline_revolutions", "settle_revolutions"):
         assert parameters[name] == getattr(defaults, name), name

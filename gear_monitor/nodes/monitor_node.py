@@ -169,6 +169,10 @@ class MonitorNode(Node):
             ("points_per_revolution", defaults.points_per_revolution,
              descriptor("Angle points per resampled revolution." + fixed, read_only=True,
                          value_range=(minimum_points, 1 << 16), integer=True)),
+            ("band_fraction", defaults.band_fraction,
+             descriptor("Analysis band as a fraction of the sample rate: orders above it (the "
+                         "acquisition's alias-free band, fs / 2.56 by default) are not analysed."
+                         + fixed, read_only=True, value_range=(1e-3, 0.5))),
             ("window_revolutions", defaults.window_revolutions,
              descriptor("Revolutions per monitored window." + fixed, read_only=True,
                          value_range=(2, 100000), integer=True)),
@@ -238,6 +242,7 @@ class MonitorNode(Node):
         return DetectorConfig(
             channel=self._value("channel"),
             points_per_revolution=self._value("points_per_revolution"),
+            band_fraction=self._value("band_fraction"),
             baseline_revolutions=self._value("baseline_revolutions"),
             settle_revolutions=self._value("settle_revolutions"),
             window_revolutions=self._value("window_revolutions"),
