@@ -204,6 +204,14 @@ def score_recording(path: str | os.PathLike, detector: Detector) -> RecordingSco
         end_s = float(times[-1])
     if math.isnan(start_s):
         raise RecordingError(f"{path}: {topic} holds no blocks")
+    return judge(os.fspath(path), truth, decisions, start_s, end_s)
+
+
+def judge(recording: str, truth: list[TruthChange], decisions: list[Decision], start_s: float,
+          end_s: float) -> RecordingScore:
+    """Judge a detector's ``decisions`` on one recording by its ``truth`` (see the module
+    docstring); ``start_s, end_s``: stream times of the recording's first and last sample."""
+    decisions = sorted(decisions, key=lambda d: d.time_s)
     segments = _segments(truth, end_s)
     starts = [s[0] for s in segments]
     episodes = {k: Episode(grade, depth, start, stop)
@@ -227,8 +235,23 @@ def score_recording(path: str | os.PathLike, detector: Detector) -> RecordingSco
                 onsets += previous_rank == 0
         previous_rank = decision.rank
     healthy_s = sum(stop - start for start, stop, grade, _ in segments if grade == 0)
-    return RecordingScore(os.fspath(path), end_s - start_s, healthy_s, len(decisions), false_alarms,
+    return RecordingScore(recording, end_s - start_s, healthy_s, len(decisions), false_alarms,
                           onsets, list(episodes.values()), healthy_scores, healthy_indicator_scores)
+
+
+def stream_span_s(path: str | os.PathLike) -> tuple[str, float, float]:
+    """(block topic, stream time of the first sample, of the last) of a recording."""
+    with BagReader(path) as reader:
+        topic = find_block_topic(reader)
+    start_s = end_s = math.nan
+    for _, payload in recorded_messages(path, [topic]):
+        times = block_times_s(decode_block(payload))
+        if math.isnan(start_s):
+            start_s = float(times[0])
+        end_s = float(times[-1])
+    if math.isnan(start_s):
+        raise RecordingError(f"{path}: {topic} holds no blocks")
+    return topic, start_s, end_s
 
 
 def _stats(values: list[float]) -> dict[str, float | None]:
