@@ -45,3 +45,10 @@ def require_int(name: str, value: Any, low: int, high: int | None = None) -> int
     if number < low or (high is not None and number > high):
         raise ParameterError(name, value, f"an integer in [{low}, {'inf' if high is None else high}]")
     return number
+
+
+def require_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    """Check that ``value`` is one of the strings ``choices`` and return it."""
+    if not isinstance(value, str) or value not in choices:
+        raise ParameterError(name, value, "one of " + ", ".join(repr(c) for c in choices))
+    return value

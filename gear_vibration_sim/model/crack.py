@@ -16,10 +16,10 @@ involute, Tian's tooth does not):
 * The crack mouth is point C, where the fillet meets the involute. For ``z < 42`` its half width
   is the paper's ``R_b sin(alpha_2)`` to 0.01 % (the form circle lies just above the base
   circle); for a root circle above the base circle it is the first point of the involute.
-* The weakened zone runs from the level of the crack tip, ``q_c cos(upsilon)`` below the mouth
-  (clipped at the root section), up to ``d_v``. Sections below the crack tip are intact. This
-  makes a zero-depth crack exactly the healthy tooth; taking the paper's "all ``x <= d_v``"
-  literally would also thin the fillet of an uncracked tooth.
+* The weakened zone is a configuration choice (``GearPair.crack_zone``, see
+  :meth:`RootCrack.section_thickness`): by default it runs from the level of the crack tip,
+  ``q_c cos(upsilon)`` below the mouth (clipped at the root section), up to ``d_v``; the
+  paper's "all ``x <= d_v``" read literally thins every section from the root up.
 * The fillet-foundation term (eqs. 11-14) and the Hertz term are unchanged by the crack, as in
   the paper.
 """
@@ -32,9 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.validation import require_int, require_range
+from gear_vibration_sim.validation import require_choice, require_int, require_range
 
 from .geometry import ToothProfile
+from .params import CRACK_ZONES
 
 
 @dataclass(frozen=True)
@@ -101,17 +102,36 @@ class RootCrack:
                 f"[0, {limit * 1e3:.4g}] mm at {self.angle_deg:g} deg (the tip must not pass "
                 "the tooth centre line, and the crack is at most as long as the tooth is high)")
 
-    def section_thickness(self, profile: ToothProfile) -> np.ndarray:
+    def section_thickness(self, profile: ToothProfile, zone: str = "tip_level") -> np.ndarray:
         """Effective section thickness (``h_left + h_right``, m) at every ``profile.y``.
 
         ``2 h_x`` where intact, ``h_q + h_x`` in the weakened zone (eqs. 19-22).
+
+        Parameters
+        ----------
+        profile : ToothProfile
+        zone : str
+            Which sections are weakened (``params.CRACK_ZONES``, set by ``GearPair.crack_zone``):
+
+            * ``"tip_level"`` (default): those from the level of the crack tip up to ``d_v``.
+              Material below the crack tip is still attached on both sides, so those sections
+              carry their full width, and the weakening vanishes with the crack: as
+              ``q_c -> 0`` the tooth tends to the healthy one.
+            * ``"literal"``: every section from the root up to ``d_v`` (eqs. 19-20 as
+              printed, for all ``x <= d_v``). On the paper's tooth, whose fillet is wider than
+              ``2 h_M``, this also thins the fillet below the crack tip, by ``h_x - h_M`` even
+              for a vanishing crack, so the stiffness jumps down at the first crack.
+
+            A zero-depth crack is the healthy tooth under either reading.
         """
         self.check_fits(profile)
         thickness = 2.0 * profile.h
         if self.is_healthy:
             return thickness
         tip_half_width = profile.form_half_thickness - self.depth * math.sin(self.angle)
-        tip_height = profile.form_height - self.depth * math.cos(self.angle)
-        weakened = (profile.y >= tip_height) & (profile.h > tip_half_width)
+        weakened = profile.h > tip_half_width
+        if require_choice("crack_zone", zone, CRACK_ZONES) == "tip_level":
+            tip_height = profile.form_height - self.depth * math.cos(self.angle)
+            weakened &= profile.y >= tip_height
         thickness[weakened] = profile.h[weakened] + tip_half_width
         return thickness

@@ -15,11 +15,17 @@ from typing import Any, Mapping
 
 from gear_vibration_sim.errors import ConfigFileError, ParameterError
 from gear_vibration_sim.resources import config_path
-from gear_vibration_sim.validation import require_int, require_range
+from gear_vibration_sim.validation import require_choice, require_int, require_range
 
 from .config_file import read_yaml
 
 DEFAULT_GEAR_CONFIG = "paper_table2.yaml"
+
+#: Readings of the crack-affected zone of eqs. (19)-(22) (``GearPair.crack_zone``; the reason for
+#: the default is in :meth:`gear_vibration_sim.model.crack.RootCrack.section_thickness`):
+#: ``"tip_level"`` thins the sections from the crack tip's level up to ``d_v``, ``"literal"``
+#: every section from the root up to ``d_v``.
+CRACK_ZONES = ("tip_level", "literal")
 
 
 def _store(instance: Any, name: str, value: Any) -> None:
@@ -104,6 +110,9 @@ class GearPair:
         Damping ratio xi of the mesh (eq. 30), 0.03-0.1 (section 4.1).
     pinion, gear : Wheel
         The driving and the driven wheel.
+    crack_zone : str
+        Which sections a pinion crack weakens, one of :data:`CRACK_ZONES`; default
+        ``"tip_level"``.
     """
 
     module: float
@@ -118,6 +127,7 @@ class GearPair:
     mesh_damping_ratio: float
     pinion: Wheel
     gear: Wheel
+    crack_zone: str = "tip_level"
 
     def __post_init__(self) -> None:
         for key, low, high, low_open, high_open, unit in (
@@ -132,6 +142,7 @@ class GearPair:
                 ("mesh_damping_ratio", 0.03, 0.1, False, False, "")):
             _store(self, key, require_range(key, getattr(self, key), low, high, low_open=low_open,
                                             high_open=high_open, unit=unit))
+        require_choice("crack_zone", self.crack_zone, CRACK_ZONES)
         full_round = self.clearance_coefficient / (1.0 - math.sin(self.pressure_angle))
         _store(self, "cutter_tip_radius_coefficient", require_range(
             "cutter_tip_radius_coefficient", self.cutter_tip_radius_coefficient, 0.0,

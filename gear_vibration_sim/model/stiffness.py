@@ -110,7 +110,7 @@ class ToothCompliance:
         self._E = pair.youngs_modulus
         self._G = pair.shear_modulus
         self._L = pair.face_width
-        thickness = (crack.section_thickness(self.profile) if crack is not None
+        thickness = (crack.section_thickness(self.profile, pair.crack_zone) if crack is not None
                      else 2.0 * self.profile.h)
         self.sections = SectionIntegrals.from_thickness(self.profile, thickness, pair.face_width)
         # Fillet foundation, eq. (12): h_f = r_f / r_int, theta_f = half tooth angle at the root.

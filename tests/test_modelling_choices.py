@@ -1,0 +1,69 @@
+"""Modelling choices that are configuration: the crack-affected zone of eqs. (19)-(22)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.model.stiffness import MeshStiffnessModel
+from gear_vibration_sim.resources import config_path
+
+
+@pytest.fixture(scope="module")
+def literal_model(paper_pair):
+    return MeshStiffnessModel(paper_pair.replace(crack_zone="literal"))
+
+
+def test_default_reading_is_the_tip_level_one_and_the_yaml_sets_it(paper_pair, tmp_path):
+    assert paper_pair.crack_zone == "tip_level"
+    table = yaml.safe_load(config_path("paper_table2.yaml").read_text())
+    assert table["crack_zone"] == "tip_level"
+    table["crack_zone"] = "literal"
+    path = tmp_path / "literal.yaml"
+    path.write_text(yaml.safe_dump(table))
+    assert load_gear_pair(path).crack_zone == "literal"
+
+
+@pytest.mark.parametrize("value", ["Literal", "root", 1, None])
+def test_bad_crack_zone_names_parameter_value_and_choices(paper_pair, value):
+    with pytest.raises(ParameterError, match="crack_zone") as info:
+        paper_pair.replace(crack_zone=value)
+    assert "'tip_level', 'literal'" in str(info.value)
+
+
+def test_healthy_curve_does_not_depend_on_the_reading(healthy_model, literal_model):
+    tip, literal = healthy_model.revolution(100), literal_model.revolution(100)
+    np.testing.assert_array_equal(tip.stiffness, literal.stiffness)
+    np.testing.assert_array_equal(tip.lsr, literal.lsr)
+    # A zero-depth crack is the healthy tooth under either reading.
+    zero = literal_model.with_crack(RootCrack.from_mm_deg(0.0, 50.0)).revolution(100)
+    np.testing.assert_array_equal(zero.stiffness, tip.stiffness)
+
+
+def test_literal_reading_thins_more_for_a_short_steep_crack(healthy_model, literal_model):
+    """A short crack at a large angle: its tip lies well above the root, so the literal reading
+    also thins the fillet below it and the tooth is weaker over the whole engagement."""
+    crack = RootCrack.from_mm_deg(0.3, 70.0)
+    profile = healthy_model.pinion_profile
+    tip_level = crack.section_thickness(profile, "tip_level")
+    literal = crack.section_thickness(profile, "literal")
+    assert np.all(literal <= tip_level)
+    assert np.count_nonzero(literal < tip_level) > 0.1 * profile.y.size
+    tip_curve = healthy_model.with_crack(crack).revolution(200)
+    literal_curve = literal_model.with_crack(crack).revolution(200)
+    interval = tip_curve.cracked_interval()
+    assert interval.any() and np.array_equal(interval, literal_curve.cracked_interval())
+    assert np.all(literal_curve.stiffness[interval] < tip_curve.stiffness[interval])
+    np.testing.assert_array_equal(literal_curve.stiffness[~interval], tip_curve.stiffness[~interval])
+    tip_drop = tip_curve.as_dict()["cracked_interval_mean_reduction"]
+    literal_drop = literal_curve.as_dict()["cracked_interval_mean_reduction"]
+    assert literal_drop > 2.0 * tip_drop > 0.0
+
+
+def test_section_thickness_rejects_an_unknown_reading(healthy_model):
+    with pytest.raises(ParameterError, match="crack_zone = 'fillet'"):
+        RootCrack.from_mm_deg(1.0, 50.0).section_thickness(healthy_model.pinion_profile, "fillet")
