@@ -8,8 +8,10 @@ import yaml
 
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.model.dynamics import GearDynamics
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
+from gear_vibration_sim.numerics.mesh_tables import MeshTables
 from gear_vibration_sim.resources import config_path
 
 
@@ -67,3 +69,40 @@ def test_literal_reading_thins_more_for_a_short_steep_crack(healthy_model, liter
 def test_section_thickness_rejects_an_unknown_reading(healthy_model):
     with pytest.raises(ParameterError, match="crack_zone = 'fillet'"):
         RootCrack.from_mm_deg(1.0, 50.0).section_thickness(healthy_model.pinion_profile, "fillet")
+
+
+@pytest.mark.parametrize("crack", [None, RootCrack.from_mm_deg(2.0, 50.0)])
+def test_dominant_pair_friction_acts_whole_at_the_stiffest_pair(paper_pair, crack):
+    """``u = [f L, 1, r_bp + f L_p, ...]`` (dynamics.py): on each pair ``L`` is the LSR-weighted sum
+    of the signs, which partly cancels where the pairs on either side of the pitch point share
+    the load; on the dominant pair ``L`` is that pair's sign and ``L_p`` its position."""
+    f = paper_pair.friction_coefficient
+    angles = np.linspace(0.0, 2 * np.pi, 2000, endpoint=False)
+    states = {}
+    for choice in ("each", "dominant"):
+        model = MeshStiffnessModel(paper_pair.replace(friction_pairs=choice), crack)
+        dynamics = GearDynamics(model)
+        tables = MeshTables.from_model(model)
+        states[choice] = [tables.state(dynamics, a)[1] for a in angles]
+    tooth, position = model.contact_positions(angles)
+    pair_k = np.full(position.shape, -1.0)
+    for slot in range(model.slots):
+        engaged = tooth[slot] >= 0
+        cracked = tooth[slot] == (crack.tooth if crack is not None else -2)
+        pair_k[slot, engaged & ~cracked] = model.pair_stiffness(position[slot, engaged & ~cracked])
+        if crack is not None:
+            pair_k[slot, cracked] = model.pair_stiffness(position[slot, cracked], cracked=True)
+    s = position[np.argmax(pair_k, axis=0), np.arange(angles.size)]
+    sign = np.where(s >= model.pitch_point, 1.0, -1.0)
+    dominant = np.array(states["dominant"])
+    each = np.array(states["each"])
+    assert np.allclose(dominant[:, 0], f * sign)
+    assert np.allclose(dominant[:, 2], dynamics.r_bp + f * sign * s)
+    assert np.all(np.abs(each[:, 0]) <= f * (1 + 1e-12))
+    assert np.mean(np.abs(each[:, 0]) < 0.9 * f) > 0.2          # the double-contact zones
+    np.testing.assert_array_equal(each[:, 1], dominant[:, 1])    # the mesh force itself is shared
+
+
+def test_bad_friction_pairs(paper_pair):
+    with pytest.raises(ParameterError, match="friction_pairs = 'all'"):
+        paper_pair.replace(friction_pairs="all")

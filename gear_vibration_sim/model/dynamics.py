@@ -22,7 +22,11 @@ literature they cite (Howard, Jia & Wang 2001; He, Gunda & Singh 2007; Chaari et
   ``f F_i`` normal to the line of action whose sign ``lambda_i = sign(s_i - s_pitch)`` flips at the
   pitch point (``s_i``: contact position along the line of action from the pinion's tangent
   point). On the pinion it acts with the arm ``s_i``, on the gear with ``L_T - s_i``; the sliding
-  power ``f F_i lambda_i omega_p (s_i - s_pitch)`` is always dissipated.
+  power ``f F_i lambda_i omega_p (s_i - s_pitch)`` is always dissipated. The paper's eq. (28),
+  one friction force ``f F``, read as acting at the stiffest pair in contact (with its sign and
+  arms) is the option ``GearPair.friction_pairs = "dominant"``; there the force moves between
+  the pairs where their stiffnesses cross, an instant that is not an event of the integrator
+  (it falls on its phase grid).
 
 Together::
 
@@ -82,6 +86,7 @@ class GearDynamics:
         self.mean_stiffness = float(healthy.revolution(100).stiffness.mean())
         self.mesh_damping = 2.0 * pair.mesh_damping_ratio * math.sqrt(self.mean_stiffness * self.equivalent_mass)
         self.friction = pair.friction_coefficient
+        self.friction_on_dominant_pair = pair.friction_pairs == "dominant"
         self.pinion_teeth = pair.pinion.teeth
         self.mesh_period_angle = 2.0 * math.pi / pair.pinion.teeth
         self.contact_start = model.contact_start

@@ -27,6 +27,11 @@ DEFAULT_GEAR_CONFIG = "paper_table2.yaml"
 #: every section from the root up to ``d_v``.
 CRACK_ZONES = ("tip_level", "literal")
 
+#: Where the friction of eq. (28) acts (``GearPair.friction_pairs``, see ``dynamics.py``):
+#: ``"each"`` pair carries ``f`` times its share of the mesh force, or the ``"dominant"``
+#: (stiffest) pair carries ``f`` times the whole of it.
+FRICTION_PAIRS = ("each", "dominant")
+
 
 def _store(instance: Any, name: str, value: Any) -> None:
     """Set a field of a frozen dataclass to its validated, normalised value (int -> float)."""
@@ -113,6 +118,9 @@ class GearPair:
     crack_zone : str
         Which sections a pinion crack weakens, one of :data:`CRACK_ZONES`; default
         ``"tip_level"``.
+    friction_pairs : str
+        Which pairs carry the friction force, one of :data:`FRICTION_PAIRS`; default
+        ``"each"``.
     """
 
     module: float
@@ -128,6 +136,7 @@ class GearPair:
     pinion: Wheel
     gear: Wheel
     crack_zone: str = "tip_level"
+    friction_pairs: str = "each"
 
     def __post_init__(self) -> None:
         for key, low, high, low_open, high_open, unit in (
@@ -143,6 +152,7 @@ class GearPair:
             _store(self, key, require_range(key, getattr(self, key), low, high, low_open=low_open,
                                             high_open=high_open, unit=unit))
         require_choice("crack_zone", self.crack_zone, CRACK_ZONES)
+        require_choice("friction_pairs", self.friction_pairs, FRICTION_PAIRS)
         full_round = self.clearance_coefficient / (1.0 - math.sin(self.pressure_angle))
         _store(self, "cutter_tip_radius_coefficient", require_range(
             "cutter_tip_radius_coefficient", self.cutter_tip_radius_coefficient, 0.0,

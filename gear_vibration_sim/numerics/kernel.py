@@ -80,10 +80,10 @@ EVENT_OFFSET = 1e-7
 PHASE_TABLE_POINTS = 257
 
 GEOMETRY_FIELDS = ("teeth", "mesh_period_angle", "contact_start", "contact_end", "r_bp", "r_bg",
-                   "pitch_point", "tangent_length", "friction", "slots")
+                   "pitch_point", "tangent_length", "friction", "slots", "friction_dominant")
 # Positions in GEOMETRY_FIELDS (numba reads module constants as compile-time values).
 (_TEETH, _PERIOD, _CONTACT_START, _CONTACT_END, _R_BP, _R_BG, _PITCH_POINT, _TANGENT_LENGTH,
- _FRICTION, _SLOTS) = range(len(GEOMETRY_FIELDS))
+ _FRICTION, _SLOTS, _FRICTION_DOMINANT) = range(len(GEOMETRY_FIELDS))
 
 #: Rows of the kernel's output, one column per internal step (channel-major, so that the
 #: decimating filter reads each channel contiguously). The gear's rotation, three accelerations
@@ -127,13 +127,16 @@ def pack_geometry(dynamics: GearDynamics) -> np.ndarray:
     """The mesh geometry of ``dynamics`` in the layout of :data:`GEOMETRY_FIELDS`."""
     return np.array([dynamics.pinion_teeth, dynamics.mesh_period_angle, dynamics.contact_start,
                      dynamics.contact_end, dynamics.r_bp, dynamics.r_bg, dynamics.pitch_point,
-                     dynamics.tangent_length, dynamics.friction, dynamics.slots], dtype=np.float64)
+                     dynamics.tangent_length, dynamics.friction, dynamics.slots,
+                     float(dynamics.friction_on_dominant_pair)], dtype=np.float64)
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _mesh(phase, newest, geometry, positions, healthy, cracked, cracked_tooth, u):
     """Mesh stiffness for the pair that entered last being pinion tooth ``newest`` at ``phase``
-    (rad, [0, mesh period)) past its entry; fills ``u`` (see dynamics.py)."""
+    (rad, [0, mesh period)) past its entry; fills ``u`` (see dynamics.py). With
+    ``friction_dominant`` set, the whole friction force ``f F`` acts at the stiffest pair in
+    contact, with its sign (``GearPair.friction_pairs = "dominant"``)."""
     teeth = int(geometry[_TEETH])
     period = geometry[_PERIOD]
     start, end = geometry[_CONTACT_START], geometry[_CONTACT_END]
@@ -148,6 +151,9 @@ def _mesh(phase, newest, geometry, positions, healthy, cracked, cracked_tooth, u
     arm = 0.0
     arm_p = 0.0
     arm_g = 0.0
+    dominant = 0.0
+    dominant_sign = 1.0
+    dominant_s = start
     tooth = newest
     for slot in range(slots):
         s = start + r_bp * (phase + slot * period)
@@ -165,8 +171,14 @@ def _mesh(phase, newest, geometry, positions, healthy, cracked, cracked_tooth, u
         arm += sign * k
         arm_p += sign * k * s
         arm_g += sign * k * (tangent - s)
+        if k > dominant:
+            dominant = k
+            dominant_sign, dominant_s = sign, s
         tooth = tooth - 1 if tooth > 0 else teeth - 1
     scale = friction / total
+    if geometry[_FRICTION_DOMINANT] != 0.0:
+        arm, arm_p, arm_g = (dominant_sign * total, dominant_sign * total * dominant_s,
+                             dominant_sign * total * (tangent - dominant_s))
     u[0] = arm * scale
     u[1] = 1.0
     u[2] = r_bp + arm_p * scale
