@@ -14,6 +14,7 @@ cutter_tip_radius_coefficient: 0.37995  # R_rho / m, -, not in the paper: eq. (2
 
 friction_coefficient: 0.03     # f, -, section 4.1
 mesh_damping_ratio: 0.07       # xi, -, section 4.1 gives 0.03-0.1; 0.07 as in the issue
+mesh_damping_law: constant     # c_m of eq. (30), not in the paper as a choice: constant (at the healthy mean TVMS) or proportional (to the TVMS); model/dynamics.py
 friction_pairs: each           # which pairs carry the friction of eq. (28), not in the paper as a choice: each (its share f F_i) or dominant (the stiffest pair carries f F); model/dynamics.py
 crack_zone: tip_level          # sections a crack weakens, not in the paper as a choice: tip_level (from the crack tip's level up to d_v) or literal (eqs. 19-20 for every x <= d_v); model/crack.py gives the reason
 

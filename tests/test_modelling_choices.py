@@ -11,6 +11,8 @@ from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.dynamics import GearDynamics
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
+from gear_vibration_sim.numerics.engine import StreamingEngine
+from gear_vibration_sim.numerics.limits import DEFAULT_INTERNAL_RATE_HZ
 from gear_vibration_sim.numerics.mesh_tables import MeshTables
 from gear_vibration_sim.resources import config_path
 
@@ -106,3 +108,39 @@ def test_dominant_pair_friction_acts_whole_at_the_stiffest_pair(paper_pair, crac
 def test_bad_friction_pairs(paper_pair):
     with pytest.raises(ParameterError, match="friction_pairs = 'all'"):
         paper_pair.replace(friction_pairs="all")
+
+
+@pytest.mark.parametrize("law", ["constant", "proportional"])
+def test_mesh_force_follows_the_chosen_damping_law(paper_pair, law):
+    """The raw response (output at the internal rate) satisfies eq. (29), ``F = k_m delta + c_m
+    delta'``, with the law's ``c_m`` at every sample away from a stiffness jump, and not with
+    the other law's."""
+    pair = paper_pair.replace(mesh_damping_law=law)
+    engine = StreamingEngine(pair, crack=RootCrack.from_mm_deg(2.0, 50.0), noise_std=0.0,
+                             sample_rate_hz=DEFAULT_INTERNAL_RATE_HZ)
+    block = engine.advance(8000)        # 1.6 revolutions at 2400 rpm: the cracked tooth meshes
+    dyn = engine.dynamics
+    c = block.column
+    rate = (c("pinion_y_vel_m_s") - c("gear_y_vel_m_s") + dyn.r_bp * c("pinion_theta_vel_rad_s")
+            - dyn.r_bg * c("gear_theta_vel_rad_s"))
+    k, force, delta = c("mesh_stiffness_N_m"), c("mesh_force_N"), c("mesh_deflection_m")
+    # Samples next to a jump of k_m carry the band-limited step of the jump (kernel.py).
+    smooth = np.ones(k.size, dtype=bool)
+    jumps = np.flatnonzero(np.abs(np.diff(k)) > 1e-2 * dyn.mean_stiffness)
+    smooth[jumps] = smooth[jumps + 1] = False
+    assert jumps.size > 0 and smooth.mean() > 0.9
+    at_mean = dyn.mesh_damping + dyn.mesh_damping_per_stiffness * dyn.mean_stiffness
+    assert at_mean == pytest.approx(2 * pair.mesh_damping_ratio * np.sqrt(dyn.mean_stiffness * dyn.equivalent_mass))
+    laws = {"constant": np.full(k.size, at_mean), "proportional": at_mean * k / dyn.mean_stiffness}
+    damping_scale = np.abs(at_mean * rate).max()
+    for name, c_m in laws.items():
+        residual = np.abs(force - k * delta - c_m * rate)[smooth].max() / damping_scale
+        if name == law:
+            assert residual < 1e-6
+        else:
+            assert residual > 1e-2
+
+
+def test_bad_mesh_damping_law(paper_pair):
+    with pytest.raises(ParameterError, match="mesh_damping_law = 'eq30'"):
+        paper_pair.replace(mesh_damping_law="eq30")

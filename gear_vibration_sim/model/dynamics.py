@@ -17,7 +17,11 @@ literature they cite (Howard, Jia & Wang 2001; He, Gunda & Singh 2007; Chaari et
   nominal pinion angle ``phi``.
 * Mesh damping (eq. 30, dimensionally corrected): ``c_m = 2 xi sqrt(k_mean m_e)`` with the
   equivalent mass ``m_e = I_p I_g / (I_p r_bg^2 + I_g r_bp^2)``; ``k_mean`` is the healthy mean
-  TVMS, so a crack does not change the damping.
+  TVMS, so a crack does not change the damping. ``GearPair.mesh_damping_law = "proportional"``
+  makes it follow the TVMS instead, ``c_m(phi) = 2 xi sqrt(k_mean m_e) k_m(phi) / k_mean``
+  (stiffness-proportional damping, the paper's "proportional damping", equal to the constant one
+  at the healthy mean). Eq. (30) with the TVMS under the root, ``2 xi sqrt(k_m(phi) m_e)``, lies
+  between the two: to first order in ``k_m / k_mean - 1`` it is their average.
 * Friction (eq. 28): each pair ``i`` in contact carries ``F_i = LSR_i F`` and a friction force
   ``f F_i`` normal to the line of action whose sign ``lambda_i = sign(s_i - s_pitch)`` flips at the
   pitch point (``s_i``: contact position along the line of action from the pinion's tangent
@@ -84,7 +88,12 @@ class GearDynamics:
             self.inertia_p * self.r_bg ** 2 + self.inertia_g * self.r_bp ** 2)
         healthy = model.healthy()
         self.mean_stiffness = float(healthy.revolution(100).stiffness.mean())
-        self.mesh_damping = 2.0 * pair.mesh_damping_ratio * math.sqrt(self.mean_stiffness * self.equivalent_mass)
+        damping = 2.0 * pair.mesh_damping_ratio * math.sqrt(self.mean_stiffness * self.equivalent_mass)
+        # c_m = mesh_damping + mesh_damping_per_stiffness k_m: constant, or proportional to the TVMS
+        # with the same value at its healthy mean.
+        proportional = pair.mesh_damping_law == "proportional"
+        self.mesh_damping = 0.0 if proportional else damping
+        self.mesh_damping_per_stiffness = damping / self.mean_stiffness if proportional else 0.0
         self.friction = pair.friction_coefficient
         self.friction_on_dominant_pair = pair.friction_pairs == "dominant"
         self.pinion_teeth = pair.pinion.teeth

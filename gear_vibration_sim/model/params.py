@@ -32,6 +32,10 @@ CRACK_ZONES = ("tip_level", "literal")
 #: (stiffest) pair carries ``f`` times the whole of it.
 FRICTION_PAIRS = ("each", "dominant")
 
+#: How the mesh damping of eq. (30) varies (``GearPair.mesh_damping_law``, see ``dynamics.py``):
+#: ``"constant"`` at the healthy mean TVMS, or ``"proportional"`` to the TVMS.
+MESH_DAMPING_LAWS = ("constant", "proportional")
+
 
 def _store(instance: Any, name: str, value: Any) -> None:
     """Set a field of a frozen dataclass to its validated, normalised value (int -> float)."""
@@ -121,6 +125,9 @@ class GearPair:
     friction_pairs : str
         Which pairs carry the friction force, one of :data:`FRICTION_PAIRS`; default
         ``"each"``.
+    mesh_damping_law : str
+        How the mesh damping follows the TVMS, one of :data:`MESH_DAMPING_LAWS`; default
+        ``"constant"``.
     """
 
     module: float
@@ -137,6 +144,7 @@ class GearPair:
     gear: Wheel
     crack_zone: str = "tip_level"
     friction_pairs: str = "each"
+    mesh_damping_law: str = "constant"
 
     def __post_init__(self) -> None:
         for key, low, high, low_open, high_open, unit in (
@@ -153,6 +161,7 @@ class GearPair:
                                             high_open=high_open, unit=unit))
         require_choice("crack_zone", self.crack_zone, CRACK_ZONES)
         require_choice("friction_pairs", self.friction_pairs, FRICTION_PAIRS)
+        require_choice("mesh_damping_law", self.mesh_damping_law, MESH_DAMPING_LAWS)
         full_round = self.clearance_coefficient / (1.0 - math.sin(self.pressure_angle))
         _store(self, "cutter_tip_radius_coefficient", require_range(
             "cutter_tip_radius_coefficient", self.cutter_tip_radius_coefficient, 0.0,

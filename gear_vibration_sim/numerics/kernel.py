@@ -342,12 +342,13 @@ def _drive(torque, gear_ratio, mass, r_bp, r_bg, rigid):
 def _coefficients(mesh, hs, beta, inv, c_m, r_bp, r_bg, rigid):
     """What a step of ``hs`` seconds needs of the mesh state ``(k_m, u_0, u_2, u_5)``:
     ``(k_m, y_0, y_2, y_3, 1 / (1 + w v.y), w)`` with ``y = u / D`` (``y_2`` without the rigid
-    rotation; ``v . phi_rb = 0`` leaves ``v . y`` alone) and ``w = gamma h c_m + beta h^2 k_m``."""
+    rotation; ``v . phi_rb = 0`` leaves ``v . y`` alone) and ``w = gamma h c + beta h^2 k_m``,
+    ``c = c_m[0] + c_m[1] k_m`` (see :func:`pack_model`)."""
     k, u0, u2, u5 = mesh
     i0, i1, i3, i4, i2, i5 = inv
     y2, y5 = u2 * i2, u5 * i5
     along = rigid[0] * y2 + rigid[1] * y5
-    w = GAMMA * hs * c_m + beta * hs * hs * k
+    w = GAMMA * hs * (c_m[0] + c_m[1] * k) + beta * hs * hs * k
     return (k, u0 * i0, y2 - rigid[2] * along, -u0 * i3,
             1.0 / (1.0 + w * (i1 + i4 + r_bp * y2 - r_bg * y5)), w)
 
@@ -375,7 +376,8 @@ def _newmark(d, v, a, hs, beta, inv, c_s, k_s, c_m, lever, coefficients, drive):
     r1 = -(c_s[1] * q1 + k_s[1] * p1) * i1
     r3 = -(c_s[3] * q3 + k_s[3] * p3) * i3
     r4 = -(c_s[4] * q4 + k_s[4] * p4) * i4
-    force = (k * (p1 - p4 + lever * p2) + c_m * (q1 - q4 + lever * q2) + w * (r1 - r4 + drive_v)) * scale
+    c = c_m[0] + c_m[1] * k
+    force = (k * (p1 - p4 + lever * p2) + c * (q1 - q4 + lever * q2) + w * (r1 - r4 + drive_v)) * scale
     a = (r0 - y0 * force, r1 - i1 * force, z2 - y2 * force, r3 - y3 * force, r4 + i4 * force)
     d = (p0 + bh2 * a[0], p1 + bh2 * a[1], p2 + bh2 * a[2], p3 + bh2 * a[3], p4 + bh2 * a[4])
     v = (q0 + gh * a[0], q1 + gh * a[1], q2 + gh * a[2], q3 + gh * a[3], q4 + gh * a[4])
@@ -412,18 +414,19 @@ def pack_model(dynamics: GearDynamics) -> np.ndarray:
     # M-orthogonal projection on the rigid rotation: x -> x - phi (w . x), w = M phi / (phi^T M phi).
     weight = mass * rigid / float(np.sum(mass * rigid * rigid))
     return np.concatenate([mass, k_s, c_s, [dynamics.mesh_damping, r_bg / r_bp],
-                           [weight[2], weight[5], rigid[2], rigid[5]]])
+                           [weight[2], weight[5], rigid[2], rigid[5]], [dynamics.mesh_damping_per_stiffness]])
 
 
 #: Layout of :func:`pack_model`: masses/inertias, support stiffnesses, support dampings (each in
 #: the order of ``dynamics.DOF_NAMES``), mesh damping, gear ratio ``r_bg / r_bp``, rigid-rotation
-#: projection ``(w_2, w_5, phi_2, phi_5)``.
-MODEL_FIELDS = ("mass[6]", "k_s[6]", "c_s[6]", "c_m", "gear_ratio", "rigid[4]")
+#: projection ``(w_2, w_5, phi_2, phi_5)``, mesh damping per unit mesh stiffness. The mesh
+#: damping at stiffness ``k_m`` is ``c_m + c_m_per_k k_m``; ``_unpack`` returns the pair.
+MODEL_FIELDS = ("mass[6]", "k_s[6]", "c_s[6]", "c_m", "gear_ratio", "rigid[4]", "c_m_per_k")
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _unpack(model):
-    return model[0:6], model[6:12], model[12:18], model[18], model[19], model[20:24]
+    return model[0:6], model[6:12], model[12:18], (model[18], model[24]), model[19], model[20:24]
 
 
 # -- integration -------------------------------------------------------------------------------
