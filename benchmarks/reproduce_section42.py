@@ -21,10 +21,11 @@ PAPER_DEPTH = {0.5: 1.28, 1.0: 1.32, 1.5: 1.36, 2.0: 1.45}     # x 1e-7 m, crack
 PAPER_ANGLE = {20: 1.27, 30: 1.29, 40: 1.31, 50: 1.33}         # x 1e-7 m, crack depth 1.0 mm
 
 
-def peak(pair, crack, raw: bool = True) -> float:
-    """Peak delta of the raw response (``raw``) or of the default output."""
+def peak(pair, crack, raw: bool = True, **engine) -> float:
+    """Peak delta of the raw response (``raw``) or of the default output; ``engine``: further
+    arguments of :class:`StreamingEngine` (e.g. ``torque_Nm``)."""
     rate = {"sample_rate_hz": DEFAULT_INTERNAL_RATE_HZ} if raw else {}
-    result = simulate.run(StreamingEngine(pair, crack=crack, noise_std=0.0, **rate), 0.1)
+    result = simulate.run(StreamingEngine(pair, crack=crack, noise_std=0.0, **rate, **engine), 0.1)
     return result.as_dict()["max_mesh_displacement_m"]
 
 
