@@ -155,3 +155,27 @@ def test_contact_ratio_below_one_is_rejected(paper_pair):
 def test_bad_points_per_mesh(healthy_model, points):
     with pytest.raises(ParameterError, match="points_per_mesh"):
         healthy_model.revolution(points)
+
+
+def test_engagement_stages_split_the_cracked_tooth_mesh_in_three(healthy_model, healthy):
+    crack = RootCrack.from_mm_deg(2.0, 50.0, tooth=3)
+    curve = healthy_model.with_crack(crack).revolution(200)
+    stages = curve.engagement_stages()
+    period, ratio = curve.mesh_period_angle, curve.contact_ratio
+    assert [s.name for s in stages] == ["entry", "single", "exit"]
+    assert stages[0].start == pytest.approx(3 * period) and stages[-1].end == pytest.approx((3 + ratio) * period)
+    assert all(a.end == b.start for a, b in zip(stages, stages[1:]))
+    # Entry and exit are double contact, the middle stage a single pair (eq. 24).
+    for stage, pairs in zip(stages, (2, 1, 2)):
+        inside = (curve.angle >= stage.start + 1e-9) & (curve.angle < stage.end - 1e-9)
+        assert np.all(curve.pairs_in_contact[inside] == pairs)
+    # The stages cover the cracked interval: their drops add up to its mean drop.
+    interval = curve.cracked_interval()
+    counts = [np.count_nonzero((curve.angle >= s.start - 1e-9) & (curve.angle < s.end - 1e-9)) for s in stages]
+    assert sum(counts) == np.count_nonzero(interval)
+    total = sum(s.drop * n for s, n in zip(stages, counts)) / sum(counts)
+    assert total / curve.healthy_stiffness[interval].mean() == pytest.approx(
+        curve.as_dict()["cracked_interval_mean_reduction"], rel=1e-9)
+    # Section 3.1: the drop grows over the engagement, least at entry, most at exit.
+    assert 0 < stages[0].drop < stages[1].drop < stages[2].drop
+    assert all(s.drop == 0.0 == s.relative_drop for s in healthy.engagement_stages())

@@ -40,7 +40,7 @@ from . import run as node_command
 from . import scenario as scenario_command
 from .commands import Command, run_command_line
 from .commands import build_parser as build_program_parser
-from .figures import require_matplotlib, save_figure
+from .figures import paper_tvms_figure, require_matplotlib, save_figure
 from .output_files import atomic_output, check_output_path
 
 if TYPE_CHECKING:
@@ -49,6 +49,13 @@ if TYPE_CHECKING:
     from gear_vibration_sim.model.stiffness import MeshStiffness
 
 PROG = "gear-sim"
+
+#: The paper's crack series of section 3: Fig. 7 varies the depth at one angle, Fig. 8 the angle
+#: at one depth.
+PAPER_FIG7_DEPTHS_MM = (0.5, 1.0, 1.5, 2.0)
+PAPER_FIG7_ANGLE_DEG = 50.0
+PAPER_FIG8_ANGLES_DEG = (20.0, 30.0, 40.0, 50.0)
+PAPER_FIG8_DEPTH_MM = 1.0
 DESCRIPTION = """\
 Spur-gear pair with a tooth-root crack (after Ren et al., Machines 2022, 10, 664): mesh
 stiffness, offline dynamics and the real-time ROS 2 simulator node."""
@@ -73,7 +80,16 @@ def _pair_dict(pair: GearPair) -> dict:
 
 def _tvms_cases(args: argparse.Namespace) -> list[RootCrack]:
     from gear_vibration_sim.model.crack import RootCrack
-    depths, angles = args.crack_depth_mm, args.crack_angle_deg
+    if args.paper_figures:
+        if args.crack_depth_mm is not None or args.crack_angle_deg is not None:
+            raise ParameterError("--crack-depth-mm/--crack-angle-deg",
+                                 f"{args.crack_depth_mm} / {args.crack_angle_deg}",
+                                 "no values together with --paper-figures, which takes the paper's own series")
+        return ([RootCrack.from_mm_deg(d, PAPER_FIG7_ANGLE_DEG, args.cracked_tooth) for d in PAPER_FIG7_DEPTHS_MM]
+                + [RootCrack.from_mm_deg(PAPER_FIG8_DEPTH_MM, a, args.cracked_tooth) for a in PAPER_FIG8_ANGLES_DEG
+                   if a != PAPER_FIG7_ANGLE_DEG])
+    depths = args.crack_depth_mm if args.crack_depth_mm is not None else [0.0]
+    angles = args.crack_angle_deg if args.crack_angle_deg is not None else [50.0]
     if len(depths) > 1 and len(angles) > 1:
         raise ParameterError("--crack-depth-mm/--crack-angle-deg", f"{depths} / {angles}",
                              "several values for one of the two only (the other is held fixed)")
@@ -127,7 +143,14 @@ def cmd_tvms(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.csv:
         with atomic_output("--csv", args.csv) as temporary:
             _write_tvms_csv(temporary, results)
-    if args.plot:
+    if args.plot and args.paper_figures:
+        depth_series = [(_case_label(c), r) for c, r in sorted(results, key=lambda cr: cr[0].depth)
+                        if c.angle_deg == PAPER_FIG7_ANGLE_DEG]
+        angle_series = [(_case_label(c), r) for c, r in sorted(results, key=lambda cr: cr[0].angle)
+                        if c.depth_mm == PAPER_FIG8_DEPTH_MM]
+        save_figure(paper_tvms_figure(healthy.revolution(args.points_per_mesh), depth_series, angle_series),
+                    args.plot, args.json)
+    elif args.plot:
         import matplotlib.pyplot as plt
         fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
         tooth = cases[0].tooth
@@ -245,10 +268,15 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
 def _add_tvms_arguments(tvms: argparse.ArgumentParser) -> None:
     _add_config(tvms)
-    tvms.add_argument("--crack-depth-mm", type=float, nargs="+", default=[0.0], metavar="MM",
+    tvms.add_argument("--crack-depth-mm", type=float, nargs="+", default=None, metavar="MM",
                       help="crack depth q_c; several values overlay (default 0 = healthy)")
-    tvms.add_argument("--crack-angle-deg", type=float, nargs="+", default=[50.0], metavar="DEG",
+    tvms.add_argument("--crack-angle-deg", type=float, nargs="+", default=None, metavar="DEG",
                       help="crack angle to the tooth centre line; several values overlay (default 50)")
+    tvms.add_argument("--paper-figures", action="store_true",
+                      help="the paper's series instead of --crack-*: depths "
+                           f"{', '.join(f'{d:g}' for d in PAPER_FIG7_DEPTHS_MM)} mm at {PAPER_FIG7_ANGLE_DEG:g} deg "
+                           f"and angles {', '.join(f'{a:g}' for a in PAPER_FIG8_ANGLES_DEG)} deg at "
+                           f"{PAPER_FIG8_DEPTH_MM:g} mm; --plot draws Figs. 7-8 side by side")
     tvms.add_argument("--cracked-tooth", type=int, default=0, metavar="I",
                       help="index of the cracked pinion tooth (default 0)")
     tvms.add_argument("--points-per-mesh", type=int, default=200, metavar="N",
@@ -296,7 +324,8 @@ COMMANDS: dict[str, Command] = {
         description="TVMS by the potential-energy method (paper section 2).",
         epilog="examples:\n"
                "  gear-sim tvms --json\n"
-               "  gear-sim tvms --crack-depth-mm 0.5 1.0 2.0 --csv tvms.csv --plot tvms.png"),
+               "  gear-sim tvms --crack-depth-mm 0.5 1.0 2.0 --csv tvms.csv --plot tvms.png\n"
+               "  gear-sim tvms --paper-figures --plot figs7_8.png"),
     "simulate": Command(
         "offline run of the 6-DOF dynamics", _add_simulate_arguments, cmd_simulate,
         description="Offline run of the 6-DOF model (paper section 4), faster than real time.",

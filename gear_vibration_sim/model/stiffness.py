@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -152,6 +152,29 @@ class ToothCompliance:
         return parts["bending"] + parts["shear"] + parts["axial"] + parts["fillet"]
 
 
+class EngagementStage(NamedTuple):
+    """One stage of a tooth's engagement (:meth:`MeshStiffness.engagement_stages`).
+
+    Attributes
+    ----------
+    name : str
+        ``"entry"`` (double contact with the tooth before), ``"single"`` or ``"exit"`` (double
+        contact with the tooth after).
+    start, end : float
+        Pinion angles in rad, not wrapped (``end`` may exceed 2 pi).
+    drop : float
+        Mean TVMS below the healthy curve over the stage, N/m (0 when healthy).
+    relative_drop : float
+        ``drop`` over the healthy mean of the stage.
+    """
+
+    name: str
+    start: float
+    end: float
+    drop: float
+    relative_drop: float
+
+
 @dataclass(frozen=True, eq=False)
 class MeshStiffness:
     """TVMS of the pair over one pinion revolution, with each pinion tooth's own state.
@@ -269,6 +292,55 @@ class MeshStiffness:
         if label is not None:
             ax[0].legend(fontsize="small")
         return ax
+
+    def engagement_stages(self, tooth: int | None = None) -> list[EngagementStage]:
+        """The three stages of one pinion tooth's engagement and this curve's TVMS drop in each
+        (paper section 3.1: the stiffness drops in three steps over the cracked tooth's mesh).
+
+        For a contact ratio ``1 < eps < 2`` tooth ``i`` meshes from ``i p`` to ``(i + eps) p``
+        (``p`` the mesh period angle): with the tooth before it (entry, double contact) up to
+        ``(i + eps - 1) p``, alone up to ``(i + 1) p``, then with the next one (exit, double
+        contact).
+
+        Parameters
+        ----------
+        tooth : int, optional
+            Pinion tooth; default the cracked tooth (tooth 0 when healthy).
+
+        Returns
+        -------
+        list of EngagementStage
+            Entry, single, exit, in that order.
+
+        Raises
+        ------
+        ParameterError
+            Contact ratio 2 or more (no single-pair stage).
+        """
+        if not 1.0 < self.contact_ratio < 2.0:
+            raise ParameterError("contact_ratio", round(self.contact_ratio, 4),
+                                 "(1, 2) for the three engagement stages")
+        if tooth is None:
+            tooth = self.crack.tooth if self.crack is not None else 0
+        period = self.mesh_period_angle
+        entry = tooth * period
+        bounds = (("entry", entry, entry + (self.contact_ratio - 1.0) * period),
+                  ("single", entry + (self.contact_ratio - 1.0) * period, entry + period),
+                  ("exit", entry + period, entry + self.contact_ratio * period))
+        # The tooth's contact as the curve has it (right-continuous at entry and exit, with its
+        # rounding tolerance), split at the stage boundaries.
+        engaged = (self.pair_tooth == tooth).any(axis=0)
+        tolerance = 1e-9 * period
+        since_entry = np.mod(self.angle - entry + tolerance, 2.0 * math.pi) - tolerance
+        stages = []
+        for name, start, end in bounds:
+            inside = engaged & (since_entry >= start - entry - tolerance)
+            if name != "exit":
+                inside &= since_entry < end - entry - tolerance
+            healthy = float(self.healthy_stiffness[inside].mean())
+            drop = healthy - float(self.stiffness[inside].mean())
+            stages.append(EngagementStage(name, start, end, drop, drop / healthy))
+        return stages
 
     def tooth_lsr(self, tooth: int) -> np.ndarray:
         """Load-sharing ratio of pinion tooth ``tooth`` at every angle (0 out of contact)."""
