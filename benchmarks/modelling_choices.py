@@ -75,7 +75,8 @@ def measure(pair, torque_factor):
     drops = {key: model.with_crack(RootCrack.from_mm_deg(*CRACKS[key])).revolution(200)
              .as_dict()["cracked_interval_mean_reduction"] for key in ("0.5/50", "2.0/50")}
     torque = DEFAULT_TORQUE_NM * torque_factor
-    peaks = {key: peak(pair, RootCrack.from_mm_deg(*crack), torque_Nm=torque) for key, crack in CRACKS.items()}
+    peaks = {key: peak(pair, RootCrack.from_mm_deg(*crack), torque_Nm=torque)
+             for key, crack in CRACKS.items()}
     peaks["healthy"] = peak(pair, None, torque_Nm=torque)
     return float(model.revolution(200).stiffness.mean()), drops, peaks
 

@@ -65,7 +65,8 @@ def test_paper_figures_draw_figs_7_and_8_side_by_side(tmp_path):
     report = json.loads(gear_sim("tvms", "--paper-figures", "--points-per-mesh", "40",
                                  "--plot", str(png), "--json").stdout)
     cases = [(c["crack_depth_mm"], c["crack_angle_deg"]) for c in report["cases"]]
-    np.testing.assert_allclose(cases, [(0.5, 50), (1.0, 50), (1.5, 50), (2.0, 50), (1.0, 20), (1.0, 30), (1.0, 40)])
+    np.testing.assert_allclose(cases, [(0.5, 50), (1.0, 50), (1.5, 50), (2.0, 50),
+                                       (1.0, 20), (1.0, 30), (1.0, 40)])
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     result = gear_sim("tvms", "--paper-figures", "--crack-depth-mm", "1", check=False)
     assert result.returncode == 2

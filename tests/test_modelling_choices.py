@@ -130,7 +130,8 @@ def test_mesh_force_follows_the_chosen_damping_law(paper_pair, law):
     smooth[jumps] = smooth[jumps + 1] = False
     assert jumps.size > 0 and smooth.mean() > 0.9
     at_mean = dyn.mesh_damping + dyn.mesh_damping_per_stiffness * dyn.mean_stiffness
-    assert at_mean == pytest.approx(2 * pair.mesh_damping_ratio * np.sqrt(dyn.mean_stiffness * dyn.equivalent_mass))
+    eq30 = 2 * pair.mesh_damping_ratio * np.sqrt(dyn.mean_stiffness * dyn.equivalent_mass)
+    assert at_mean == pytest.approx(eq30)
     laws = {"constant": np.full(k.size, at_mean), "proportional": at_mean * k / dyn.mean_stiffness}
     damping_scale = np.abs(at_mean * rate).max()
     for name, c_m in laws.items():

@@ -163,7 +163,8 @@ def test_engagement_stages_split_the_cracked_tooth_mesh_in_three(healthy_model, 
     stages = curve.engagement_stages()
     period, ratio = curve.mesh_period_angle, curve.contact_ratio
     assert [s.name for s in stages] == ["entry", "single", "exit"]
-    assert stages[0].start == pytest.approx(3 * period) and stages[-1].end == pytest.approx((3 + ratio) * period)
+    assert stages[0].start == pytest.approx(3 * period)
+    assert stages[-1].end == pytest.approx((3 + ratio) * period)
     assert all(a.end == b.start for a, b in zip(stages, stages[1:]))
     # Entry and exit are double contact, the middle stage a single pair (eq. 24).
     for stage, pairs in zip(stages, (2, 1, 2)):
@@ -171,7 +172,8 @@ def test_engagement_stages_split_the_cracked_tooth_mesh_in_three(healthy_model, 
         assert np.all(curve.pairs_in_contact[inside] == pairs)
     # The stages cover the cracked interval: their drops add up to its mean drop.
     interval = curve.cracked_interval()
-    counts = [np.count_nonzero((curve.angle >= s.start - 1e-9) & (curve.angle < s.end - 1e-9)) for s in stages]
+    counts = [np.count_nonzero((curve.angle >= s.start - 1e-9) & (curve.angle < s.end - 1e-9))
+              for s in stages]
     assert sum(counts) == np.count_nonzero(interval)
     total = sum(s.drop * n for s, n in zip(stages, counts)) / sum(counts)
     assert total / curve.healthy_stiffness[interval].mean() == pytest.approx(

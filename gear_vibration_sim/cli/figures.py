@@ -71,7 +71,8 @@ def paper_tvms_figure(healthy, depth_series, angle_series):
             for a in ax:
                 a.axvspan(math.degrees(stage.start), math.degrees(stage.end), color=shade, alpha=0.1, lw=0)
             ax[0].text(math.degrees(0.5 * (stage.start + stage.end)), 0.98,
-                       f"{number}: {stage.name}\n-{stage.drop / 1e6:.1f}e6 N/m\n{-100 * stage.relative_drop:.1f} %",
+                       f"{number}: {stage.name}\n-{stage.drop / 1e6:.1f}e6 N/m\n"
+                       f"{-100 * stage.relative_drop:.1f} %",
                        transform=ax[0].get_xaxis_transform(), ha="center", va="top", fontsize="small")
         kind = "crack depths" if column == 0 else "crack angles"
         ax[0].set_title(f"Fig. {figure}a: TVMS, {kind} (stage drops: {label})", fontsize="medium")

@@ -84,9 +84,11 @@ def _tvms_cases(args: argparse.Namespace) -> list[RootCrack]:
         if args.crack_depth_mm is not None or args.crack_angle_deg is not None:
             raise ParameterError("--crack-depth-mm/--crack-angle-deg",
                                  f"{args.crack_depth_mm} / {args.crack_angle_deg}",
-                                 "no values together with --paper-figures, which takes the paper's own series")
-        return ([RootCrack.from_mm_deg(d, PAPER_FIG7_ANGLE_DEG, args.cracked_tooth) for d in PAPER_FIG7_DEPTHS_MM]
-                + [RootCrack.from_mm_deg(PAPER_FIG8_DEPTH_MM, a, args.cracked_tooth) for a in PAPER_FIG8_ANGLES_DEG
+                                 "no values together with --paper-figures, which takes the paper's "
+                                 "own series")
+        tooth = args.cracked_tooth
+        return ([RootCrack.from_mm_deg(d, PAPER_FIG7_ANGLE_DEG, tooth) for d in PAPER_FIG7_DEPTHS_MM]
+                + [RootCrack.from_mm_deg(PAPER_FIG8_DEPTH_MM, a, tooth) for a in PAPER_FIG8_ANGLES_DEG
                    if a != PAPER_FIG7_ANGLE_DEG])
     depths = args.crack_depth_mm if args.crack_depth_mm is not None else [0.0]
     angles = args.crack_angle_deg if args.crack_angle_deg is not None else [50.0]
