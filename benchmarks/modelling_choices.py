@@ -21,6 +21,9 @@ The choices and how each is set:
   Eq. (30) with the TVMS under the root lies between the two, to first order half way.
 * bore radius: ``Wheel.bore_radius`` of both wheels 8 / 9 / 10 mm (fillet-foundation term).
 
+A last row takes the paper's text at its word on all four readings together (literal crack zone,
+pitch radii, one friction force on the dominant pair, damping following the TVMS).
+
     python benchmarks/modelling_choices.py
 """
 
@@ -66,6 +69,9 @@ def variants(pair):
         ("bore radius", "8 mm", bore[8], 1.0),
         ("bore radius", "9 mm (default)", pair, 1.0),
         ("bore radius", "10 mm", bore[10], 1.0),
+        ("all as printed", "literal, pitch, dominant, proportional",
+         *pitch_lever_arms(pair.replace(crack_zone="literal", friction_pairs="dominant",
+                                        mesh_damping_law="proportional"))),
     ]
 
 
