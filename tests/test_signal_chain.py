@@ -11,8 +11,8 @@ from scipy import signal
 
 from gear_monitor.detection.resampling import resample_revolutions
 from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.channels import MEASURED_CHANNELS
 from gear_vibration_sim.numerics.anti_alias import PASS_RIPPLE_DB, STOP_ATTENUATION_DB, anti_alias_taps
+from gear_vibration_sim.numerics.channels import MEASURED_CHANNELS
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_INTERNAL_RATE_HZ, DEFAULT_SAMPLE_RATE_HZ, PASS_FRACTION
 

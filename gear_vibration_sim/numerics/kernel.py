@@ -78,10 +78,10 @@ EVENT_OFFSET = 1e-7
 PHASE_TABLE_POINTS = 257
 
 GEOMETRY_FIELDS = ("teeth", "mesh_period_angle", "contact_start", "contact_end", "r_bp", "r_bg",
-                   "pitch_point", "tangent_length", "friction", "slots")
+                   "pitch_point", "tangent_length", "friction", "slots", "friction_dominant")
 # Positions in GEOMETRY_FIELDS (numba reads module constants as compile-time values).
 (_TEETH, _PERIOD, _CONTACT_START, _CONTACT_END, _R_BP, _R_BG, _PITCH_POINT, _TANGENT_LENGTH,
- _FRICTION, _SLOTS) = range(len(GEOMETRY_FIELDS))
+ _FRICTION, _SLOTS, _FRICTION_DOMINANT) = range(len(GEOMETRY_FIELDS))
 
 #: Rows of the kernel's output, one column per internal step (channel-major, so that the
 #: decimating filter reads each channel contiguously). The gear's rotation, three accelerations
@@ -101,13 +101,16 @@ def pack_geometry(dynamics: GearDynamics) -> np.ndarray:
     """The mesh geometry of ``dynamics`` in the layout of :data:`GEOMETRY_FIELDS`."""
     return np.array([dynamics.pinion_teeth, dynamics.mesh_period_angle, dynamics.contact_start,
                      dynamics.contact_end, dynamics.r_bp, dynamics.r_bg, dynamics.pitch_point,
-                     dynamics.tangent_length, dynamics.friction, dynamics.slots], dtype=np.float64)
+                     dynamics.tangent_length, dynamics.friction, dynamics.slots,
+                     float(dynamics.friction_on_dominant_pair)], dtype=np.float64)
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _mesh(phase, newest, geometry, positions, healthy, cracked, cracked_tooth, u):
     """Mesh stiffness for the pair that entered last being pinion tooth ``newest`` at ``phase``
-    (rad, [0, mesh period)) past its entry; fills ``u`` (see dynamics.py)."""
+    (rad, [0, mesh period)) past its entry; fills ``u`` (see dynamics.py). With
+    ``friction_dominant`` set, the whole friction force ``f F`` acts at the stiffest pair in
+    contact, with its sign (``GearPair.friction_pairs = "dominant"``)."""
     teeth = int(geometry[_TEETH])
     period = geometry[_PERIOD]
     start, end = geometry[_CONTACT_START], geometry[_CONTACT_END]
@@ -122,6 +125,9 @@ def _mesh(phase, newest, geometry, positions, healthy, cracked, cracked_tooth, u
     arm = 0.0
     arm_p = 0.0
     arm_g = 0.0
+    dominant = 0.0
+    dominant_sign = 1.0
+    dominant_s = start
     tooth = newest
     for slot in range(slots):
         s = start + r_bp * (phase + slot * period)
@@ -139,8 +145,14 @@ def _mesh(phase, newest, geometry, positions, healthy, cracked, cracked_tooth, u
         arm += sign * k
         arm_p += sign * k * s
         arm_g += sign * k * (tangent - s)
+        if k > dominant:
+            dominant = k
+            dominant_sign, dominant_s = sign, s
         tooth = tooth - 1 if tooth > 0 else teeth - 1
     scale = friction / total
+    if geometry[_FRICTION_DOMINANT] != 0.0:
+        arm, arm_p, arm_g = (dominant_sign * total, dominant_sign * total * dominant_s,
+                             dominant_sign * total * (tangent - dominant_s))
     u[0] = arm * scale
     u[1] = 1.0
     u[2] = r_bp + arm_p * scale
@@ -304,12 +316,13 @@ def _drive(torque, gear_ratio, mass, r_bp, r_bg, rigid):
 def _coefficients(mesh, hs, beta, inv, c_m, r_bp, r_bg, rigid):
     """What a step of ``hs`` seconds needs of the mesh state ``(k_m, u_0, u_2, u_5)``:
     ``(k_m, y_0, y_2, y_3, 1 / (1 + w v.y), w)`` with ``y = u / D`` (``y_2`` without the rigid
-    rotation; ``v . phi_rb = 0`` leaves ``v . y`` alone) and ``w = gamma h c_m + beta h^2 k_m``."""
+    rotation; ``v . phi_rb = 0`` leaves ``v . y`` alone) and ``w = gamma h c + beta h^2 k_m``,
+    ``c = c_m[0] + c_m[1] k_m`` (see :func:`pack_model`)."""
     k, u0, u2, u5 = mesh
     i0, i1, i3, i4, i2, i5 = inv
     y2, y5 = u2 * i2, u5 * i5
     along = rigid[0] * y2 + rigid[1] * y5
-    w = GAMMA * hs * c_m + beta * hs * hs * k
+    w = GAMMA * hs * (c_m[0] + c_m[1] * k) + beta * hs * hs * k
     return (k, u0 * i0, y2 - rigid[2] * along, -u0 * i3,
             1.0 / (1.0 + w * (i1 + i4 + r_bp * y2 - r_bg * y5)), w)
 
@@ -337,7 +350,8 @@ def _newmark(d, v, a, hs, beta, inv, c_s, k_s, c_m, lever, coefficients, drive):
     r1 = -(c_s[1] * q1 + k_s[1] * p1) * i1
     r3 = -(c_s[3] * q3 + k_s[3] * p3) * i3
     r4 = -(c_s[4] * q4 + k_s[4] * p4) * i4
-    force = (k * (p1 - p4 + lever * p2) + c_m * (q1 - q4 + lever * q2) + w * (r1 - r4 + drive_v)) * scale
+    c = c_m[0] + c_m[1] * k
+    force = (k * (p1 - p4 + lever * p2) + c * (q1 - q4 + lever * q2) + w * (r1 - r4 + drive_v)) * scale
     a = (r0 - y0 * force, r1 - i1 * force, z2 - y2 * force, r3 - y3 * force, r4 + i4 * force)
     d = (p0 + bh2 * a[0], p1 + bh2 * a[1], p2 + bh2 * a[2], p3 + bh2 * a[3], p4 + bh2 * a[4])
     v = (q0 + gh * a[0], q1 + gh * a[1], q2 + gh * a[2], q3 + gh * a[3], q4 + gh * a[4])
@@ -374,18 +388,19 @@ def pack_model(dynamics: GearDynamics) -> np.ndarray:
     # M-orthogonal projection on the rigid rotation: x -> x - phi (w . x), w = M phi / (phi^T M phi).
     weight = mass * rigid / float(np.sum(mass * rigid * rigid))
     return np.concatenate([mass, k_s, c_s, [dynamics.mesh_damping, r_bg / r_bp],
-                           [weight[2], weight[5], rigid[2], rigid[5]]])
+                           [weight[2], weight[5], rigid[2], rigid[5]], [dynamics.mesh_damping_per_stiffness]])
 
 
 #: Layout of :func:`pack_model`: masses/inertias, support stiffnesses, support dampings (each in
 #: the order of ``dynamics.DOF_NAMES``), mesh damping, gear ratio ``r_bg / r_bp``, rigid-rotation
-#: projection ``(w_2, w_5, phi_2, phi_5)``.
-MODEL_FIELDS = ("mass[6]", "k_s[6]", "c_s[6]", "c_m", "gear_ratio", "rigid[4]")
+#: projection ``(w_2, w_5, phi_2, phi_5)``, mesh damping per unit mesh stiffness. The mesh
+#: damping at stiffness ``k_m`` is ``c_m + c_m_per_k k_m``; ``unpack_model`` returns the pair.
+MODEL_FIELDS = ("mass[6]", "k_s[6]", "c_s[6]", "c_m", "gear_ratio", "rigid[4]", "c_m_per_k")
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def unpack_model(model):
-    return model[0:6], model[6:12], model[12:18], model[18], model[19], model[20:24]
+    return model[0:6], model[6:12], model[12:18], (model[18], model[24]), model[19], model[20:24]
 
 
 # -- integration -------------------------------------------------------------------------------
