@@ -25,8 +25,9 @@
   <!-- mcap (the MCAP reader and writer, with zstandard, which it requires) has no rosdep key:
        install it with pip ("pip install 'mcap>=1.1'"), or let
        "pip install ." install it with the package. Optional: matplotlib for the plots
-       (rosdep key python3-matplotlib, pip extra [plot]); lz4 only to read lz4-compressed
-       recordings (pip install lz4). -->
+       (rosdep key python3-matplotlib, pip extra [plot]); Dask distributed for
+       scenario and score on a cluster (rosdep key python3-distributed, pip extra [cluster]); lz4
+       only to read lz4-compressed recordings (pip install lz4). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -49,8 +49,9 @@ setup(
     ],
     extras_require={
         "plot": ["matplotlib>=3.6"],
+        "cluster": ["distributed>=2024.1"],
         "test": ["pytest>=7", "rosbags>=0.9", "mcap-ros2-support>=0.5", "matplotlib>=3.6",
-                 "colcon-core", "colcon-ros", "playwright>=1.40"],
+                 "colcon-core", "colcon-ros", "playwright>=1.40", "distributed>=2024.1"],
     },
     entry_points={
         "console_scripts": [

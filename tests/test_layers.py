@@ -17,7 +17,7 @@ PACKAGES = ("gear_vibration_sim", "gear_monitor")
 #: Rank of each layer: a module may import project modules of its own rank or below.
 FOUNDATION = {"gear_vibration_sim.errors", "gear_vibration_sim.validation",
               "gear_vibration_sim.units", "gear_vibration_sim.resources",
-              "gear_vibration_sim.shutdown", "gear_monitor.errors",
+              "gear_vibration_sim.shutdown", "gear_vibration_sim.parallel", "gear_monitor.errors",
               "gear_vibration_sim", "gear_monitor"}
 RANKS = {"model": 1, "numerics": 2, "detection": 3, "bag": 4, "messages": 5, "offline": 6,
          "scoring": 6.5, "nodes": 7, "dashboard": 7, "cli": 8}

@@ -59,6 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=int, default=1, metavar="N",
                         help="score N recordings at a time in worker processes (0: one per core; "
                              "default 1: in this process)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="address of a Dask scheduler (tcp://HOST:8786) whose workers do the work instead of local "
+                             "processes; they must see the same paths (pip install 'gear_vibration_sim[cluster]')")
     parser.add_argument("--ros-detector", metavar="COMMAND",
                         help="score this ROS node instead: a command line that starts it; each recording is "
                              "replayed into it over DDS (in the current ROS_DOMAIN_ID)")
@@ -77,21 +80,21 @@ def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
         raise ParameterError("DIR", options.directory, "an existing directory")
     jobs = require_int("--jobs", options.jobs, 0)
     rate = require_range("--rate", options.rate, 0.0, 100.0, low_open=True)
-    if options.ros_detector is not None and (options.option or jobs != 1
+    if options.ros_detector is not None and (options.option or jobs != 1 or options.scheduler
                                              or options.detector != DEFAULT_DETECTOR):
         raise ParameterError("--ros-detector", options.ros_detector,
-                             "alone: --detector, --option and --jobs are for in-process detectors")
+                             "alone: --detector, --option, --jobs and --scheduler are for in-process detectors")
     if options.plot:
         check_output_path("--plot", options.plot)
         require_matplotlib()
     if options.ros_detector is not None:
         from gear_monitor.cli.ros_scoring import score_over_ros
         result = score_over_ros(options.directory, options.ros_detector, rate=rate)
-    elif jobs == 1:
+    elif jobs == 1 and options.scheduler is None:
         result = score_suite(options.directory, load_detector(options.detector, dict(options.option)))
     else:
         result = score_suite_parallel(options.directory, options.detector, dict(options.option),
-                                      jobs=jobs or None)
+                                      jobs=jobs or None, scheduler=options.scheduler)
     summary = result.as_dict()
     summary["detector"] = options.ros_detector or options.detector
     summary["options"] = dict(options.option)

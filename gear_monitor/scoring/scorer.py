@@ -35,7 +35,6 @@ import bisect
 import math
 import os
 import statistics
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -50,6 +49,7 @@ from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.topics import TRUTH_TOPIC
+from gear_vibration_sim.parallel import worker_pool
 from gear_vibration_sim.units import NS_PER_S
 
 from .detectors import Decision, Detector, StreamInfo, block_times_s, load_detector
@@ -443,7 +443,7 @@ def _score_with(path: str, spec: str, options: dict[str, Any]) -> RecordingScore
 
 
 def score_suite_parallel(directory: str | os.PathLike, spec: str, options: dict[str, Any] | None = None,
-                         *, jobs: int | None = None) -> SuiteScore:
+                         *, jobs: int | None = None, scheduler: str | None = None) -> SuiteScore:
     """:func:`score_suite` with the detector ``spec`` (``module:Class``, made with ``options``,
     see :func:`~.detectors.load_detector`) on ``jobs`` processes, one recording each at a time
     (``None``: one per core); the figures are the same as in one process.
@@ -459,7 +459,7 @@ def score_suite_parallel(directory: str | os.PathLike, spec: str, options: dict[
     paths = sorted(Path(directory).glob("*.mcap"))
     if not paths:
         raise TruthError(f"{directory}: no .mcap recordings")
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with worker_pool(jobs, scheduler) as pool:
         scores = list(pool.map(_score_with, [os.fspath(p) for p in paths], [spec] * len(paths),
                                [options or {}] * len(paths)))
     return SuiteScore(tuple(scores))

@@ -23,7 +23,8 @@ listing each file and its labels. 'gear-monitor score DIR' scores a detector on 
 EPILOG = """\
 examples:
   gear-sim scenario config/scenarios/smoke.yaml --out /tmp/suite
-  gear-sim scenario my.yaml --out suite/ --jobs 2 --overwrite"""
+  gear-sim scenario my.yaml --out suite/ --jobs 2 --overwrite
+  gear-sim scenario my.yaml --out /shared/suite --scheduler tcp://10.0.0.5:8786"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="directory of the recordings")
     parser.add_argument("--jobs", type=int, default=None, metavar="N",
                         help="worker processes (default: one per core)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="address of a Dask scheduler (tcp://HOST:8786) whose workers do the work instead of local "
+                             "processes; they must see the same paths (pip install 'gear_vibration_sim[cluster]')")
     parser.add_argument("--overwrite", action="store_true", help="replace existing recordings")
 
 
@@ -50,7 +54,8 @@ def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
             sys.stderr.write("\n")
         sys.stderr.flush()
 
-    index = generate(specs, options.out, jobs=jobs, overwrite=options.overwrite, progress=progress)
+    index = generate(specs, options.out, jobs=jobs, scheduler=options.scheduler, overwrite=options.overwrite,
+                     progress=progress)
     print(f"{len(specs)} recordings in {options.out}, index {index}")
     return 0
 

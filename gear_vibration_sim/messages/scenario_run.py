@@ -1,5 +1,6 @@
-"""Labelled recordings of a scenario (:mod:`gear_vibration_sim.numerics.scenario`), one process
-per recording (:class:`concurrent.futures.ProcessPoolExecutor`), and their index.
+"""Labelled recordings of a scenario (:mod:`gear_vibration_sim.numerics.scenario`), one task
+per recording on local processes or a Dask cluster (:func:`gear_vibration_sim.parallel.worker_pool`),
+and their index.
 
 Each recording is what ``gear-sim simulate --out`` writes (:class:`~.run_writer.McapRunWriter`),
 with the scenario's steps applied to the engine between blocks; its ``sim/truth`` states them.
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -18,6 +19,7 @@ from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
 from gear_vibration_sim.numerics.scenario import RunSpec
+from gear_vibration_sim.parallel import worker_pool
 
 from .run_writer import McapRunWriter
 
@@ -55,7 +57,8 @@ def _write(spec: RunSpec, path: str, overwrite: bool) -> str:
 
 
 def generate(specs: Sequence[RunSpec], directory: str | os.PathLike, *, jobs: int | None = None,
-             overwrite: bool = False, progress: Callable[[int, int, str], None] | None = None) -> Path:
+             scheduler: str | None = None, overwrite: bool = False,
+             progress: Callable[[int, int, str], None] | None = None) -> Path:
     """Write every run into ``directory`` on ``jobs`` processes (default: every core) and the index.
 
     Parameters
@@ -66,6 +69,9 @@ def generate(specs: Sequence[RunSpec], directory: str | os.PathLike, *, jobs: in
         Created if missing.
     jobs : int or None
         Worker processes.
+    scheduler : str or None
+        Address of a Dask scheduler to run on instead (``directory`` then on a file system the
+        workers share).
     overwrite : bool
         Replace existing recordings.
     progress : callable, optional
@@ -78,7 +84,7 @@ def generate(specs: Sequence[RunSpec], directory: str | os.PathLike, *, jobs: in
     """
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with worker_pool(jobs, scheduler) as pool:
         futures = [pool.submit(_write, spec, str(out / spec.file_name), overwrite) for spec in specs]
         for done, future in enumerate(as_completed(futures), 1):
             name = Path(future.result()).name
