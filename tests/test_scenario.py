@@ -9,10 +9,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-from gear_monitor.scoring.scorer import read_truth
+from gear_monitor.detection.baseline import OperatingPoint
+from gear_monitor.scoring.detectors import MonitorDetector
+from gear_monitor.scoring.scorer import read_truth, score_recording
 from gear_vibration_sim.cli.main import main
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
+from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ, DEFAULT_TORQUE_NM
 from gear_vibration_sim.numerics.scenario import load_scenario, parse_scenario
 
 RATE = DEFAULT_SAMPLE_RATE_HZ
@@ -126,3 +128,13 @@ def test_a_crack_growth_becomes_steps_that_follow_its_law():
     linear_depths = [c.depth_mm for _, c in linear.crack]
     assert linear_depths[5] == pytest.approx(0.25 + 1.75 * 5 / 9)
     assert depths[5] < linear_depths[5]      # slow first, then fast
+
+
+def test_the_monitor_detector_follows_the_operating_point_the_recording_reports(suite):
+    """The simulator's status in the recording steps the speed to 3000 rpm at 0.5 s and the torque
+    to 40 N m at 0.6 s; the scored monitor ends up judging against that, as the live node would."""
+    detector = MonitorDetector(baseline_revolutions=20, window_revolutions=2, hop_revolutions=1)
+    score_recording(suite / "steps_s7.mcap", detector)
+    assert detector.operating_point == OperatingPoint(3000.0, 40.0)
+    score_recording(suite / "healthy_s1.mcap", detector)            # reset for the next recording
+    assert detector.operating_point == OperatingPoint(2400.0, DEFAULT_TORQUE_NM)

@@ -105,7 +105,10 @@ class Detector(Protocol):
     """A crack detector the scorer can run over recordings.
 
     Implementations keep their own state between calls; ``reset`` starts it again for the next
-    recording (a detector that learns a baseline learns it again there).
+    recording (a detector that learns a baseline learns it again there). A detector may also
+    define ``on_operating_point(speed_rpm, torque_Nm)``: the scorer then passes it every
+    operating point the recording's simulator status reports (``/diagnostics``, once a second
+    and at every change, as a live monitor receives them), in recording order between blocks.
     """
 
     def reset(self, info: StreamInfo) -> None:
@@ -152,7 +155,9 @@ class MonitorDetector:
     :class:`~gear_monitor.detection.detector.CrackDetector`), learning its baseline from the first
     healthy revolutions of each recording as ``gear-monitor analyze`` does.
 
-    Each decision is the first window of the highest level among the windows one block completes
+    It follows the operating point the recording's simulator status reports
+    (:meth:`on_operating_point`), as the live monitor node does. Each decision is the first window
+    of the highest level among the windows one block completes
     (``time_s`` its end, ``score`` its largest one-sided z-score, ``severity`` the monitor's grade
     0-4, ``indicators`` the one-sided z-score of each indicator, monitored or not); windows whose
     baseline does not apply give no decision.
@@ -172,14 +177,25 @@ class MonitorDetector:
                                  f"a DetectorConfig field ({', '.join(sorted(names))})")
         self.config = DetectorConfig(**config)
         self._monitor: StreamMonitor | None = None
+        self._pending: list = []
 
     def reset(self, info: StreamInfo) -> None:
-        self._monitor = StreamMonitor(self.config, None,
-                                      operating_point=OperatingPoint(info.speed_rpm, info.torque_Nm))
+        self._monitor = StreamMonitor(self.config, None)
+        self._pending = []
+        self.on_operating_point(info.speed_rpm, info.torque_Nm)
+
+    @property
+    def operating_point(self) -> OperatingPoint | None:
+        """The operating point the monitor judges against now."""
+        return None if self._monitor is None else self._monitor.operating_point
+
+    def on_operating_point(self, speed_rpm: float, torque_Nm: float) -> None:
+        """The simulator's status reported this operating point."""
+        self._pending += self._monitor.on_reported_operating_point(OperatingPoint(speed_rpm, torque_Nm)).results
 
     def update(self, block: SampleBlock) -> Decision | None:
-        judged = [w for w in self._monitor.on_block(block).results
-                  if w.level is not AlarmLevel.NOT_APPLICABLE]
+        results, self._pending = self._pending + self._monitor.on_block(block).results, []
+        judged = [w for w in results if w.level is not AlarmLevel.NOT_APPLICABLE]
         if not judged:
             return None
         window = max(judged, key=lambda w: LEVELS.index(w.level.value))

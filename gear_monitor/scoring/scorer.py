@@ -44,11 +44,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 
 from gear_monitor.errors import MonitorError
+from gear_monitor.messages.status import reported_operating_point
 from gear_monitor.offline.analysis import RecordingError, find_block_topic
 from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.messages.block_cdr import decode_block
-from gear_vibration_sim.messages.topics import TRUTH_TOPIC
+from gear_vibration_sim.messages.topics import DIAGNOSTICS_TOPIC, TRUTH_TOPIC
 from gear_vibration_sim.parallel import worker_pool
 from gear_vibration_sim.units import NS_PER_S
 
@@ -187,17 +188,36 @@ def score_recording(path: str | os.PathLike, detector: Detector) -> RecordingSco
     _, truth = read_truth(path)
     with BagReader(path) as reader:
         topic = find_block_topic(reader)
+        follows = hasattr(detector, "on_operating_point") and DIAGNOSTICS_TOPIC in reader.topics
     decisions: list[Decision] = []
     start_s = end_s = math.nan
-    for _, payload in recorded_messages(path, [topic]):
+    early: list[DiagnosticArray] = []          # statuses before the first block (gearbox unknown)
+    gearbox = ""
+
+    def report(status: DiagnosticArray) -> None:
+        point = reported_operating_point(status, gearbox)
+        if point is not None:
+            detector.on_operating_point(point.speed_rpm, point.torque_Nm)
+
+    for name, payload in recorded_messages(path, [topic] + ([DIAGNOSTICS_TOPIC] if follows else [])):
+        if name == DIAGNOSTICS_TOPIC:
+            status = deserialize_message(payload, DiagnosticArray)
+            if math.isnan(start_s):
+                early.append(status)
+            else:
+                report(status)
+            continue
         block = decode_block(payload)
         times = block_times_s(block)
         if math.isnan(start_s):
             start_s = float(times[0])
             rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 else math.nan
             first = truth[0].values
+            gearbox = block.frame_id
             detector.reset(StreamInfo(os.fspath(path), block.frame_id, float(rate),
                                       float(first["speed_rpm"]), float(first["torque_Nm"])))
+            for status in early:
+                report(status)
         decision = detector.update(block)
         if decision is not None:
             decisions.append(decision)
