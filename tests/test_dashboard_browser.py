@@ -188,12 +188,13 @@ def test_page_shows_exactly_what_was_published(browser):
 class TestCrack:
     NAMESPACE, GEARBOX = "/gbc", "gbc"
     WARN_AT_S, ERROR_AT_S = 9.0, 15.0
-    # At the 25.6 kHz default, against a live 100-revolution baseline, 1.5 mm scores 110-140 and
-    # 2.0 mm above 2000, healthy windows below 3 (measured with the detector offline):
-    # k_warn 8 and k_error = k_immediate = 500 separate the three.
+    # At the 25.6 kHz default, against a live 100-revolution baseline, 1.0 mm scores 110-290 and
+    # 2.0 mm above 1e5, healthy windows below 3 (measured with the detector offline, seed 11):
+    # k_warn 8 and k_error = k_immediate = 1e4 separate the three.
+    WARN_DEPTH_MM, ERROR_DEPTH_MM = 1.0, 2.0
     MONITOR_PARAMETERS = ("-p", "baseline_revolutions:=100", "-p", "window_revolutions:=10",
-                          "-p", "hop_revolutions:=5", "-p", "k_warn:=8.0", "-p", "k_error:=500.0",
-                          "-p", "k_immediate:=500.0", "-p", "stale_timeout_s:=1.0")
+                          "-p", "hop_revolutions:=5", "-p", "k_warn:=8.0", "-p", "k_error:=10000.0",
+                          "-p", "k_immediate:=10000.0", "-p", "stale_timeout_s:=1.0")
 
     @pytest.fixture(scope="class")
     @classmethod
@@ -201,13 +202,13 @@ class TestCrack:
         ns = cls.NAMESPACE
         recorder = TopicRecorder({f"{ns}/monitor/alarm": ARRAY, f"{ns}/monitor/indicators": ARRAY})
         dashboard, url = start_dashboard("-p", "baseline_revolutions:=100", "-p", "k_warn:=8.0",
-                                         "-p", "k_error:=500.0")
+                                         "-p", "k_error:=10000.0")
         monitor = RosProcess.python_module("gear_monitor.nodes.monitor_node", [
             "--ros-args", "-r", f"__ns:={ns}", *cls.MONITOR_PARAMETERS])
         sim = RosProcess.python_module("gear_vibration_sim.cli.run", [
             "--ros-args", "-r", f"__ns:={ns}", "-p", "seed:=11",
             "-p", f"crack_schedule_times_s:=[{cls.WARN_AT_S},{cls.ERROR_AT_S}]",
-            "-p", "crack_schedule_depths_mm:=[1.5,2.0]"])
+            "-p", f"crack_schedule_depths_mm:=[{cls.WARN_DEPTH_MM},{cls.ERROR_DEPTH_MM}]"])
         page = browser.new_page(viewport={"width": 1400, "height": 1600})
         slow = None
         try:
