@@ -8,30 +8,17 @@ import sys
 from pathlib import Path
 
 import pytest
+from recordings import write_suite
 from ros_harness import RosProcess
 
-from gear_vibration_sim.messages.run_writer import McapRunWriter
-from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
-
 NODE = Path(__file__).resolve().parent / "nodes" / "rms_alarm_node.py"
-BLOCK = round(0.05 * DEFAULT_SAMPLE_RATE_HZ)
-#: name: (blocks, seed, block from which a 2.0 mm crack is in)
-SUITE = {"healthy.mcap": (60, 1, None), "cracked.mcap": (80, 2, 50)}
+#: name: (seconds, seed, {block index: crack depth from that block on, mm})
+SUITE = {"healthy.mcap": (3.0, 1, {}), "cracked.mcap": (4.0, 2, {50: 2.0})}
 
 
 @pytest.fixture(scope="module")
 def suite(paper_pair, tmp_path_factory):
-    directory = tmp_path_factory.mktemp("ros_suite")
-    for name, (blocks, seed, onset) in SUITE.items():
-        engine = StreamingEngine(paper_pair, seed=seed)
-        with McapRunWriter(directory / name, engine, frame_id="gb7") as writer:
-            for k in range(blocks):
-                if k == onset:
-                    engine.set_crack(RootCrack.from_mm_deg(2.0, 50.0))
-                writer.write_block(engine.advance(BLOCK))
-    return directory
+    return write_suite(tmp_path_factory.mktemp("ros_suite"), paper_pair, SUITE, frame_id="gb7")
 
 
 def test_an_external_node_is_scored_by_replaying_the_suite_into_it(suite):

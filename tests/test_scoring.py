@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from recordings import BLOCK, BLOCKS_PER_S, write_suite
 
 from gear_monitor.cli.main import main
 from gear_monitor.detection.indicators import INDICATOR_NAMES
@@ -29,14 +30,9 @@ from gear_monitor.scoring.scorer import (
     score_suite,
 )
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.messages.run_writer import McapRunWriter
-from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
 
 RATE = DEFAULT_SAMPLE_RATE_HZ
-BLOCK = round(0.05 * RATE)
-BLOCKS_PER_S = 20
 #: name: (seconds, seed, {block index: crack depth from that block on, mm})
 SUITE = {
     "healthy.mcap": (5.0, 1, {}),
@@ -50,15 +46,7 @@ MONITOR_OPTIONS = {"baseline_revolutions": 80}
 
 @pytest.fixture(scope="module")
 def suite(paper_pair, tmp_path_factory):
-    directory = tmp_path_factory.mktemp("suite")
-    for name, (seconds, seed, changes) in SUITE.items():
-        engine = StreamingEngine(paper_pair, seed=seed)
-        with McapRunWriter(directory / name, engine, frame_id="gb") as writer:
-            for k in range(round(seconds * BLOCKS_PER_S)):
-                if k in changes:
-                    engine.set_crack(RootCrack.from_mm_deg(changes[k], 50.0))
-                writer.write_block(engine.advance(BLOCK))
-    return directory
+    return write_suite(tmp_path_factory.mktemp("suite"), paper_pair, SUITE)
 
 
 class AlwaysAlarms:
