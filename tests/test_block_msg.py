@@ -11,6 +11,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2, PointField
 
 from gear_vibration_sim.errors import GearSimError
+from gear_vibration_sim.messages.block_cdr import BlockCdrEncoder, decode_block
 from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlock
@@ -166,3 +167,26 @@ def test_encoding_a_block_takes_the_fast_fill_path(table):
     runs = timeit.repeat(lambda: block_to_msg(table, STAMP_NS, "g"), number=20, repeat=3)
     seconds = min(runs) / 20
     assert seconds < 2e-3
+
+
+@pytest.mark.parametrize("n_samples, frame_id", [(1000, "gearbox_1"), (1, "g"), (0, "gb"),
+                                                 (1280, "a_frame_id_of_odd_length")])
+def test_cdr_encoder_gives_the_message_block_to_msg_builds(n_samples, frame_id):
+    """BlockCdrEncoder (prefix serialized once, samples copied once) against rclpy serializing
+    block_to_msg's message: rclpy decodes both to the same message, and the bytes agree except
+    in CDR padding (which rclpy leaves uninitialised)."""
+    table = np.random.default_rng(n_samples).standard_normal((n_samples, len(CHANNEL_NAMES)))
+    encoder = BlockCdrEncoder(frame_id, CHANNEL_NAMES)
+    for stamp_ns in (STAMP_NS, 0, STAMP_NS + 999_999_999):      # the cached prefix is re-stamped
+        encoded = encoder.encode(table, stamp_ns)
+        reference = serialize_message(block_to_msg(table, stamp_ns, frame_id))
+        assert len(encoded) == len(reference)
+        assert deserialize_message(encoded, PointCloud2) == deserialize_message(reference, PointCloud2)
+        decoded = decode_block(encoded)
+        assert np.array_equal(decoded.samples, table)
+        assert (decoded.stamp_ns, decoded.frame_id) == (stamp_ns, frame_id)
+        assert encoded[-len(table.tobytes()) - 1:] == table.tobytes() + b"\x01"
+    with pytest.raises(BlockFormatError, match="shape"):
+        encoder.encode(table[:, :3], STAMP_NS)
+    with pytest.raises(BlockFormatError, match="stamp_ns"):
+        encoder.encode(table, -1)

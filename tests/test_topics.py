@@ -33,6 +33,7 @@ from gear_vibration_sim.messages.topics import (
     BlockSequenceError,
     MessageBuilder,
     StampedVectorsCdr,
+    TimeReferenceCdr,
     dashboard_decimation,
     topic_layout,
 )
@@ -212,6 +213,20 @@ def test_engine_run_gives_one_pulse_per_revolution_starting_at_zero(engine_block
     for pulse in pulses:                             # a pulse is published after it happened
         assert pulse.header.stamp.sec * 10**9 + pulse.header.stamp.nanosec > (
             pulse.time_ref.sec * 10**9 + pulse.time_ref.nanosec)
+
+
+@pytest.mark.parametrize("frame_id", ["gearbox", "gb", "g", "gbx", "plant/gearbox_12", "", "Zahnrad-ü"])
+def test_tach_serialization_equals_rclpys(frame_id):
+    from sensor_msgs.msg import TimeReference
+
+    for stamp_ns, instant_ns in ((1_700_000_000_123_456_789, 1_700_000_000_100_000_001), (7, 0)):
+        data = TimeReferenceCdr(frame_id, "pinion").encode(stamp_ns, instant_ns)
+        expected = TimeReference(source="pinion")
+        expected.header.frame_id = frame_id
+        expected.header.stamp.sec, expected.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+        expected.time_ref.sec, expected.time_ref.nanosec = divmod(instant_ns, 10**9)
+        assert deserialize_message(data, TimeReference) == expected
+        assert len(data) == len(serialize_message(expected))
 
 
 @pytest.mark.parametrize("frame_id", ["gearbox", "gb", "plant/gearbox_12", "", "Zahnrad-ü"])

@@ -9,6 +9,11 @@ SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
 #: Uncompressed bytes after which a chunk is closed and written (the mcap writer's default).
 DEFAULT_CHUNK_SIZE = 1024 * 1024
+#: Chunk compression of every recording (the live recorder's and ``gear-sim simulate --out``):
+#: none. The sample blocks, nine tenths of the bytes, are noisy float64 that lz4 shrinks by a
+#: few per cent and zstd by under a fifth, at a cost comparable to simulating them
+#: (``benchmarks/bench_offline_writing.py``). ``BagWriter(compression="lz4" | "zstd")`` for less disk.
+CHUNK_COMPRESSION = ""
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RECORD_HEADER = struct.Struct("<BQ")  # opcode, content length

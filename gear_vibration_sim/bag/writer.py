@@ -5,21 +5,23 @@ A file written by :class:`BagWriter` is what ``ros2 bag record -s mcap`` would w
 is the type's installed ``.msg`` file followed by every dependency (see
 :func:`ros2msg_schema`); one channel per topic with message encoding ``cdr`` (rclpy's
 serializer) and the metadata ``offered_qos_profiles`` (rosbag2's QoS YAML, see
-:func:`qos_profiles_to_yaml`) and ``topic_type_hash`` (RIHS01 from ``<Type>.json``); zstd chunks,
-message indexes, chunk indexes and statistics (the Python ``mcap`` writer's defaults). ``log_time``
+:func:`qos_profiles_to_yaml`) and ``topic_type_hash`` (RIHS01 from ``<Type>.json``);
+uncompressed chunks (``format.CHUNK_COMPRESSION``), message indexes, chunk indexes and
+statistics, byte for byte what the Python ``mcap`` writer makes with its other defaults (written
+by :class:`~.mcap_file.McapFileWriter`, which takes messages by the batch). ``log_time``
 is the receive time, which alone drives ``ros2 bag play``; ``publish_time`` defaults to it.
 
 Crash safety
     The file has its final name from the start: a temporary renamed at close would leave nothing
     usable after a kill. It is created with ``O_EXCL``, so an existing recording is never written
     into; ``overwrite=True`` unlinks the old file first (a process reading it keeps the old
-    content). Writes are unbuffered, which costs nothing because the mcap writer writes whole
+    content). Writes are unbuffered, which costs nothing because the MCAP writer writes whole
     chunks: it hands over a chunk and its message index the moment the chunk passes
     ``chunk_size`` uncompressed bytes, and they go straight to the OS. A recorder killed with
     SIGKILL therefore loses only the open chunk (at most ``chunk_size`` bytes of messages) and
     leaves a file without summary and footer, which :class:`BagReader` reads with
     ``recover=True`` (rosbags refuses it). The trade-off: a smaller ``chunk_size`` loses less but
-    compresses worse and adds index records; the 1 MiB default is about 0.28 s of an 18-channel
+    adds index records (and compresses worse, when compressed); the 1 MiB default is about 0.28 s of an 18-channel
     25.6 kHz stream (the default). Nothing is fsync'ed: data survives the death of the process, not a power cut.
 """
 
@@ -31,7 +33,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from mcap.writer import CompressionType, Writer
 from rclpy.qos import QoSProfile
 from rclpy.serialization import serialize_message
 
@@ -41,6 +42,7 @@ from gear_vibration_sim.units import NS_PER_S
 
 from .errors import BagExistsError, BagNotFoundError, BagWriteError
 from .format import (
+    CHUNK_COMPRESSION,
     DEFAULT_CHUNK_SIZE,
     MAX_TIME_NS,
     MESSAGE_ENCODING,
@@ -48,6 +50,7 @@ from .format import (
     PROFILE,
     SCHEMA_ENCODING,
 )
+from .mcap_file import COMPRESSORS, McapFileWriter
 from .qos import qos_profiles_to_yaml
 from .schema import message_class, message_type_name, ros2msg_schema, type_hash
 
@@ -67,8 +70,8 @@ class _TopicSpec:
 class _UnbufferedFile:
     """A new file (``O_EXCL``) whose every write goes straight to the OS.
 
-    Deliberately not an ``io.RawIOBase``: the mcap writer would wrap one in a buffer, and then a
-    finished chunk could sit in user space when the process is killed.
+    Deliberately unbuffered: a finished chunk must not sit in user space when the process is
+    killed.
     """
 
     def __init__(self, path: Path):
@@ -116,6 +119,9 @@ class BagWriter:
         on top. A file always takes at least one message.
     max_duration_s : float, optional
         Start a new file when a message's log time is this far past the file's first one.
+    compression : str
+        Chunk compression: ``""`` (none, the default ``format.CHUNK_COMPRESSION``), ``"lz4"`` or
+        ``"zstd"``.
 
     Raises
     ------
@@ -130,9 +136,13 @@ class BagWriter:
 
     def __init__(self, path: str | os.PathLike, *, overwrite: bool = False,
                  chunk_size: int = DEFAULT_CHUNK_SIZE, max_bytes: int | None = None,
-                 max_duration_s: float | None = None):
+                 max_duration_s: float | None = None, compression: str = CHUNK_COMPRESSION):
         self._path = Path(path)
         self._chunk_size = _positive_int("chunk_size", chunk_size)
+        if compression not in COMPRESSORS:
+            raise ParameterError("compression", compression,
+                                 " or ".join(repr(name) for name in COMPRESSORS))
+        self._compression = compression
         self._max_bytes = None if max_bytes is None else _positive_int("max_bytes", max_bytes)
         if max_duration_s is not None and not (isinstance(max_duration_s, (int, float))
                                                and 0 < max_duration_s < float("inf")):
@@ -248,15 +258,59 @@ class BagWriter:
             self._open_next_file()
         if self._file_message_count == 0:
             self._file_start_ns = log_time
-        self._mcap.add_message(self._channel_ids[topic], log_time, data, publish_time)
-        self._messages_written += 1
-        self._file_message_count += 1
-        self._pending_bytes += record_size
-        if self._file.position != self._position_after_last_chunk:
-            # The mcap writer closed a chunk (this message is its last) and it is on disk.
-            self._position_after_last_chunk = self._file.position
-            self._messages_on_disk = self._messages_written
-            self._pending_bytes = 0
+        closed = self._mcap.add_message(self._channel_ids[topic], log_time, data, publish_time)
+        self._count_written(1, 1 if closed else 0, 0 if closed else record_size)
+
+    def write_batch(self, topic: str, datas: Sequence[bytes], log_times_ns: Sequence[int]) -> None:
+        """Write serialized messages of one topic, each published at its log time.
+
+        The same file as :meth:`write` message by message (``publish_time = log_time``), at a
+        fraction of the cost per message: the records of the batch are built at once.
+
+        Parameters
+        ----------
+        topic : str
+            A topic declared with :meth:`add_topic`.
+        datas : sequence of bytes
+            CDR messages of the topic's type (not checked further).
+        log_times_ns : sequence of int
+            One log time per message, ns.
+
+        Raises
+        ------
+        BagWriteError
+            Unknown topic, lengths differ, a time out of range, or writer closed.
+        """
+        self._check_open()
+        if topic not in self._topics:
+            raise BagWriteError(f"topic {topic!r} was not added; added topics: "
+                                f"{', '.join(self._topics) or 'none'}")
+        if len(datas) != len(log_times_ns):
+            raise BagWriteError(f"{len(datas)} messages but {len(log_times_ns)} log times")
+        if not datas:
+            return
+        if self._splits:
+            # A split may fall inside the batch: decided message by message.
+            for data, log_time in zip(datas, log_times_ns):
+                self.write(topic, data, log_time)
+            return
+        for name, value in (("log_time_ns", min(log_times_ns)), ("log_time_ns", max(log_times_ns))):
+            _time_ns(name, value)
+        if self._file_message_count == 0:
+            self._file_start_ns = log_times_ns[0]
+        closed = self._mcap.add_messages(self._channel_ids[topic], log_times_ns, datas, log_times_ns)
+        self._count_written(len(datas), closed, 0)     # pending bytes only matter when splitting
+
+    def _count_written(self, count: int, closed: int, pending_bytes: int) -> None:
+        """Book ``count`` messages written, the first ``closed`` of which ended up in chunks
+        now on disk, ``pending_bytes`` of records left in the open chunk."""
+        self._messages_written += count
+        self._file_message_count += count
+        if closed:
+            self._messages_on_disk = self._messages_written - (count - closed)
+            self._pending_bytes = pending_bytes
+        else:
+            self._pending_bytes += pending_bytes
 
     def close(self) -> None:
         """Write the open chunk, indexes, statistics and footer; a second call does nothing."""
@@ -303,16 +357,14 @@ class BagWriter:
         path = self._part_path(len(self._paths)) if self._splits else self._path
         self._file = _UnbufferedFile(path)
         self._paths.append(path)
-        # The writer's own size trigger decides the chunks; write() notices them by the position.
-        self._mcap = Writer(self._file, chunk_size=self._chunk_size,
-                            compression=CompressionType.ZSTD)
+        self._mcap = McapFileWriter(self._file, chunk_size=self._chunk_size,
+                                    compression=self._compression)
         self._mcap.start(profile=PROFILE, library=f"gear_vibration_sim {__version__}")
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[str, int] = {}
         self._file_message_count = 0
         self._file_start_ns = 0
         self._pending_bytes = 0
-        self._position_after_last_chunk = self._file.position
         for spec in self._topics.values():
             self._register(spec)
 

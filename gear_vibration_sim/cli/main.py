@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
@@ -211,16 +212,30 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     progress = ProgressBar("simulate", True if args.progress else (None if long_run else False))
     if args.out:
         from gear_vibration_sim.messages.run_writer import McapRunWriter
+        block_write_s = 0.0        # in the writer during the loop; close_s after it
+
+        def write_block(block) -> None:
+            nonlocal block_write_s
+            start = time.perf_counter()
+            writer.write_block(block)
+            block_write_s += time.perf_counter() - start
+
         with atomic_output("--out", args.out) as temporary:
             writer = McapRunWriter(temporary, engine, frame_id=args.frame_id, overwrite=True)
             try:
-                result = simulate.run(engine, args.duration_s, on_block=writer.write_block,
+                result = simulate.run(engine, args.duration_s, on_block=write_block,
                                       progress=progress)
             finally:
+                start = time.perf_counter()
                 writer.close()
+                close_s = time.perf_counter() - start
     else:
         result = simulate.run(engine, args.duration_s, progress=progress)
     report = result.as_dict()
+    if args.out:
+        # wall_s is the whole loop, the writer's calls included.
+        report["simulate_s"] = report["wall_s"] - block_write_s
+        report["write_s"] = block_write_s + close_s
     report["parameters"] = {
         "config": str(args.config) if args.config else "paper_table2.yaml",
         "duration_s": args.duration_s, "crack_depth_mm": args.crack_depth_mm,

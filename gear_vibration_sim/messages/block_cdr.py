@@ -7,15 +7,17 @@ the result is the :class:`~gear_vibration_sim.numerics.sample_block.SampleBlock`
 
 from __future__ import annotations
 
+import array
 import struct
 from typing import NamedTuple
 
-from rclpy.serialization import deserialize_message
+import numpy as np
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2
 
 from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlock
 
-from .block_msg import msg_to_block
+from .block_msg import _stamp_from_ns, block_to_msg, msg_to_block
 
 _UINT32 = struct.Struct("<I")
 _INT32 = struct.Struct("<i")
@@ -119,3 +121,59 @@ def decode_block(payload: bytes) -> SampleBlock:
         raise BlockFormatError(f"PointCloud2 message is not valid CDR: {error}") from None
     return msg_to_block(_PointCloud2(header, height, width, fields, is_bigendian, point_step,
                                      row_step, data, is_dense))
+
+
+class BlockCdrEncoder:
+    """Serialize sample tables as ``PointCloud2`` CDR without building rclpy messages.
+
+    ``serialize_message(block_to_msg(...))`` copies a block's samples three times (into the
+    message's ``array``, into rclpy's C message, into the bytes) and builds a ``PointField`` per
+    channel each time. Here the part before the samples (header, fields, sizes: everything
+    rclpy writes for the same message with empty ``data``) is serialized by rclpy once per block
+    length and kept; a block is that prefix with its stamp patched in, the data length, the
+    samples and ``is_dense``. Decoded by rclpy, the result is the message
+    :func:`~.block_msg.block_to_msg` builds (``tests/test_block_cdr.py``).
+
+    Parameters
+    ----------
+    frame_id : str
+        ``header.frame_id`` of every block.
+    channel_names : sequence of str
+        Field names in column order.
+    """
+
+    _STAMP = struct.Struct("<iI")       # header.stamp, right after the encapsulation header
+
+    def __init__(self, frame_id: str, channel_names: tuple[str, ...]):
+        self._frame_id = frame_id
+        self._names = tuple(channel_names)
+        self._prefixes: dict[int, bytes] = {}
+
+    def encode(self, table: np.ndarray, stamp_ns: int) -> bytes:
+        """The CDR bytes of the ``(n_samples, n_channels)`` float64 ``table`` stamped ``stamp_ns``
+        (checked as :func:`~.block_msg.block_to_msg` checks them)."""
+        table = np.asarray(table)
+        n_samples = table.shape[0]
+        prefix = self._prefixes.get(n_samples)
+        if prefix is None:
+            empty = block_to_msg(np.zeros((n_samples, len(self._names))), 0, self._frame_id,
+                                 channel_names=self._names)   # checks shape and names
+            empty.data = array.array("B")
+            serialized = serialize_message(empty)
+            # Empty data ends the message as: uint32 length 0, uint8 is_dense.
+            if serialized[-5:] != b"\x00\x00\x00\x00\x01":
+                raise BlockFormatError("unexpected PointCloud2 serialization from rclpy")
+            prefix = self._prefixes[n_samples] = serialized[:-5]
+        if table.ndim != 2 or table.shape[1] != len(self._names):
+            raise BlockFormatError(f"sample table has shape {table.shape}, expected "
+                                   f"(n_samples, {len(self._names)})")
+        stamp = _stamp_from_ns(stamp_ns)
+        data_bytes = 8 * table.size
+        message = bytearray(len(prefix) + 4 + data_bytes + 1)
+        message[:len(prefix)] = prefix
+        self._STAMP.pack_into(message, 4, stamp.sec, stamp.nanosec)
+        _UINT32.pack_into(message, len(prefix), data_bytes)
+        # Filled from the engine's strided block in one pass, without a contiguous copy first.
+        np.frombuffer(message, "<f8", table.size, len(prefix) + 4).reshape(table.shape)[...] = table
+        message[-1] = 1                  # is_dense
+        return bytes(message)            # what Publisher.publish takes

@@ -83,6 +83,7 @@ class McapRunWriter:
         self._truth = TruthTracker(frame_id, engine.seed)
         self._truth_topic = absolute_topic(namespace, TRUTH_TOPIC)
         self._topics_added = False
+        self._topic_names: dict[str, str] = {}
         self._blocks = 0
         self._samples = 0
         self._start_index: int | None = None
@@ -94,15 +95,17 @@ class McapRunWriter:
             # The block QoS depth depends on the block length, known from the first block.
             for spec in topic_layout(self._engine.sample_rate, max(1, len(block)),
                                      self._builder.dashboard_rate_hz):
-                self._bag.add_topic(absolute_topic(self._namespace, spec.name), spec.msg_type, spec.qos)
+                self._topic_names[spec.name] = absolute_topic(self._namespace, spec.name)
+                self._bag.add_topic(self._topic_names[spec.name], spec.msg_type, spec.qos)
             self._topics_added = True
             self._start_index = block.start_index
         stamp_ns = self._builder.sample_stamp_ns(block.start_index)
         truth = self._truth.observe(self._engine, block.start_index, stamp_ns)
         if truth is not None:
             self._bag.write(self._truth_topic, truth, stamp_ns)
-        for topic, msg, stamp_ns in self._builder.build(block):
-            self._bag.write(absolute_topic(self._namespace, topic), msg, stamp_ns)
+        # A topic's messages of the block (40 dashboard messages each by default) as one batch.
+        for topic, datas, stamps in self._builder.build_batches(block):
+            self._bag.write_batch(self._topic_names[topic], datas, stamps)
         self._blocks += 1
         self._samples += len(block)
         self._write_due_status(block.start_index + len(block))

@@ -53,6 +53,7 @@ transient local with depth 1, a latched state rather than a stream.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -60,18 +61,15 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
 from sensor_msgs.msg import PointCloud2, TimeReference
-from std_msgs.msg import Header
 
 from gear_vibration_sim.errors import GearSimError, ParameterError
-from gear_vibration_sim.numerics.channels import CHANNEL_INDEX
+from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import MAX_SPEED_RPM
 from gear_vibration_sim.units import NS_PER_S
 
-from .block_msg import block_to_msg
-from .stamps import time_msg
+from .block_cdr import BlockCdrEncoder
 
 BLOCK_TOPIC = "vibration/block"
 PINION_ACCEL_TOPIC = "dashboard/pinion_accel"
@@ -216,6 +214,35 @@ class StampedVectorsCdr:
         return [data[offset:offset + size] for offset in range(0, len(data), size)]
 
 
+class TimeReferenceCdr:
+    """Serialize ``sensor_msgs/TimeReference`` messages of one frame and source without rclpy
+    objects (building the message, its header and two ``Time`` objects costs more than the rest
+    of a tach pulse). Layout as rclpy writes it: ``int32 sec, uint32 nanosec, uint32 length,
+    frame_id bytes + NUL``, zero padding to a multiple of 4, ``time_ref`` (``int32, uint32``),
+    then ``source`` as a string.
+
+    Parameters
+    ----------
+    frame_id, source : str
+    """
+
+    _TIME = struct.Struct("<iI")
+
+    def __init__(self, frame_id: str, source: str):
+        frame = frame_id.encode("utf-8") + b"\0"
+        body = 8 + 4 + len(frame)
+        self._head = StampedVectorsCdr._ENCAPSULATION + bytes(8) + struct.pack("<I", len(frame)) + frame \
+            + bytes(-body % 4)
+        source_bytes = source.encode("utf-8") + b"\0"
+        self._tail = struct.pack("<I", len(source_bytes)) + source_bytes
+
+    def encode(self, stamp_ns: int, time_ref_ns: int) -> bytes:
+        """The message stamped ``stamp_ns`` (ns) whose ``time_ref`` is ``time_ref_ns`` (ns)."""
+        message = bytearray(self._head)
+        self._TIME.pack_into(message, 4, *divmod(stamp_ns, NS_PER_S))
+        return bytes(message) + self._TIME.pack(*divmod(time_ref_ns, NS_PER_S)) + self._tail
+
+
 class BlockSequenceError(GearSimError, ValueError):
     """A block given to :class:`MessageBuilder` does not continue the stream it is building."""
 
@@ -261,6 +288,8 @@ class MessageBuilder:
         self._displacement_scale = np.ones(len(_DASHBOARD_CHANNELS))
         self._displacement_scale[_PINION_THETA] = pinion_base_radius_m
         self._displacement_scale[_GEAR_THETA] = gear_base_radius_m
+        self._block_cdr = BlockCdrEncoder(frame_id, CHANNEL_NAMES)
+        self._tach_cdr = TimeReferenceCdr(frame_id, TACH_SOURCE)
         self._accel_cdr = StampedVectorsCdr(frame_id, 6)
         self._vector_cdr = StampedVectorsCdr(frame_id, 3)
         self._next_index: int | None = None
@@ -312,6 +341,12 @@ class MessageBuilder:
         BlockSequenceError
             If the block does not follow the previous one or has another sample rate.
         """
+        return [(topic, data, stamp_ns) for topic, datas, stamps in self.build_batches(block)
+                for data, stamp_ns in zip(datas, stamps)]
+
+    def build_batches(self, block: SimulationBlock) -> list[tuple[str, list[bytes], list[int]]]:
+        """The messages of :meth:`build`, in the same order, grouped by topic:
+        ``(topic, datas, stamps_ns)`` per topic with messages in this block."""
         if block.sample_rate != self.sample_rate_hz:
             raise BlockSequenceError(f"block sample rate {block.sample_rate:g} Hz differs from the "
                              f"builder's {self.sample_rate_hz:g} Hz")
@@ -319,17 +354,17 @@ class MessageBuilder:
             raise BlockSequenceError(f"block starts at sample {block.start_index}, expected "
                              f"{self._next_index} (blocks must be contiguous)")
         self._next_index = block.start_index + len(block)
-        messages: list[tuple[str, bytes, int]] = []
         if len(block) == 0:
-            return messages
+            return []
         stamp_ns = self.sample_stamp_ns(block.start_index)
-        messages.append((BLOCK_TOPIC, serialize_message(block_to_msg(block.columns, stamp_ns, self.frame_id)),
-                         stamp_ns))
-        messages.extend(self._dashboard_messages(block))
-        messages.extend(self._tach_messages(block))
-        return messages
+        batches = [(BLOCK_TOPIC, [self._block_cdr.encode(block.columns, stamp_ns)], [stamp_ns])]
+        batches += self._dashboard_messages(block)
+        tach = self._tach_messages(block)
+        if tach:
+            batches.append((TACH_TOPIC, [data for _, data, _ in tach], [stamp for _, _, stamp in tach]))
+        return [batch for batch in batches if batch[1]]
 
-    def _dashboard_messages(self, block: SimulationBlock) -> list[tuple[str, bytes, int]]:
+    def _dashboard_messages(self, block: SimulationBlock) -> list[tuple[str, list[bytes], list[int]]]:
         rows = block.columns[:, _DASHBOARD_COLUMNS]
         if len(self._pending):
             rows = np.concatenate([self._pending, rows])
@@ -350,14 +385,14 @@ class MessageBuilder:
         stamps = [self._half_index_stamp_ns(2 * (first_index + group * decimation) + decimation - 1)
                   for group in range(groups)]
         accelerations = np.zeros((groups, 6))          # linear x, y, z, angular x, y, z
-        messages = []
+        batches = []
         for topic, columns in ((PINION_ACCEL_TOPIC, slice(0, 3)), (GEAR_ACCEL_TOPIC, slice(3, 6))):
             accelerations[:, [0, 1, 5]] = means[:, columns]
-            messages += zip([topic] * groups, self._accel_cdr.encode(stamps, accelerations), stamps)
+            batches.append((topic, self._accel_cdr.encode(stamps, accelerations), stamps))
         for topic, columns in ((PINION_DISPLACEMENT_TOPIC, slice(6, 9)),
                                (GEAR_DISPLACEMENT_TOPIC, slice(9, 12)), (MESH_TOPIC, slice(12, 15))):
-            messages += zip([topic] * groups, self._vector_cdr.encode(stamps, means[:, columns]), stamps)
-        return messages
+            batches.append((topic, self._vector_cdr.encode(stamps, means[:, columns]), stamps))
+        return batches
 
     def _tach_messages(self, block: SimulationBlock) -> list[tuple[str, bytes, int]]:
         angles = block.columns[:, _ANGLE_COLUMN]
@@ -379,6 +414,5 @@ class MessageBuilder:
             fraction = (_TWO_PI - a0) / (a1 + _TWO_PI - a0)
             pulse_ns.append(self.sample_stamp_ns(previous_index) + round(fraction * sample_ns))
         publish_ns = self.sample_stamp_ns(block.start_index + len(block))
-        return [(TACH_TOPIC, serialize_message(TimeReference(
-            header=Header(stamp=time_msg(publish_ns), frame_id=self.frame_id),
-            time_ref=time_msg(instant_ns), source=TACH_SOURCE)), publish_ns) for instant_ns in pulse_ns]
+        return [(TACH_TOPIC, self._tach_cdr.encode(publish_ns, instant_ns), publish_ns)
+                for instant_ns in pulse_ns]
