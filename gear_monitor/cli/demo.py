@@ -49,6 +49,7 @@ from typing import Sequence
 from gear_monitor.dashboard import DEFAULT_PORT
 from gear_vibration_sim.cli.commands import Command
 from gear_vibration_sim.errors import ParameterError
+from gear_vibration_sim.numerics.limits import MAX_FLEET_GEARBOXES
 from gear_vibration_sim.numerics.operating import DEMO_PROFILE, OperatingProfile
 from gear_vibration_sim.validation import require_int, require_range
 
@@ -115,8 +116,10 @@ def demo_processes(gearboxes: int, onset_s: float, step_s: float, output: Path, 
     """The recorder, then a monitor per gearbox, then ``extra`` (e.g. a dashboard), then a
     simulator per gearbox (started in that order, so that nothing the simulators publish is
     missed)."""
+    from gear_vibration_sim.messages.topics import fleet_namespace
+
     python = sys.executable
-    namespaces = [f"/gearbox{k}" for k in range(1, gearboxes + 1)]
+    namespaces = [fleet_namespace(k) for k in range(1, gearboxes + 1)]
     topics = ["/diagnostics"] + [f"{ns}/{topic}" for ns in namespaces for topic in (
         "vibration/block", "tach", "dashboard/pinion_accel", "dashboard/gear_accel",
         "dashboard/pinion_displacement", "dashboard/gear_displacement", "dashboard/mesh",
@@ -222,7 +225,7 @@ def run(options: argparse.Namespace) -> int:
     """Run the demo; returns the exit status."""
     from gear_vibration_sim.shutdown import stop_on_signals
     duration = require_range("--duration-s", options.duration_s, 1.0, 86400.0, unit="s")
-    gearboxes = require_int("--gearboxes", options.gearboxes, 1, 16)
+    gearboxes = require_int("--gearboxes", options.gearboxes, 1, MAX_FLEET_GEARBOXES)
     onset = require_range("--crack-onset-s", options.crack_onset_s, 0.0, unit="s")
     step = require_range("--crack-step-s", options.crack_step_s, 0.0, low_open=True, unit="s")
     if options.baseline_revolutions is not None:

@@ -12,12 +12,14 @@ import argparse
 import sys
 from typing import Sequence
 
+from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.numerics.limits import (
     DEFAULT_BLOCK_DURATION_S,
     DEFAULT_NOISE_STD,
     DEFAULT_SAMPLE_RATE_HZ,
     DEFAULT_SPEED_RPM,
     DEFAULT_TORQUE_NM,
+    MAX_FLEET_GEARBOXES,
     MAX_SAMPLE_RATE_HZ,
     MAX_SPEED_RPM,
     MAX_TORQUE_NM,
@@ -25,9 +27,9 @@ from gear_vibration_sim.numerics.limits import (
     MIN_SPEED_RPM,
 )
 from gear_vibration_sim.shutdown import stop_on_signals
+from gear_vibration_sim.validation import require_int
 
 from . import commands
-from .commands import NODE_USAGE
 from .ros_args import ROS_ARGS_USAGE, check_ros_args
 
 PROG = "gear-sim run"
@@ -64,14 +66,30 @@ parameters (-p NAME:=VALUE; the full table: docs/ros_interface.md):
 EXAMPLES = """\
 examples:
   gear-sim run --ros-args -r __ns:=/gearbox1 -p speed_rpm:=3000.0
-  ros2 run gear_vibration_sim sim --ros-args --params-file config/sim.yaml -p seed:=7"""
+  ros2 run gear_vibration_sim sim --ros-args --params-file config/sim.yaml -p seed:=7
+  gear-sim run --gearboxes 4 --ros-args -p seed:=7     # /gearbox1 .. /gearbox4, seeds 8 .. 11"""
 
 EPILOG = f"{PARAMETERS}\n\n{ROS_ARGS_USAGE}\n\n{EXAMPLES}"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """``gear-sim run`` has no options of its own: everything is a ROS argument."""
-    parser.usage = NODE_USAGE
+    """``gear-sim run``'s one option of its own, ``--gearboxes``; the rest are ROS arguments."""
+    parser.usage = "%(prog)s [-h] [--gearboxes N] [--ros-args ...]"
+    parser.add_argument(
+        "--gearboxes", type=int, default=None, metavar="N",
+        help=f"host N simulators in this process, 1 to {MAX_FLEET_GEARBOXES}: one node per gearbox "
+             "in one executor, gearbox k in namespace /gearboxK (its name gearboxK), with seed + k "
+             "when -p seed:= is given (each its own random seed otherwise); the ROS parameters "
+             "apply to all, a --params-file section /gearboxK/sim: to one (default: one node, "
+             "in the namespace of -r __ns:=)")
+
+
+def _fleet_argv_check(gearboxes: int, argv: Sequence[str]) -> None:
+    """Refuse ``-r __ns:=`` beside ``--gearboxes``: it would move every node to one namespace."""
+    ros = list(argv)[list(argv).index("--ros-args"):] if "--ros-args" in argv else []
+    if any(arg.startswith("__ns:=") for arg in ros):
+        raise GearSimError(f"--gearboxes {gearboxes} puts gearbox k in /gearboxK; -r __ns:= "
+                           "would move every node into one namespace (leave it out)")
 
 
 def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
@@ -81,14 +99,24 @@ def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
 
 
 def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
-    """Spin the node until Ctrl-C or SIGTERM; ``argv`` goes to ``rclpy.init``."""
+    """Spin the node (or ``--gearboxes`` nodes) until Ctrl-C or SIGTERM; ``argv`` goes to
+    ``rclpy.init``."""
+    gearboxes = options.gearboxes
+    if gearboxes is not None:
+        require_int("--gearboxes", gearboxes, 1, MAX_FLEET_GEARBOXES)
+        _fleet_argv_check(gearboxes, argv)
     check_ros_args(argv)
     with stop_on_signals() as stopped:
-        from gear_vibration_sim.nodes.runner import spin_node
+        from gear_vibration_sim.messages.topics import fleet_namespace
+        from gear_vibration_sim.nodes.runner import create_all, spin_node, spin_nodes
         from gear_vibration_sim.nodes.sim_node import SimNode
     if stopped:
         return 0
-    return spin_node(SimNode, PROG, argv)
+    if gearboxes is None:
+        return spin_node(SimNode, PROG, argv)
+    makers = [lambda k=k: SimNode(namespace=fleet_namespace(k), seed_offset=k)
+              for k in range(1, gearboxes + 1)]
+    return spin_nodes(lambda: create_all(makers), PROG, argv)
 
 
 COMMAND = commands.Command(HELP, add_arguments, run, EPILOG, DESCRIPTION, ros_args=True)

@@ -81,6 +81,12 @@ TACH_TOPIC = "tach"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 TRUTH_TOPIC = "sim/truth"
 
+def fleet_namespace(gearbox: int) -> str:
+    """Namespace of gearbox ``gearbox`` (1-based) of a fleet: ``/gearbox1``, ``/gearbox2``... (the
+    demo's, ``gear-sim run --gearboxes``'); its gearbox name is the namespace without the slash."""
+    return f"/gearbox{gearbox}"
+
+
 TACH_SOURCE = "pinion"
 DEFAULT_DASHBOARD_RATE_HZ = 800.0
 #: Longest burst of messages the node publishes in one timer tick, in simulated seconds; every

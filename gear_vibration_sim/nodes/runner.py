@@ -13,7 +13,7 @@ import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.context import Context
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from gear_vibration_sim.errors import GearSimError
@@ -45,10 +45,31 @@ def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | No
     the node refuses its start-up parameters (``GearSimError`` or rclpy's
     ``ParameterException``).
     """
+    return spin_nodes(lambda: [make_node()], name, args)
+
+
+def create_all(makers: Sequence[Callable[[], Node]]) -> list[Node]:
+    """Call each maker in turn; if one fails, destroy the nodes made so far and re-raise."""
+    nodes: list[Node] = []
+    try:
+        for make in makers:
+            nodes.append(make())
+    except BaseException:
+        for node in nodes:
+            node.destroy_node()
+        raise
+    return nodes
+
+
+def spin_nodes(make_nodes: Callable[[], Sequence[Node]], name: str,
+               args: Sequence[str] | None = None) -> int:
+    """:func:`spin_node` for several nodes in one process, spun by one single-threaded executor
+    (one DDS participant and one interpreter for all of them). ``make_nodes`` must leave no node
+    behind when it raises (see :func:`create_all`)."""
     try:
         rclpy.init(args=None if args is None else list(args))
         try:
-            node = make_node()
+            nodes = list(make_nodes())
         except (GearSimError, ParameterException) as error:
             print(f"{name}: error: {error}", file=sys.stderr)
             return 2
@@ -58,15 +79,20 @@ def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | No
             if rclpy.ok():
                 raise
             return 0
+        executor = SingleThreadedExecutor()
         try:
-            rclpy.spin(node)
+            for node in nodes:
+                executor.add_node(node)
+            executor.spin()
         except RCLError:
             # SIGINT shuts the context down from the signal handler; if that lands while the
             # executor builds its wait set, rclpy raises this instead of ExternalShutdownException.
             if rclpy.ok():
                 raise
         finally:
-            node.destroy_node()
+            executor.shutdown()
+            for node in nodes:
+                node.destroy_node()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -115,8 +115,12 @@ class SimNode(Node):
 
     Parameters
     ----------
+    seed_offset : int
+        Added to a given ``seed`` parameter (not to -1, which draws a random seed): gearbox ``k``
+        of a fleet hosted in one process (``gear-sim run --gearboxes N``) and of the demo runs
+        with ``seed + k``, so one ``-p seed:=S`` for the whole process gives each its own noise.
     **node_options
-        Passed to :class:`rclpy.node.Node` (``context``, ``parameter_overrides``, ...).
+        Passed to :class:`rclpy.node.Node` (``namespace``, ``context``, ``parameter_overrides``, ...).
 
     Raises
     ------
@@ -126,7 +130,7 @@ class SimNode(Node):
         A parameter override has the wrong type or is outside its descriptor's range.
     """
 
-    def __init__(self, **node_options: Any):
+    def __init__(self, *, seed_offset: int = 0, **node_options: Any):
         super().__init__(NODE_NAME, **node_options)
         self._declare_parameters()
         pair = load_gear_pair(self._value("gear_config") or None)
@@ -134,7 +138,10 @@ class SimNode(Node):
 
         self.gearbox_name = self._value("gearbox_name")
         seed = self._value("seed")
-        self.seed = random_seed() if seed == -1 else seed
+        self.seed = random_seed() if seed == -1 else seed + seed_offset
+        if self.seed > MAX_SEED:
+            raise ParameterError("seed", seed, f"[-1, {MAX_SEED - seed_offset}] for gearbox "
+                                 f"{seed_offset} of a fleet (seed + {seed_offset} <= {MAX_SEED})")
         sample_rate_hz = self._value("sample_rate_hz")
         dashboard_rate_hz = self._value("dashboard_rate_hz")
         dashboard_decimation(sample_rate_hz, dashboard_rate_hz)
