@@ -125,6 +125,7 @@ class MonitorNode(Node):
 
         self.windows_published = 0
         self.stream_events = 0
+        self.blocks_received = 0
         self._last_block_s: float | None = None
         self._last_status_s = -math.inf
         self._state = ""
@@ -292,6 +293,7 @@ class MonitorNode(Node):
             self._publish_update(self._monitor.on_reported_operating_point(operating_point))
 
     def _on_block(self, msg: PointCloud2) -> None:
+        self.blocks_received += 1
         try:
             update = self._monitor.on_block(msg_to_block(msg))
         except BlockFormatError as error:
@@ -392,6 +394,7 @@ class MonitorNode(Node):
                 "torque_Nm": math.nan if operating_point is None else operating_point.torque_Nm,
                 "mesh_order": self._mesh_order,
                 "windows": self.windows_published, "stream_events": self.stream_events,
+                "blocks_received": self.blocks_received,
                 "blocks_dropped": self._monitor.blocks_dropped,
                 "bad_samples": detector.bad_samples, "bad_samples_total": detector.bad_samples_total}
 
