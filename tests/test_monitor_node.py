@@ -490,3 +490,39 @@ def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_f
     restart_s = 3.0
     assert after and all(r.level is AlarmLevel.NOT_APPLICABLE for r in after
                          if r.end_time_s > restart_s)
+
+
+def test_one_process_monitors_a_fleet_each_gearbox_on_its_own(baseline_file, tmp_path):
+    """``gear-monitor monitor --gearboxes 2`` beside ``gear-sim run --gearboxes 2``: the cracked
+    /gearbox2 raises ERROR on its own alarm topic, the healthy /gearbox1's status stays OK, and each
+    monitor reports its own status (its gearbox's name and blocks received) on /diagnostics."""
+    params = tmp_path / "fleet.yaml"
+    params.write_text(yaml.safe_dump({"/gearbox2/sim": {"ros__parameters": {
+        "crack_schedule_times_s": [CRACK_ONSET_S], "crack_schedule_depths_mm": [1.5]}}}))
+    alarm = "/gearbox2/monitor/alarm"
+    with TopicRecorder({"/diagnostics": ARRAY, alarm: ARRAY}) as recorder:
+        monitors = RosProcess.python_module("gear_monitor.cli.main", [
+            "monitor", "--gearboxes", "2", "--baseline-file", str(baseline_file), "--ros-args",
+            "-p", f"window_revolutions:={CONFIG.window_revolutions}",
+            "-p", f"hop_revolutions:={CONFIG.hop_revolutions}"])
+        sims = RosProcess.python_module("gear_vibration_sim.cli.main", [
+            "run", "--gearboxes", "2", "--ros-args", "-p", "seed:=1", "--params-file", str(params)])
+        try:
+            recorder.wait_until(alarm, lambda r: any(
+                values_of(m.msg.status[0])["state"] == "error" for m in r), timeout_s=60.0)
+            time.sleep(1.5)          # a heartbeat of each monitor after the alarm
+        finally:
+            sim_exit = sims.stop(signal.SIGINT)
+            monitor_exit = monitors.stop(signal.SIGINT)
+            stderr = monitors.stderr
+            sims.close()
+            monitors.close()
+        diagnostics = recorder.messages("/diagnostics")
+    assert (sim_exit, monitor_exit) == (0, 0), stderr
+    healthy = [status for _, status in monitor_statuses(diagnostics, "gearbox1")]
+    assert any("score" in values_of(status) for status in healthy)          # windows judged
+    assert {status.level for status in healthy} <= {DiagnosticStatus.OK, DiagnosticStatus.STALE}
+    for k in (1, 2):
+        statuses = monitor_statuses(diagnostics, f"gearbox{k}")
+        assert statuses and all(status.hardware_id == f"gearbox{k}" for _, status in statuses)
+        assert int(values_of(statuses[-1][1])["blocks_received"]) > 0

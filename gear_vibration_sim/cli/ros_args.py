@@ -64,3 +64,26 @@ def check_ros_args(argv: Sequence[str]) -> None:
     except RCLInvalidROSArgsError as error:
         # rcl appends the C source locations (", at /.../arguments.c:352") to its message.
         raise GearSimError(f"--ros-args: {str(error).split(', at /')[0]}") from None
+
+
+def ros_args_only(argv: Sequence[str]) -> list[str]:
+    """The arguments inside the ``--ros-args`` sections of ``argv`` (the complement of
+    :func:`remove_ros_args`)."""
+    ros: list[str] = []
+    in_section = False
+    for argument in argv:
+        if argument == ROS_ARGS:
+            in_section = True
+        elif in_section and argument == END_OF_ROS_ARGS:
+            in_section = False
+        elif in_section:
+            ros.append(argument)
+    return ros
+
+
+def check_fleet_ros_args(gearboxes: int, argv: Sequence[str]) -> None:
+    """Refuse ``-r __ns:=`` beside ``--gearboxes``: gearbox k is in ``/gearboxK``, and a namespace
+    remap would move every node of the process into one namespace."""
+    if any(argument.startswith("__ns:=") for argument in ros_args_only(argv)):
+        raise GearSimError(f"--gearboxes {gearboxes} puts gearbox k in /gearboxK; -r __ns:= "
+                           "would move every node into one namespace (leave it out)")

@@ -12,7 +12,6 @@ import argparse
 import sys
 from typing import Sequence
 
-from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.numerics.limits import (
     DEFAULT_BLOCK_DURATION_S,
     DEFAULT_NOISE_STD,
@@ -30,7 +29,7 @@ from gear_vibration_sim.shutdown import stop_on_signals
 from gear_vibration_sim.validation import require_int
 
 from . import commands
-from .ros_args import ROS_ARGS_USAGE, check_ros_args
+from .ros_args import ROS_ARGS_USAGE, check_fleet_ros_args, check_ros_args
 
 PROG = "gear-sim run"
 HELP = "start the ROS 2 simulator node, publishing the vibration in real time"
@@ -84,14 +83,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
              "in the namespace of -r __ns:=)")
 
 
-def _fleet_argv_check(gearboxes: int, argv: Sequence[str]) -> None:
-    """Refuse ``-r __ns:=`` beside ``--gearboxes``: it would move every node to one namespace."""
-    ros = list(argv)[list(argv).index("--ros-args"):] if "--ros-args" in argv else []
-    if any(arg.startswith("__ns:=") for arg in ros):
-        raise GearSimError(f"--gearboxes {gearboxes} puts gearbox k in /gearboxK; -r __ns:= "
-                           "would move every node into one namespace (leave it out)")
-
-
 def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
     """The node executable's ``--help`` and argument check (see
     :func:`gear_vibration_sim.cli.commands.parse_node_command_line`)."""
@@ -104,7 +95,7 @@ def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
     gearboxes = options.gearboxes
     if gearboxes is not None:
         require_int("--gearboxes", gearboxes, 1, MAX_FLEET_GEARBOXES)
-        _fleet_argv_check(gearboxes, argv)
+        check_fleet_ros_args(gearboxes, argv)
     check_ros_args(argv)
     with stop_on_signals() as stopped:
         from gear_vibration_sim.messages.topics import fleet_namespace
