@@ -1,0 +1,402 @@
+"""Fleet scale: N gearboxes on this machine, the cost of each role, what is lost, whether alarms are right.
+
+For each N of ``--gearboxes`` (default 1 2 4 8 16), for ``--seconds`` of real time on the ROS
+clock:
+
+* **simulators**: one process, ``gear-sim run --gearboxes N`` (one node per gearbox in one
+  executor, ``/gearbox1`` .. ``/gearboxN``, seeds 1 .. N); the odd gearboxes get a 2 mm crack at
+  ``--crack-onset-s`` of stream time (a ``--params-file`` section per node), the even ones stay
+  healthy;
+* **monitors**: one ``gear-monitor monitor`` process per gearbox, or with
+  ``--one-monitor-process`` one ``gear-monitor monitor --gearboxes N`` for all, each monitor
+  learning its baseline live (``--baseline-revolutions``, finished before the onset);
+* **recorder**: one ``gear-monitor record`` of the whole fleet: every gearbox's
+  ``vibration/block``, ``tach``, ``monitor/indicators``, ``monitor/alarm`` and ``/diagnostics``
+  (not the 800 Hz dashboard streams, which are decimated copies of the blocks).
+
+Started recorder, monitors, simulators (so nothing published is missed once discovered); the
+window starts when every simulator's status reports blocks. Per N it prints the CPU of each role
+over the window (user + system time from ``/proc/<pid>/stat``, % of one core) and what the
+machine's other processes used meanwhile (``/proc/stat``, this benchmark's own process
+excluded); their resident memory at the end (``VmRSS``); the worst real-time lag a simulator
+reported; per gearbox the blocks published over the whole run (the simulator's last count, or
+the last recorded block's number or the monitor's count if higher), received (the monitor's
+``blocks_received``) and recorded (in the file), lost = published - received or - recorded; and
+whether every cracked gearbox alarmed (WARN or ERROR after the onset) and no healthy one did.
+``--plot FILE.png`` draws CPU against N (needs matplotlib).
+
+    python benchmarks/bench_fleet.py --gearboxes 1 2 4 8 16 --seconds 30 --plot fleet.png
+    python benchmarks/bench_fleet.py --one-monitor-process
+
+``ROS_DOMAIN_ID`` is taken from ``--domain-id`` (default: the environment's, else 47); discovery
+stays on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bench_dashboard import cpu_seconds
+from gear_monitor.cli.processes import ProcessGroup, ProcessSpec
+from gear_vibration_sim.messages.topics import fleet_namespace
+
+_CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+CRACK_DEPTH_MM = 2.0
+CRACK_ANGLE_DEG = 50.0
+#: Longest wait for every simulator's first status (numba cache load, discovery), s.
+STARTUP_TIMEOUT_S = 180.0
+
+
+def machine_busy_seconds() -> float:
+    """CPU seconds all processes of the machine have used (``/proc/stat``: all but idle, iowait)."""
+    values = [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    return (sum(values[:8]) - values[3] - values[4]) / _CLOCK_TICKS
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of a process, MB (``VmRSS`` of ``/proc/<pid>/status``)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def cracked(gearbox: int) -> bool:
+    """The odd gearboxes get the crack."""
+    return gearbox % 2 == 1
+
+
+def params_file(path: Path, gearboxes: int, onset_s: float) -> Path:
+    """A ``--params-file`` with the crack schedule of each cracked gearbox's node."""
+    lines = []
+    for k in range(1, gearboxes + 1):
+        if cracked(k):
+            lines += [f"{fleet_namespace(k)}/sim:", "  ros__parameters:",
+                      f"    crack_schedule_times_s: [{onset_s!r}]",
+                      f"    crack_schedule_depths_mm: [{CRACK_DEPTH_MM!r}]",
+                      f"    crack_schedule_angles_deg: [{CRACK_ANGLE_DEG!r}]"]
+    path.write_text("\n".join(lines) + "\n" if lines else "{}\n")
+    return path
+
+
+def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_revolutions: int,
+                    one_monitor_process: bool) -> list[ProcessSpec]:
+    python = sys.executable
+    namespaces = [fleet_namespace(k) for k in range(1, gearboxes + 1)]
+    topics = ["/diagnostics"] + [f"{ns}/{topic}" for ns in namespaces for topic in (
+        "vibration/block", "tach", "monitor/indicators", "monitor/alarm")]
+    specs = [ProcessSpec("recorder", (python, "-m", "gear_monitor.cli.record", "--output",
+                                      str(directory / "fleet.mcap"), "--topics", *topics))]
+    baseline = ("-p", f"baseline_revolutions:={baseline_revolutions}")
+    if one_monitor_process:
+        specs.append(ProcessSpec("monitor", (python, "-m", "gear_monitor.cli.main", "monitor",
+                                             "--gearboxes", str(gearboxes), "--ros-args", *baseline)))
+    else:
+        for k, ns in enumerate(namespaces, start=1):
+            specs.append(ProcessSpec(f"monitor{k}", (
+                python, "-m", "gear_monitor.cli.main", "monitor", "--ros-args", "-r", f"__ns:={ns}",
+                "-p", f"gearbox_name:=gearbox{k}", *baseline)))
+    specs.append(ProcessSpec("simulators", (
+        python, "-m", "gear_vibration_sim.cli.main", "run", "--gearboxes", str(gearboxes),
+        "--ros-args", "-p", "seed:=0", "--params-file",
+        str(params_file(directory / "fleet.yaml", gearboxes, onset_s)))))
+    return specs
+
+
+class StatusWatch:
+    """Latest simulator status values per gearbox, from ``/diagnostics`` (this process's own
+    subscriber on its own context: 1 Hz per node, not counted in any role)."""
+
+    def __init__(self):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile
+
+        self.latest: dict[str, dict[str, str]] = {}
+        self.worst_lag_s: dict[str, float] = {}
+        self._window = False
+        self._context = rclpy.Context()
+        self._context.init()
+        self._node = rclpy.create_node("bench_fleet_watch", context=self._context)
+        self._node.create_subscription(DiagnosticArray, "/diagnostics", self._on_status,
+                                       QoSProfile(depth=100))
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while self._context.ok():
+                self._executor.spin_once(timeout_sec=0.2)
+        except Exception:     # the context shut down under the executor
+            pass
+
+    def _on_status(self, msg) -> None:
+        for status in msg.status:
+            if not status.name.startswith("gear_vibration_sim"):
+                continue
+            values = {pair.key: pair.value for pair in status.values}
+            self.latest[status.hardware_id] = values
+            if self._window and "lag_s" in values:
+                self.worst_lag_s[status.hardware_id] = max(
+                    self.worst_lag_s.get(status.hardware_id, 0.0), float(values["lag_s"]))
+
+    def publishing(self, names: list[str]) -> bool:
+        return all(int(self.latest.get(name, {}).get("blocks_published", 0)) > 0 for name in names)
+
+    def start_window(self) -> None:
+        self._window = True
+
+    def close(self) -> None:
+        self._executor.shutdown()
+        self._node.destroy_node()
+        self._context.try_shutdown()
+        self._thread.join(5.0)
+
+
+@dataclass
+class Gearbox:
+    published: int = 0
+    recorded: int = 0
+    first_recorded: int = 0      # blocks published before the recorder had discovered the simulator
+    received: int = 0
+    stream_events: int = 0
+    alarm_states: list[tuple[float, str]] = field(default_factory=list)
+
+
+def read_recording(path: Path, gearboxes: int) -> dict[str, Gearbox]:
+    """Per gearbox: blocks recorded (and the last block's number), the monitor's last counts,
+    the alarm states with their stream times."""
+    from gear_vibration_sim.bag.reader import BagReader
+    from gear_vibration_sim.messages.block_cdr import decode_block
+
+    names = {f"gearbox{k}": k for k in range(1, gearboxes + 1)}
+    result = {name: Gearbox() for name in names}
+    blocks = {f"{fleet_namespace(k)}/vibration/block": name for name, k in names.items()}
+    alarms = {f"{fleet_namespace(k)}/monitor/alarm": name for name, k in names.items()}
+    start_s: dict[str, float] = {}      # ROS time of each simulator's sample 0
+    with BagReader(path) as reader:
+        for message in reader.messages(list(blocks), deserialize=False):
+            block = decode_block(message.message)
+            name = blocks[message.topic]
+            gearbox = result[name]
+            if not gearbox.recorded:
+                gearbox.first_recorded = round(block.column("sample_index")[0] / block.n_samples)
+                start_s[name] = block.stamp_ns / 1e9 - float(block.column("time_s")[0])
+            gearbox.recorded += 1
+            number = round((block.column("sample_index")[-1] + 1) / block.n_samples)
+            gearbox.published = max(gearbox.published, number)
+        for message in reader.messages(["/diagnostics", *alarms]):
+            for status in message.message.status:
+                values = {pair.key: pair.value for pair in status.values}
+                name = status.hardware_id
+                if name not in result:
+                    continue
+                if message.topic in alarms:
+                    # Stream time: s since the simulator's sample 0 (its crack schedule's clock).
+                    result[name].alarm_states.append(
+                        (float(values.get("transition_time_s", "nan")) - start_s.get(name, 0.0),
+                         values.get("state", "")))
+                elif status.name.startswith("gear_vibration_sim"):
+                    result[name].published = max(result[name].published,
+                                                  int(values.get("blocks_published", 0)))
+                elif "blocks_received" in values:
+                    result[name].received = max(result[name].received, int(values["blocks_received"]))
+                    result[name].stream_events = max(result[name].stream_events,
+                                                     int(values.get("stream_events", 0)))
+    for gearbox in result.values():
+        # A block after the simulator's last status that the recorder missed may still have
+        # reached the monitor.
+        gearbox.published = max(gearbox.published, gearbox.received)
+    return result
+
+
+def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutions: int,
+              one_monitor_process: bool, env: dict[str, str], keep: Path | None) -> dict:
+    with tempfile.TemporaryDirectory(prefix=f"bench_fleet_{gearboxes}_") as name:
+        directory = Path(name)
+        group = ProcessGroup(fleet_processes(gearboxes, directory, onset_s, baseline_revolutions,
+                                             one_monitor_process))
+        watch = StatusWatch()
+        names = [f"gearbox{k}" for k in range(1, gearboxes + 1)]
+        with open(directory / "nodes.log", "wb") as log:
+            group.start(env, log)
+            try:
+                deadline = time.monotonic() + STARTUP_TIMEOUT_S
+                while not watch.publishing(names):
+                    if group.failed() or time.monotonic() > deadline:
+                        raise RuntimeError(f"fleet of {gearboxes} did not start: {group.failed()}; "
+                                           f"log {directory / 'nodes.log'}")
+                    time.sleep(0.2)
+                pids = {spec.name: process.pid for spec, process in zip(group.specs, group.processes)}
+                watch.start_window()
+                start_wall = time.monotonic()
+                start_cpu = {role: cpu_seconds(pid) for role, pid in pids.items()}
+                start_machine, start_own = machine_busy_seconds(), time.process_time()
+                time.sleep(seconds)
+                wall = time.monotonic() - start_wall
+                machine = 100.0 * (machine_busy_seconds() - start_machine) / wall
+                own = 100.0 * (time.process_time() - start_own) / wall
+                cpu = {role: 100.0 * (cpu_seconds(pid) - start_cpu[role]) / wall
+                       for role, pid in pids.items()}
+                others = machine - own - sum(cpu.values())
+                rss = {role: rss_mb(pid) for role, pid in pids.items()}
+                load = os.getloadavg()[0]
+            finally:
+                # The simulators first, then a monitor heartbeat (1 s) later the rest, so that
+                # the monitors' last status counts every block they received.
+                simulators = group.processes[-1]
+                if simulators.poll() is None:
+                    simulators.send_signal(signal.SIGINT)
+                    simulators.wait(30.0)
+                time.sleep(2.0)
+                codes = group.stop()
+                watch.close()
+        counts = read_recording(directory / "fleet.mcap", gearboxes)
+        size_mb = (directory / "fleet.mcap").stat().st_size / 1e6
+        if keep is not None:
+            keep.mkdir(parents=True, exist_ok=True)
+            (directory / "nodes.log").replace(keep / f"fleet_{gearboxes}.log")
+    monitors = [role for role in cpu if role.startswith("monitor")]
+    alarms_right = []
+    for k, name in enumerate(names, start=1):
+        raised = [t for t, state in counts[name].alarm_states if state in ("warn", "error")]
+        alarms_right.append(bool(raised) and min(raised) >= onset_s if cracked(k) else not raised)
+    return {
+        "gearboxes": gearboxes, "seconds": wall, "exit_codes": codes, "file_mb": size_mb,
+        "load_average_1min": load, "cpu_percent_others": others,
+        "cpu_percent": {"simulators": cpu["simulators"],
+                        "monitors": sum(cpu[m] for m in monitors), "recorder": cpu["recorder"]},
+        "monitor_processes": len(monitors),
+        "cpu_percent_per_monitor": sum(cpu[m] for m in monitors) / gearboxes,
+        "rss_mb": {"simulators": rss["simulators"], "monitors": sum(rss[m] for m in monitors),
+                   "recorder": rss["recorder"]},
+        "worst_lag_s": max(watch.worst_lag_s.values(), default=float("nan")),
+        "gearbox": {name: {"published": c.published, "received": c.received, "recorded": c.recorded,
+                           "before_discovery": c.first_recorded,
+                           "stream_events": c.stream_events, "cracked": cracked(k),
+                           "alarm_right": right, "alarm_states": c.alarm_states}
+                    for (k, name), c, right in zip(enumerate(names, start=1), counts.values(),
+                                                   alarms_right)},
+        "alarms_right": all(alarms_right),
+    }
+
+
+def print_result(result: dict) -> None:
+    n = result["gearboxes"]
+    cpu, rss = result["cpu_percent"], result["rss_mb"]
+    total = sum(cpu.values())
+    gearboxes = result["gearbox"].values()
+    published = sum(g["published"] for g in gearboxes)
+    recorded = sum(g["recorded"] for g in gearboxes)
+    received = sum(g["received"] for g in gearboxes)
+    print(f"N = {n:2d}: CPU % of a core over {result['seconds']:.1f} s: simulators {cpu['simulators']:5.1f}, "
+          f"monitors {cpu['monitors']:5.1f} ({result['cpu_percent_per_monitor']:.1f} per gearbox, "
+          f"{result['monitor_processes']} process(es)), "
+          f"recorder {cpu['recorder']:5.1f}; total {total:5.1f} ({total / n:.1f} per gearbox)")
+    print(f"        RSS MB: simulators {rss['simulators']:.0f}, monitors {rss['monitors']:.0f}, "
+          f"recorder {rss['recorder']:.0f}; worst simulator lag {result['worst_lag_s']:.3f} s; "
+          f"file {result['file_mb']:.0f} MB; other processes of the machine {result['cpu_percent_others']:.0f} % "
+          f"of a core (load average {result['load_average_1min']:.1f})")
+    early = sum(g["before_discovery"] for g in gearboxes)
+    print(f"        blocks published {published}, received by the monitors {received} (lost "
+          f"{published - received}), recorded {recorded} (lost {published - recorded}: "
+          f"{early} before the recorder discovered the simulator, {published - recorded - early} "
+          f"during the run); alarms {'right' if result['alarms_right'] else 'WRONG'}")
+    for name, g in result["gearbox"].items():
+        if g["published"] != g["recorded"] or g["published"] != g["received"] or not g["alarm_right"]:
+            states = ", ".join(f"{s}@{t:.1f}s" for t, s in g["alarm_states"])
+            print(f"          {name} ({'cracked' if g['cracked'] else 'healthy'}): published "
+                  f"{g['published']}, received {g['received']}, recorded {g['recorded']}, "
+                  f"stream events {g['stream_events']}; alarm states {states or 'none'}")
+
+
+def plot(results: list[dict], path: Path, one_monitor_process: bool) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ns = [r["gearboxes"] for r in results]
+    figure, axis = plt.subplots(figsize=(7, 4.5))
+    for role in ("simulators", "monitors", "recorder"):
+        axis.plot(ns, [r["cpu_percent"][role] for r in results], "o-", label=role)
+    axis.plot(ns, [sum(r["cpu_percent"].values()) for r in results], "ks-", label="total")
+    axis.plot(ns, [r["cpu_percent_others"] for r in results], "x:", color="grey",
+              label="other processes of the machine")
+    axis.axhline(100 * (os.cpu_count() or 1), color="grey", linestyle="--",
+                 label=f"{os.cpu_count()} cores")
+    axis.set_xscale("log", base=2)
+    axis.set_xticks(ns, [str(n) for n in ns])
+    axis.set_xlabel("gearboxes")
+    axis.set_ylabel("CPU, % of one core")
+    layout = "one monitor process" if one_monitor_process else "a monitor process per gearbox"
+    axis.set_title(f"bench_fleet.py: CPU of each role against the fleet size\n(simulators in one "
+                   f"process, {layout}, one recorder)")
+    axis.legend()
+    axis.grid(True, alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--gearboxes", type=int, nargs="+", default=[1, 2, 4, 8, 16], metavar="N")
+    parser.add_argument("--seconds", type=float, default=30.0, metavar="S",
+                        help="measured real time per fleet size (default 30; at least 16)")
+    parser.add_argument("--crack-onset-s", type=float, default=None, metavar="S",
+                        help="stream time of the crack (default: half of --seconds, at least 12)")
+    parser.add_argument("--baseline-revolutions", type=int, default=400, metavar="R",
+                        help="revolutions of the monitors' live baseline (default 400, 10 s)")
+    parser.add_argument("--one-monitor-process", action="store_true",
+                        help="all monitors in one process (gear-monitor monitor --gearboxes N) "
+                             "instead of one process per gearbox")
+    parser.add_argument("--domain-id", type=int, default=None)
+    parser.add_argument("--plot", type=Path, metavar="FILE.png", help="draw CPU against N")
+    parser.add_argument("--json", type=Path, metavar="FILE", help="write every figure as JSON")
+    parser.add_argument("--keep-logs", type=Path, metavar="DIR", help="keep the nodes' logs here")
+    options = parser.parse_args()
+    if options.seconds < 16:
+        parser.error("--seconds must be at least 16 (baseline, crack, alarm)")
+    onset = options.crack_onset_s or max(12.0, options.seconds / 2)
+    if options.baseline_revolutions * 0.025 > onset - 1.0:
+        parser.error(f"the baseline ({options.baseline_revolutions} revolutions at 2400 rpm) "
+                     f"must end before the crack at {onset:g} s")
+    env = dict(os.environ)
+    env.update({"ROS_DOMAIN_ID": str(options.domain_id if options.domain_id is not None
+                                     else os.environ.get("ROS_DOMAIN_ID", 47)),
+                "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1"})
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    print(f"bench_fleet: {options.seconds:g} s per fleet, crack {CRACK_DEPTH_MM:g} mm on the odd "
+          f"gearboxes at {onset:g} s, {os.cpu_count()} cores, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}",
+          flush=True)
+    results = []
+    for n in options.gearboxes:
+        result = run_fleet(n, options.seconds, onset, options.baseline_revolutions,
+                           options.one_monitor_process, env, options.keep_logs)
+        print_result(result)
+        sys.stdout.flush()
+        results.append(result)
+    if options.json:
+        options.json.write_text(json.dumps(results, indent=2))
+    if options.plot:
+        try:
+            plot(results, options.plot, options.one_monitor_process)
+            print(f"plot: {options.plot}")
+        except ImportError:
+            print("plot: matplotlib is not installed")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
