@@ -5,9 +5,9 @@
 chunk and summary CRCs, no data-section CRC) writes for the same calls, byte for byte
 (``tests/test_mcap_file.py`` compares them), but adds messages by the batch: the message
 records, the message-index entries and the statistics of a batch are computed with numpy and
-struct instead of one Python object per message. The reference writer costs several
-microseconds per message, which is as much as the simulation itself when a run has tens of
-thousands of small dashboard messages per simulated second
+struct instead of one Python object per message. The reference writer builds a record object
+and packs its fields one call at a time for every message, which for the thousands of small
+dashboard messages of every simulated second costs about as much as simulating them
 (``benchmarks/bench_offline_writing.py``).
 
 Layout (MCAP specification, https://mcap.dev/spec): magic, ``Header``; in the data section
