@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bench_dashboard import cpu_seconds
+
 from gear_monitor.cli.processes import ProcessGroup, ProcessSpec
 from gear_vibration_sim.messages.topics import fleet_namespace
 

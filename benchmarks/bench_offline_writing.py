@@ -42,7 +42,7 @@ def former_writer(path: Path, engine, blocks) -> None:
     from mcap.writer import CompressionType, Writer
     from rclpy.serialization import serialize_message
 
-    from gear_vibration_sim.bag.schema import ros2msg_schema, message_type_name
+    from gear_vibration_sim.bag.schema import message_type_name, ros2msg_schema
     from gear_vibration_sim.messages.block_msg import block_to_msg
     from gear_vibration_sim.messages.topics import BLOCK_TOPIC, MessageBuilder, topic_layout
 

@@ -58,12 +58,12 @@ def _message_dtype(size: int) -> np.dtype:
 
 
 def _lz4(data: memoryview) -> bytes:
-    import lz4.frame   # a dependency of mcap, imported when a file is written with it
+    import lz4.frame  # a dependency of mcap, imported when a file is written with it
     return lz4.frame.compress(data)
 
 
 def _zstd(data: memoryview) -> bytes:
-    import zstandard   # a dependency of mcap
+    import zstandard  # a dependency of mcap
     return zstandard.compress(data)
 
 
