@@ -57,6 +57,27 @@ def test_out_writes_the_live_nodes_messages(tmp_path):
     assert existing.returncode == 2 and "Traceback" not in existing.stderr
 
 
+@pytest.mark.parametrize("compression", ["zstd", "lz4"])
+def test_out_compresses_its_chunks_on_request(tmp_path, compression):
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    plain, packed = tmp_path / "plain.mcap", tmp_path / f"{compression}.mcap"
+    gear_sim("simulate", "--duration-s", "0.3", "--seed", "5", "--out", str(plain))
+    gear_sim("simulate", "--duration-s", "0.3", "--seed", "5", "--out", str(packed), "--compression", compression)
+    for path, expected in ((plain, ""), (packed, compression)):
+        with open(path, "rb") as stream:
+            assert {i.compression for i in make_reader(stream).get_summary().chunk_indexes} == {expected}
+    contents = []
+    for path in (plain, packed):
+        # Every message at its time; the blocks byte for byte (rclpy leaves the CDR padding of
+        # the other messages uninitialised, so their bytes differ from run to run).
+        with AnyReader([path]) as reader:
+            contents.append([(c.topic, t, bytes(raw) if c.topic.endswith("block") else None)
+                             for c, t, raw in reader.messages()])
+    assert contents[0] == contents[1]
+
+
 def test_operating_profile_options_vary_the_speed_and_are_reported():
     steady = json.loads(gear_sim("simulate", "--duration-s", "0.3", "--noise-std", "0", "--json").stdout)
     varied = json.loads(gear_sim("simulate", "--duration-s", "0.3", "--noise-std", "0", "--json",

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from mcap.reader import make_reader
 from ros_harness import RosProcess
 
 from gear_monitor.nodes.recorder import default_output_name, subscription_qos
@@ -267,7 +268,8 @@ def test_sigterm_topic_list_and_split_by_duration(tmp_path):
     path = tmp_path / "split.mcap"
     with start_publisher(namespace, ["block", "accel"], 2.5) as publisher, \
             start_recorder("-o", str(path), "--topics", "vibration/block", "dashboard/pinion_accel",
-                           "--max-duration", "1", "--ros-args", "-r", f"__ns:={namespace}") as recorder:
+                           "--max-duration", "1", "--compression", "zstd",
+                           "--ros-args", "-r", f"__ns:={namespace}") as recorder:
         sent = sent_counts(publisher)
         time.sleep(0.3)
         assert recorder.stop(signal.SIGTERM) == 0, recorder.stderr
@@ -282,6 +284,10 @@ def test_sigterm_topic_list_and_split_by_duration(tmp_path):
                 recorded[name] = recorded.get(name, 0) + info.message_count
     # Only the listed topics, though /rec_split/config exists and is latched.
     assert recorded == sent
+    for part in parts:              # --compression, read with the mcap package's own reader
+        with open(part, "rb") as stream:
+            summary = make_reader(stream).get_summary()
+        assert {index.compression for index in summary.chunk_indexes} == {"zstd"}
 
 
 # --- SIGKILL -------------------------------------------------------------------------------------

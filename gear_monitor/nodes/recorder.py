@@ -50,7 +50,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from gear_vibration_sim.bag.errors import BagExistsError, MessageTypeError
-from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
+from gear_vibration_sim.bag.format import COMPRESSION_CHOICES, DEFAULT_CHUNK_SIZE
 from gear_vibration_sim.bag.schema import message_class
 from gear_vibration_sim.bag.writer import BagWriter
 from gear_vibration_sim.errors import GearSimError, ParameterError
@@ -137,6 +137,8 @@ class RecorderNode(Node):
         Split when a file spans this long (0: no split).
     chunk_size : int
         Uncompressed bytes per chunk: the most a killed recorder loses.
+    compression : str
+        Chunk compression: ``none`` (the default), ``lz4`` or ``zstd``.
     queue_depth : int
         Subscription history depth.
     discovery_period_s : float
@@ -164,6 +166,9 @@ class RecorderNode(Node):
         max_bytes = fixed("max_bytes", 0)
         max_duration_s = fixed("max_duration_s", 0.0)
         chunk_size = fixed("chunk_size", DEFAULT_CHUNK_SIZE)
+        compression = fixed("compression", "none")
+        if compression not in COMPRESSION_CHOICES:
+            raise ParameterError("compression", compression, " or ".join(COMPRESSION_CHOICES))
         self._depth = fixed("queue_depth", RECORDER_QUEUE_DEPTH)
         period = fixed("discovery_period_s", DEFAULT_DISCOVERY_PERIOD_S)
         if self._depth < 1:
@@ -180,6 +185,7 @@ class RecorderNode(Node):
         self._wanted = {self.resolve_topic_name(t) for t in topics}
         try:
             self._writer = BagWriter(path, overwrite=overwrite, chunk_size=chunk_size,
+                                     compression=COMPRESSION_CHOICES[compression],
                                      max_bytes=max_bytes or None,
                                      max_duration_s=max_duration_s or None)
         except BagExistsError as error:
@@ -318,6 +324,7 @@ def _overrides(options: argparse.Namespace) -> list[Parameter]:
     pairs = [("output", options.output), ("topics", options.topics),
              ("overwrite", options.overwrite or None), ("max_bytes", options.max_bytes),
              ("max_duration_s", options.max_duration), ("chunk_size", options.chunk_size),
+             ("compression", options.compression),
              ("queue_depth", options.queue_depth)]
     return [Parameter(name, value=value) for name, value in pairs if value is not None]
 

@@ -14,6 +14,9 @@ DEFAULT_CHUNK_SIZE = 1024 * 1024
 #: few per cent and zstd by under a fifth, at a cost comparable to simulating them
 #: (``benchmarks/bench_offline_writing.py``). ``BagWriter(compression="lz4" | "zstd")`` for less disk.
 CHUNK_COMPRESSION = ""
+#: What ``--compression`` of the recorder and of ``gear-sim simulate --out`` offers, and the
+#: writer's name of each ("none" is ``""``).
+COMPRESSION_CHOICES = {"none": "", "lz4": "lz4", "zstd": "zstd"}
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RECORD_HEADER = struct.Struct("<BQ")  # opcode, content length

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
+from gear_vibration_sim.bag.format import COMPRESSION_CHOICES
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.limits import (
     DEFAULT_NOISE_STD,
@@ -246,7 +247,8 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
             block_write_s += time.perf_counter() - start
 
         with atomic_output("--out", args.out) as temporary:
-            writer = McapRunWriter(temporary, engine, frame_id=args.frame_id, overwrite=True)
+            writer = McapRunWriter(temporary, engine, frame_id=args.frame_id, overwrite=True,
+                                   compression=COMPRESSION_CHOICES[args.compression])
             try:
                 result = simulate.run(engine, args.duration_s, on_block=write_block,
                                       progress=progress)
@@ -329,6 +331,9 @@ def _add_simulate_arguments(sim: argparse.ArgumentParser) -> None:
                          help=f"{text} (default {getattr(defaults, name):g})")
     sim.add_argument("--out", type=Path, metavar="FILE.mcap", help="write the node's messages to MCAP")
     sim.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    sim.add_argument("--compression", choices=tuple(COMPRESSION_CHOICES), default="none",
+                     help="chunk compression of --out (default none: the samples barely compress, "
+                          "zstd saves about a fifth of the disk for as much CPU as simulating)")
     sim.add_argument("--frame-id", default="gearbox", help="gearbox name in the messages (default gearbox)")
     sim.add_argument("--json", action="store_true", help="print one JSON object")
     sim.add_argument("--plot", type=Path, metavar="FILE.png", help="draw delta and pinion acceleration")

@@ -21,6 +21,7 @@ from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticStatus
 
+from gear_vibration_sim.bag.format import CHUNK_COMPRESSION
 from gear_vibration_sim.bag.writer import BagWriter
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
@@ -63,6 +64,8 @@ class McapRunWriter:
         Stamp of sample 0, ns.
     overwrite : bool
         Replace an existing file.
+    compression : str
+        Chunk compression, ``""`` (none, the default), ``"lz4"`` or ``"zstd"``.
 
     Raises
     ------
@@ -74,12 +77,12 @@ class McapRunWriter:
 
     def __init__(self, path: str | os.PathLike, engine: StreamingEngine, *, frame_id: str = "gearbox",
                  namespace: str = "/", dashboard_rate_hz: float = DEFAULT_DASHBOARD_RATE_HZ,
-                 start_stamp_ns: int = 0, overwrite: bool = False):
+                 start_stamp_ns: int = 0, overwrite: bool = False, compression: str = CHUNK_COMPRESSION):
         self._engine = engine
         self._frame_id = frame_id
         self._namespace = namespace
         self._builder = MessageBuilder.for_engine(engine, frame_id, dashboard_rate_hz, start_stamp_ns)
-        self._bag = BagWriter(path, overwrite=overwrite)
+        self._bag = BagWriter(path, overwrite=overwrite, compression=compression)
         self._truth = TruthTracker(frame_id, engine.seed)
         self._truth_topic = absolute_topic(namespace, TRUTH_TOPIC)
         self._topics_added = False
