@@ -62,7 +62,25 @@ def colcon_install(request, tmp_path_factory):
         command.append("--symlink-install")
     built = subprocess.run(command, cwd=root, capture_output=True, text=True, timeout=300)
     assert built.returncode == 0, built.stdout + built.stderr
-    return root, _setup_environment(root / "install")
+    env = _setup_environment(root / "install")
+    if request.param == "symlink-install":
+        _reuse_compiled_kernels(env, root)
+    return root, env
+
+
+def _reuse_compiled_kernels(env: dict[str, str], cwd: Path) -> None:
+    """Give the install the numba cache this checkout already holds (if any), so that only the
+    plain build pays for a fresh install's compilation (half a minute on a busy machine).
+
+    numba keys its cache by the source file's modification time and size and by the code's
+    hash; ``shutil.copy2`` kept the times, so a cache that does not fit is recompiled, not used.
+    """
+    kernel = Path(_in_environment(env, "import gear_vibration_sim.numerics.kernel as k; print(k.__file__)", cwd))
+    cached = sorted((REPO / "gear_vibration_sim" / "numerics" / "__pycache__").glob("kernel.*.nb[ic]"))
+    target = kernel.parent / "__pycache__"
+    target.mkdir(exist_ok=True)
+    for path in cached:
+        shutil.copy2(path, target / path.name)
 
 
 def _in_environment(env: dict[str, str], code: str, cwd: Path) -> str:
@@ -103,7 +121,7 @@ def test_installed_node_publishes_blocks_and_stops_on_sigint(colcon_install):
                            "--params-file", str(prefix / "share" / PACKAGE / "config" / "sim.yaml")],
                           ros_environment(env))
         try:
-            # A fresh install compiles the numba kernels first: slow on a busy machine.
+            # The plain install compiles the numba kernels first: slow on a busy machine.
             recorder.wait_for(topic, 5, timeout_s=180.0)
         finally:
             exit_code = node.stop(signal.SIGINT)
