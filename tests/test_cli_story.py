@@ -142,8 +142,13 @@ def test_ctrl_c_during_start_up_exits_0_without_traceback(command):
     for delay_s in (0.3, 1.0, 2.0, 3.0):
         process = subprocess.Popen([sys.executable, "-m", *command], stdout=subprocess.PIPE,
                                    stderr=subprocess.PIPE, text=True, env=ros_environment())
-        time.sleep(delay_s)
-        process.send_signal(signal.SIGINT)
-        _, stderr = process.communicate(timeout=60)
+        try:
+            time.sleep(delay_s)
+            process.send_signal(signal.SIGINT)
+            _, stderr = process.communicate(timeout=60)
+        finally:
+            if process.poll() is None:     # a hung node must not stay on the session's domain
+                process.kill()
+                process.communicate()
         assert process.returncode == 0, (delay_s, stderr)
         assert "Traceback" not in stderr and "Error" not in stderr, (delay_s, stderr)
