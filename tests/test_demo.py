@@ -18,7 +18,10 @@ from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT
 pytestmark = pytest.mark.ros
 
 BLOCK = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)   # samples per block
-QUICK = ["--baseline-revolutions", "70", "--crack-onset-s", "6", "--crack-step-s", "2"]
+# Port 0: the dashboard takes a free port, so that a demo running elsewhere on the machine (on
+# 8765, the default) does not make this one fail.
+QUICK = ["--baseline-revolutions", "70", "--crack-onset-s", "6", "--crack-step-s", "2",
+         "--dashboard-port", "0"]
 
 
 def demo(tmp_path, *args):

@@ -129,7 +129,8 @@ def report_origin_s(json_text):
 
 @pytest.mark.ros
 def test_demo_story_end_to_end(tmp_path):
-    quick = ["--baseline-revolutions", "120", "--crack-onset-s", "6", "--crack-step-s", "2"]
+    quick = ["--baseline-revolutions", "120", "--crack-onset-s", "6", "--crack-step-s", "2",
+             "--dashboard-port", "0"]                      # a free port (see test_demo.QUICK)
     result = subprocess.run([sys.executable, "-m", "gear_monitor.cli.main", "demo", *quick,
                              "--duration-s", "14"], capture_output=True, text=True,
                             env=ros_environment(), cwd=tmp_path, timeout=240)
