@@ -1,8 +1,8 @@
 """Helpers for tests that run real ROS 2 processes and talk DDS between them.
 
-* One ROS domain per test session, ``100 + pid % 100`` unless ``GEAR_TEST_DOMAIN_ID`` is set,
-  with discovery limited to this machine, so sessions of other people on other domains never see
-  our nodes.
+* One ROS domain per test session (per pytest-xdist worker), ``100 + pid % 100`` unless
+  ``GEAR_TEST_DOMAIN_ID`` is set, with discovery limited to this machine, so sessions of other
+  people on other domains never see our nodes.
 * :class:`RosProcess` starts a program (``sys.executable -m module`` or a path) with that
   environment, its output in files, and stops it with a signal.
 * :class:`TopicRecorder` subscribes in a *separate process* (this file run as a script) and
@@ -34,9 +34,18 @@ _READY_LINE = "recorder ready"
 
 
 def session_domain_id() -> int:
-    """ROS domain of this test session (constant for the process)."""
+    """ROS domain of this test session (constant for the process): ``GEAR_TEST_DOMAIN_ID``, or
+    ``100 + pid % 100``; pytest-xdist's worker N adds N to the first run's number, so that each
+    worker has its own domain (a test counting ``/diagnostics`` sees only its own nodes)."""
     configured = os.environ.get(DOMAIN_ID_VARIABLE)
-    return int(configured) if configured else 100 + os.getpid() % 100
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")          # "gw0", "gw1", ... under xdist
+    if configured:
+        base = int(configured)
+    elif worker:
+        base = 100 + int(os.environ["PYTEST_XDIST_TESTRUNUID"], 16) % 100   # shared by the workers
+    else:
+        base = 100 + os.getpid() % 100
+    return base + (int(worker[2:]) if worker else 0)
 
 
 def ros_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
