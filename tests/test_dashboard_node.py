@@ -47,11 +47,21 @@ def test_bad_settings_exit_2_with_one_line():
         cases = [([*CLI, "--port", str(port)], ["cannot serve", str(port)]),
                  ([*CLI, "--update-rate-hz", "0.5"], ["update_rate_hz"]),
                  ([*CLI, "--port", "0", "--ros-args", "-p", "k_error:=2.0"], ["k_error", "k_warn"])]
-        for command, words in cases:
-            result = subprocess.run(command, env=ros_environment(), capture_output=True,
-                                    text=True, timeout=60)
-            assert result.returncode == 2, result.stderr
-            assert all(word in result.stderr for word in words), result.stderr
-            assert "Traceback" not in result.stderr
+        # Started together: each spends its seconds importing before it refuses.
+        processes = [(subprocess.Popen(command, env=ros_environment(), stdout=subprocess.PIPE,
+                                       stderr=subprocess.PIPE, text=True), words)
+                     for command, words in cases]
+        try:
+            outcomes = [(process.communicate(timeout=60)[1], process.returncode, words)
+                        for process, words in processes]
+        finally:
+            for process, _ in processes:
+                if process.poll() is None:
+                    process.kill()
+                    process.communicate()
+        for stderr, returncode, words in outcomes:
+            assert returncode == 2, stderr
+            assert all(word in stderr for word in words), stderr
+            assert "Traceback" not in stderr
     finally:
         busy.close()
