@@ -49,8 +49,8 @@ setup(
     ],
     extras_require={
         "plot": ["matplotlib>=3.6"],
-        "test": ["pytest>=7", "rosbags>=0.9", "mcap-ros2-support>=0.5", "matplotlib>=3.6",
-                 "colcon-core", "colcon-ros", "playwright>=1.40"],
+        "test": ["pytest>=7", "pytest-xdist>=3", "rosbags>=0.9", "mcap-ros2-support>=0.5",
+                 "matplotlib>=3.6", "colcon-core", "colcon-ros", "playwright>=1.40"],
     },
     entry_points={
         "console_scripts": [

@@ -75,7 +75,7 @@ def _reuse_compiled_kernels(env: dict[str, str], cwd: Path) -> None:
     numba keys its cache by the source file's modification time and size and by the code's
     hash; ``shutil.copy2`` kept the times, so a cache that does not fit is recompiled, not used.
     """
-    kernel = Path(_in_environment(env, "import gear_vibration_sim.numerics.kernel as k; print(k.__file__)", cwd))
+    kernel = Path(_in_environment(env, f"import {PACKAGE}.numerics.kernel as k; print(k.__file__)", cwd))
     cached = sorted((REPO / "gear_vibration_sim" / "numerics" / "__pycache__").glob("kernel.*.nb[ic]"))
     target = kernel.parent / "__pycache__"
     target.mkdir(exist_ok=True)
