@@ -70,10 +70,11 @@ def test_out_compresses_its_chunks_on_request(tmp_path, compression):
             assert {i.compression for i in make_reader(stream).get_summary().chunk_indexes} == {expected}
     contents = []
     for path in (plain, packed):
-        # Every message at its time; the blocks byte for byte (rclpy leaves the CDR padding of
-        # the other messages uninitialised, so their bytes differ from run to run).
+        # Every message at its time; the blocks' samples byte for byte (rclpy leaves the CDR
+        # alignment padding uninitialised, so whole messages differ from run to run).
         with AnyReader([path]) as reader:
-            contents.append([(c.topic, t, bytes(raw) if c.topic.endswith("block") else None)
+            contents.append([(c.topic, t, reader.deserialize(raw, c.msgtype).data.tobytes()
+                              if c.topic.endswith("block") else None)
                              for c, t, raw in reader.messages()])
     assert contents[0] == contents[1]
 
