@@ -15,8 +15,10 @@ from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 
 from gear_vibration_sim.errors import GearSimError
+from gear_vibration_sim.shutdown import stop_on_signals
 
 
 @contextlib.contextmanager
@@ -65,20 +67,27 @@ def spin_nodes(make_nodes: Callable[[], Sequence[Node]], name: str,
                args: Sequence[str] | None = None) -> int:
     """:func:`spin_node` for several nodes in one process, spun by one single-threaded executor
     (one DDS participant and one interpreter for all of them). ``make_nodes`` must leave no node
-    behind when it raises (see :func:`create_all`)."""
+    behind when it raises (see :func:`create_all`).
+
+    The start-up is atomic with respect to Ctrl-C and SIGTERM: during ``rclpy.init`` and the
+    creation of the nodes they only raise a flag (:func:`~gear_vibration_sim.shutdown.
+    stop_on_signals`); rclpy's own handlers are installed once the nodes exist, and a stop asked
+    for meanwhile returns 0 without spinning. Otherwise rclpy's handler shuts the context down
+    under a node whose DDS entities are still being created, which is no clean stop.
+    """
+    nodes: list[Node] = []
     try:
-        rclpy.init(args=None if args is None else list(args))
-        try:
-            nodes = list(make_nodes())
-        except (GearSimError, ParameterException) as error:
-            print(f"{name}: error: {error}", file=sys.stderr)
-            return 2
-        except RCLError:
-            # Ctrl-C while the node is created: rclpy's handler has shut the context down, and
-            # the next publisher or timer creation raises this; a stop, not an error.
-            if rclpy.ok():
-                raise
+        with stop_on_signals() as stopped:
+            rclpy.init(args=None if args is None else list(args),
+                       signal_handler_options=SignalHandlerOptions.NO)
+            try:
+                nodes = list(make_nodes())
+            except (GearSimError, ParameterException) as error:
+                print(f"{name}: error: {error}", file=sys.stderr)
+                return 2
+        if stopped:
             return 0
+        install_signal_handlers(SignalHandlerOptions.ALL)
         executor = SingleThreadedExecutor()
         try:
             for node in nodes:
@@ -91,10 +100,10 @@ def spin_nodes(make_nodes: Callable[[], Sequence[Node]], name: str,
                 raise
         finally:
             executor.shutdown()
-            for node in nodes:
-                node.destroy_node()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        for node in nodes:
+            node.destroy_node()
         rclpy.try_shutdown()
     return 0
