@@ -38,16 +38,22 @@ def remove_ros_args(argv: Sequence[str]) -> list[str]:
     list of str
         ``argv`` without the ``--ros-args`` sections and their closing ``--``.
     """
+    return _split(argv)[0]
+
+
+def _split(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(the arguments outside the ``--ros-args`` sections, those inside), markers dropped."""
     own: list[str] = []
+    ros: list[str] = []
     in_section = False
     for argument in argv:
         if argument == ROS_ARGS:
             in_section = True
         elif in_section and argument == END_OF_ROS_ARGS:
             in_section = False
-        elif not in_section:
-            own.append(argument)
-    return own
+        else:
+            (ros if in_section else own).append(argument)
+    return own, ros
 
 
 def check_ros_args(argv: Sequence[str]) -> None:
@@ -69,16 +75,7 @@ def check_ros_args(argv: Sequence[str]) -> None:
 def ros_args_only(argv: Sequence[str]) -> list[str]:
     """The arguments inside the ``--ros-args`` sections of ``argv`` (the complement of
     :func:`remove_ros_args`)."""
-    ros: list[str] = []
-    in_section = False
-    for argument in argv:
-        if argument == ROS_ARGS:
-            in_section = True
-        elif in_section and argument == END_OF_ROS_ARGS:
-            in_section = False
-        elif in_section:
-            ros.append(argument)
-    return ros
+    return _split(argv)[1]
 
 
 def check_fleet_ros_args(gearboxes: int, argv: Sequence[str]) -> None:
