@@ -11,7 +11,8 @@ import yaml
 
 from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.scoring.detectors import MonitorDetector
-from gear_monitor.scoring.scorer import read_truth, score_recording
+from gear_monitor.scoring.scorer import score_recording
+from gear_monitor.scoring.truth import read_truth
 from gear_vibration_sim.cli.main import main
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ, DEFAULT_TORQUE_NM

@@ -21,14 +21,9 @@ from gear_monitor.scoring.detectors import (
     block_times_s,
     load_detector,
 )
-from gear_monitor.scoring.scorer import (
-    TruthError,
-    auc,
-    grade_mm,
-    read_truth,
-    score_recording,
-    score_suite,
-)
+from gear_monitor.scoring.roc import auc
+from gear_monitor.scoring.scorer import score_recording, score_suite
+from gear_monitor.scoring.truth import TruthError, grade_mm, read_truth
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
 

@@ -25,7 +25,8 @@ from rclpy.executors import SingleThreadedExecutor
 
 from gear_monitor.errors import MonitorError
 from gear_monitor.nodes.alarm_listener import AlarmListener
-from gear_monitor.scoring.scorer import SuiteScore, TruthError, judge, read_truth, stream_span_s
+from gear_monitor.scoring.scorer import SuiteScore, judge, stream_span_s
+from gear_monitor.scoring.truth import TruthError, read_truth
 from gear_vibration_sim.messages.topics import BLOCK_TOPIC
 
 from .processes import STOP_TIMEOUT_S

@@ -43,68 +43,19 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 
-from gear_monitor.errors import MonitorError
 from gear_monitor.messages.status import reported_operating_point
 from gear_monitor.offline.analysis import RecordingError, find_block_topic
 from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.messages.block_cdr import decode_block
-from gear_vibration_sim.messages.topics import DIAGNOSTICS_TOPIC, TRUTH_TOPIC
+from gear_vibration_sim.messages.topics import DIAGNOSTICS_TOPIC
 from gear_vibration_sim.parallel import worker_pool
-from gear_vibration_sim.units import NS_PER_S
 
 from .detectors import Decision, Detector, StreamInfo, block_times_s, load_detector
+from .roc import auc, roc_curve
+from .truth import GRADES_MM, TruthChange, TruthError, grade_mm, read_truth
 
-#: Crack grades, mm: a depth counts as the nearest of them.
-GRADES_MM = (0.5, 1.0, 1.5, 2.0)
 _S_PER_HOUR = 3600.0
-
-
-class TruthError(MonitorError):
-    """A recording has no ground truth to score against."""
-
-
-def grade_mm(depth_mm: float) -> float:
-    """The grade of a crack depth: 0 when healthy, else the nearest of :data:`GRADES_MM`."""
-    if depth_mm <= 0.0:
-        return 0.0
-    return min(GRADES_MM, key=lambda grade: (abs(grade - depth_mm), grade))
-
-
-@dataclass(frozen=True)
-class TruthChange:
-    """The state in force from ``time_s`` (stream time, s) on."""
-
-    time_s: float
-    values: dict[str, str]
-
-    @property
-    def depth_mm(self) -> float:
-        return float(self.values["crack_depth_mm"])
-
-
-def read_truth(path: str | os.PathLike) -> tuple[str, list[TruthChange]]:
-    """The truth topic of a recording and its changes in time order (repeats dropped).
-
-    Raises
-    ------
-    TruthError
-        If the recording has no (single) ``.../sim/truth`` topic or it is empty.
-    """
-    with BagReader(path) as reader:
-        topics = sorted(name for name in reader.topics if name.rstrip("/").endswith(TRUTH_TOPIC))
-    if len(topics) != 1:
-        raise TruthError(f"{path}: {'no' if not topics else 'several'} {TRUTH_TOPIC} topic"
-                         f"{'' if not topics else 's (' + ', '.join(topics) + ')'}: record with "
-                         f"gear-sim simulate --out, which writes the ground truth")
-    changes: dict[int, TruthChange] = {}
-    for _, payload in recorded_messages(path, topics):
-        status = deserialize_message(payload, DiagnosticArray)
-        stamp_ns = status.header.stamp.sec * NS_PER_S + status.header.stamp.nanosec
-        changes[stamp_ns] = TruthChange(stamp_ns / NS_PER_S, {kv.key: kv.value for kv in status.status[0].values})
-    if not changes:
-        raise TruthError(f"{path}: {topics[0]} holds no messages")
-    return topics[0], [changes[stamp] for stamp in sorted(changes)]
 
 
 @dataclass
@@ -278,28 +229,6 @@ def _stats(values: list[float]) -> dict[str, float | None]:
     if not values:
         return {"mean": None, "median": None, "max": None}
     return {"mean": statistics.fmean(values), "median": statistics.median(values), "max": max(values)}
-
-
-def auc(positive: list[float], negative: list[float]) -> float | None:
-    """P(a positive scores above a negative) + P(tie) / 2; ``None`` if either is empty."""
-    if not positive or not negative:
-        return None
-    neg = np.sort(np.asarray(negative, dtype=float))
-    pos = np.asarray(positive, dtype=float)
-    below = np.searchsorted(neg, pos, side="left")
-    ties = np.searchsorted(neg, pos, side="right") - below
-    return float((below.sum() + 0.5 * ties.sum()) / (len(pos) * len(neg)))
-
-
-def roc_curve(positive: list[float], negative: list[float]) -> tuple[np.ndarray, np.ndarray]:
-    """ROC curve, thresholds swept from above the largest score down: (false-positive rate,
-    true-positive rate), from (0, 0) to (1, 1); a decision at the threshold counts as positive.
-    Its area is :func:`auc`."""
-    pos, neg = np.sort(np.asarray(positive, dtype=float)), np.sort(np.asarray(negative, dtype=float))
-    thresholds = np.unique(np.concatenate([pos, neg]))[::-1]
-    tpr = (len(pos) - np.searchsorted(pos, thresholds, side="left")) / len(pos)
-    fpr = (len(neg) - np.searchsorted(neg, thresholds, side="left")) / len(neg)
-    return np.concatenate([[0.0], fpr]), np.concatenate([[0.0], tpr])
 
 
 def _indicator_names(scores: list[RecordingScore]) -> list[str]:
