@@ -224,7 +224,8 @@ def read_recording(path: Path, gearboxes: int) -> dict[str, Gearbox]:
 
 
 def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutions: int,
-              one_monitor_process: bool, env: dict[str, str], keep: Path | None) -> dict:
+              one_monitor_process: bool, env: dict[str, str], keep: Path | None,
+              rss_every_s: float = 60.0) -> dict:
     with tempfile.TemporaryDirectory(prefix=f"bench_fleet_{gearboxes}_") as name:
         directory = Path(name)
         group = ProcessGroup(fleet_processes(gearboxes, directory, onset_s, baseline_revolutions,
@@ -245,7 +246,12 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
                 start_wall = time.monotonic()
                 start_cpu = {role: cpu_seconds(pid) for role, pid in pids.items()}
                 start_machine, start_own = machine_busy_seconds(), time.process_time()
-                time.sleep(seconds)
+                # RSS of every process every rss_every_s: does memory stay flat on a long run?
+                rss_series = [(0.0, {role: rss_mb(pid) for role, pid in pids.items()})]
+                while (left := seconds - (time.monotonic() - start_wall)) > 0:
+                    time.sleep(min(rss_every_s, left))
+                    rss_series.append((time.monotonic() - start_wall,
+                                       {role: rss_mb(pid) for role, pid in pids.items()}))
                 wall = time.monotonic() - start_wall
                 machine = 100.0 * (machine_busy_seconds() - start_machine) / wall
                 own = 100.0 * (time.process_time() - start_own) / wall
@@ -284,6 +290,7 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
         "rss_mb": {"simulators": rss["simulators"], "monitors": sum(rss[m] for m in monitors),
                    "recorder": rss["recorder"]},
         "worst_lag_s": max(watch.worst_lag_s.values(), default=float("nan")),
+        "rss_series_mb": [{"t_s": t, **values} for t, values in rss_series],
         "gearbox": {name: {"published": c.published, "received": c.received, "recorded": c.recorded,
                            "before_discovery": c.first_recorded,
                            "stream_events": c.stream_events, "cracked": cracked(k),
@@ -310,6 +317,13 @@ def print_result(result: dict) -> None:
           f"recorder {rss['recorder']:.0f}; worst simulator lag {result['worst_lag_s']:.3f} s; "
           f"file {result['file_mb']:.0f} MB; other processes of the machine {result['cpu_percent_others']:.0f} % "
           f"of a core (load average {result['load_average_1min']:.1f})")
+    series = result["rss_series_mb"]
+    if len(series) > 2:
+        roles = [role for role in series[0] if role != "t_s"]
+        print(f"        RSS MB over the run ({len(series)} samples, every "
+              f"{series[1]['t_s'] - series[0]['t_s']:.0f} s): " + "; ".join(
+                  f"{role} {series[0][role]:.0f} -> {series[-1][role]:.0f} (max "
+                  f"{max(sample[role] for sample in series):.0f})" for role in roles))
     early = sum(g["before_discovery"] for g in gearboxes)
     print(f"        blocks published {published}, received by the monitors {received} (lost "
           f"{published - received}), recorded {recorded} (lost {published - recorded}: "
@@ -363,6 +377,8 @@ def main() -> int:
                         help="all monitors in one process (gear-monitor monitor --gearboxes N) "
                              "instead of one process per gearbox")
     parser.add_argument("--domain-id", type=int, default=None)
+    parser.add_argument("--rss-every-s", type=float, default=60.0, metavar="S",
+                        help="sample every process's RSS this often (a long run: is memory flat?)")
     parser.add_argument("--plot", type=Path, metavar="FILE.png", help="draw CPU against N")
     parser.add_argument("--json", type=Path, metavar="FILE", help="write every figure as JSON")
     parser.add_argument("--keep-logs", type=Path, metavar="DIR", help="keep the nodes' logs here")
@@ -384,7 +400,7 @@ def main() -> int:
     results = []
     for n in options.gearboxes:
         result = run_fleet(n, options.seconds, onset, options.baseline_revolutions,
-                           options.one_monitor_process, env, options.keep_logs)
+                           options.one_monitor_process, env, options.keep_logs, options.rss_every_s)
         print_result(result)
         sys.stdout.flush()
         results.append(result)
