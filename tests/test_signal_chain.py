@@ -52,16 +52,21 @@ def test_usable_band_is_the_pass_band_edge(paper_pair):
     assert engine.usable_band_hz == pytest.approx(DEFAULT_SAMPLE_RATE_HZ / 2.56)
 
 
-def test_pinion_acceleration_statistics_change_smoothly_with_speed(paper_pair):
+# 51.2 kHz from 204.8 kHz; 20 kHz from 200 kHz, 200 internal steps per mesh period at 2400 rpm.
+@pytest.mark.parametrize("sample_rate_hz, internal_rate_hz", [(51_200.0, DEFAULT_INTERNAL_RATE_HZ),
+                                                              (20_000.0, 200_000.0)])
+def test_pinion_acceleration_statistics_change_smoothly_with_speed(paper_pair, sample_rate_hz,
+                                                                   internal_rate_hz):
     """Reviewer's case (tracker #11): at 2400 rpm the 20 kHz output samples were phase-locked to
     the 1 kHz mesh, and with a 40 dB filter the transition band's content folded coherently onto
-    mesh harmonics (usable-band RMS 3 % out of line with 2399 and 2401 rpm). At 51.2 kHz the
-    usable band's RMS of the accelerometer channel moves by well under 1 % per rpm. (At a 20 kHz
-    output the 200 kHz internal grid is itself locked to the mesh, 200 steps per mesh period, and
-    a dip of that size remains in the band even with this filter: docs/dynamics.md.)"""
+    mesh harmonics (usable-band RMS 3 % out of line with 2399 and 2401 rpm). With the ADC-like
+    filter the usable band's RMS moves by well under 1 % per rpm. At 20 kHz from 200 kHz the
+    internal grid itself locks to the mesh, which with point-sampled mesh jumps still left a 3 %
+    dip at 2400 rpm; the band-limited jumps of the kernel remove it (docs/dynamics.md)."""
     rms = []
     for speed in (2398.0, 2399.0, 2400.0, 2401.0, 2402.0):
-        engine = StreamingEngine(paper_pair, speed_rpm=speed, sample_rate_hz=51_200.0, **QUIET)
+        engine = StreamingEngine(paper_pair, speed_rpm=speed, sample_rate_hz=sample_rate_hz,
+                                 internal_rate_hz=internal_rate_hz, **QUIET)
         engine.advance(round(0.02 * engine.sample_rate))                 # start-up transient
         x = engine.advance(round(0.5 * engine.sample_rate)).column("pinion_y_acc_m_s2")
         rms.append(_band_rms(x, engine.sample_rate, engine.usable_band_hz))
