@@ -10,8 +10,8 @@ import sys
 from typing import Sequence
 
 from gear_monitor.nodes.defaults import RECORDER_QUEUE_DEPTH
-from gear_vibration_sim.bag.format import COMPRESSION_CHOICES, DEFAULT_CHUNK_SIZE
-from gear_vibration_sim.cli.commands import Command, run_single_command
+from gear_vibration_sim.bag.format import DEFAULT_CHUNK_SIZE
+from gear_vibration_sim.cli.commands import Command, add_compression_option, run_single_command
 from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE
 from gear_vibration_sim.shutdown import stop_on_signals
 
@@ -40,9 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--chunk-size", type=int, metavar="BYTES",
                         help=f"uncompressed bytes per chunk, the most a killed recorder loses "
                              f"(default {DEFAULT_CHUNK_SIZE})")
-    parser.add_argument("--compression", choices=tuple(COMPRESSION_CHOICES),
-                        help="chunk compression (default none: noisy samples barely compress; zstd "
-                             "saves about a fifth of the disk for as much CPU as simulating)")
+    add_compression_option(parser, default=None)      # None: the node's parameter decides
     parser.add_argument("--queue-depth", type=int, metavar="N",
                         help=f"subscription history depth (default {RECORDER_QUEUE_DEPTH})")
 

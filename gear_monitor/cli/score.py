@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 from typing import Any, Sequence
 
-from gear_vibration_sim.cli.commands import Command
+from gear_vibration_sim.cli.commands import Command, add_scheduler_option
 from gear_vibration_sim.cli.figures import require_matplotlib, save_figure
 from gear_vibration_sim.cli.output_files import check_output_path
 from gear_vibration_sim.errors import ParameterError
@@ -59,9 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=int, default=1, metavar="N",
                         help="score N recordings at a time in worker processes (0: one per core; "
                              "default 1: in this process)")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="address of a Dask scheduler (tcp://HOST:8786) whose workers do the work instead of local "
-                             "processes; they must see the same paths (pip install 'gear_vibration_sim[cluster]')")
+    add_scheduler_option(parser)
     parser.add_argument("--ros-detector", metavar="COMMAND",
                         help="score this ROS node instead: a command line that starts it; each recording is "
                              "replayed into it over DDS (in the current ROS_DOMAIN_ID)")

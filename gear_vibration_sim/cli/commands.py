@@ -14,6 +14,7 @@ import sys
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
+from gear_vibration_sim.bag.format import COMPRESSION_CHOICES
 from gear_vibration_sim.errors import GearSimError
 
 from .ros_args import remove_ros_args
@@ -67,6 +68,22 @@ def accept_negative_numbers(parser: argparse.ArgumentParser) -> None:
     """Let ``parser`` take ``-inf``, ``-nan`` and ``-1e-3`` as values (so that the range check,
     not the parser, reports them); none of the project's options looks like a number."""
     parser._negative_number_matcher = _NEGATIVE_NUMBER
+
+
+def add_compression_option(parser: argparse.ArgumentParser, default: str | None = "none") -> None:
+    """``--compression``, the chunk compression of the MCAP file a command writes
+    (``bag.format.COMPRESSION_CHOICES``)."""
+    parser.add_argument("--compression", choices=tuple(COMPRESSION_CHOICES), default=default,
+                        help="chunk compression of the MCAP file (default none: noisy samples barely "
+                             "compress; zstd saves about a fifth of the disk for as much CPU as simulating)")
+
+
+def add_scheduler_option(parser: argparse.ArgumentParser) -> None:
+    """``--scheduler``: run a command's tasks on a Dask cluster (``gear_vibration_sim.parallel``)."""
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="address of a Dask scheduler (tcp://HOST:8786) whose workers do the work instead of "
+                             "local processes; they must see the same paths (pip install "
+                             "'gear_vibration_sim[cluster]')")
 
 
 class ProgramParser(argparse.ArgumentParser):

@@ -40,7 +40,7 @@ from gear_vibration_sim.numerics.operating import OperatingProfile
 
 from . import run as node_command
 from . import scenario as scenario_command
-from .commands import Command, run_command_line
+from .commands import Command, add_compression_option, run_command_line
 from .commands import build_parser as build_program_parser
 from .figures import paper_tvms_figure, require_matplotlib, save_figure
 from .output_files import atomic_output, check_output_path
@@ -331,9 +331,7 @@ def _add_simulate_arguments(sim: argparse.ArgumentParser) -> None:
                          help=f"{text} (default {getattr(defaults, name):g})")
     sim.add_argument("--out", type=Path, metavar="FILE.mcap", help="write the node's messages to MCAP")
     sim.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
-    sim.add_argument("--compression", choices=tuple(COMPRESSION_CHOICES), default="none",
-                     help="chunk compression of --out (default none: the samples barely compress, "
-                          "zstd saves about a fifth of the disk for as much CPU as simulating)")
+    add_compression_option(sim)
     sim.add_argument("--frame-id", default="gearbox", help="gearbox name in the messages (default gearbox)")
     sim.add_argument("--json", action="store_true", help="print one JSON object")
     sim.add_argument("--plot", type=Path, metavar="FILE.png", help="draw delta and pinion acceleration")

@@ -12,7 +12,7 @@ from typing import Sequence
 
 from gear_vibration_sim.validation import require_int
 
-from .commands import Command
+from .commands import Command, add_scheduler_option
 
 HELP = "labelled recordings of a scenario file, generated on every core"
 DESCRIPTION = """\
@@ -32,9 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="directory of the recordings")
     parser.add_argument("--jobs", type=int, default=None, metavar="N",
                         help="worker processes (default: one per core)")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="address of a Dask scheduler (tcp://HOST:8786) whose workers do the work instead of local "
-                             "processes; they must see the same paths (pip install 'gear_vibration_sim[cluster]')")
+    add_scheduler_option(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace existing recordings")
 
 
