@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import shlex
-import signal
 import subprocess
 import sys
 import time
@@ -29,7 +28,7 @@ from gear_monitor.scoring.scorer import SuiteScore, judge, stream_span_s
 from gear_monitor.scoring.truth import TruthError, read_truth
 from gear_vibration_sim.messages.topics import BLOCK_TOPIC
 
-from .processes import STOP_TIMEOUT_S
+from .processes import ProcessGroup, ProcessSpec
 
 #: The detector node's alarm topic, relative to the recording's namespace.
 ALARM_TOPIC = "monitor/alarm"
@@ -46,16 +45,6 @@ class DetectorNodeError(MonitorError):
 def _namespace(block_topic: str) -> str:
     """``/gb1/vibration/block`` -> ``/gb1`` (``/`` for a block topic at the root)."""
     return block_topic[: -len(BLOCK_TOPIC)].rstrip("/") or "/"
-
-
-def _stop(process: subprocess.Popen) -> None:
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)      # the node's clean shutdown
-        try:
-            process.wait(STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
 
 
 def score_over_ros(directory: str | os.PathLike, command: str, *, rate: float = 1.0,
@@ -93,8 +82,13 @@ def score_over_ros(directory: str | os.PathLike, command: str, *, rate: float = 
             namespace = _namespace(block_topic)
             listener = AlarmListener(f"{namespace.rstrip('/')}/{ALARM_TOPIC}")
             executor.add_node(listener)
-            detector = subprocess.Popen(argv + ["--ros-args", "-r", f"__ns:={namespace}"],
-                                        stdin=subprocess.DEVNULL, stdout=output, stderr=subprocess.STDOUT)
+            # Detector and replay are stopped as a launch stops its nodes (SIGINT, then harder).
+            detector_group = ProcessGroup([ProcessSpec("detector", (*argv, "--ros-args", "-r", f"__ns:={namespace}"))])
+            replay_group = ProcessGroup([ProcessSpec("replay", (
+                sys.executable, "-m", "gear_monitor.cli.replay", os.fspath(path), "--rate", repr(rate),
+                "--topics", block_topic, "--wait-for-subscribers", "1"))])
+            detector_group.start(dict(os.environ), output)
+            detector = detector_group.processes[0]
             try:
                 spin_for(START_TIMEOUT_S, lambda: listener.publishers > 0 or detector.poll() is not None)
                 if detector.poll() is not None:
@@ -105,10 +99,8 @@ def score_over_ros(directory: str | os.PathLike, command: str, *, rate: float = 
                                             f"{namespace}/{ALARM_TOPIC} after {START_TIMEOUT_S:g} s")
                 # Discovery is not symmetric: give the detector's publisher time to see the listener.
                 spin_for(DISCOVERY_S)
-                replay = subprocess.Popen(
-                    [sys.executable, "-m", "gear_monitor.cli.replay", os.fspath(path), "--rate", repr(rate),
-                     "--topics", block_topic, "--wait-for-subscribers", "1"],
-                    stdin=subprocess.DEVNULL, stdout=output, stderr=subprocess.STDOUT)
+                replay_group.start(dict(os.environ), output)
+                replay = replay_group.processes[0]
                 spin_for(float("inf"), lambda: replay.poll() is not None)
                 if replay.returncode != 0:
                     raise MonitorError(f"replay of {path} failed with exit status {replay.returncode}")
@@ -117,7 +109,8 @@ def score_over_ros(directory: str | os.PathLike, command: str, *, rate: float = 
                     raise DetectorNodeError(f"--ros-detector {command!r} exited with {detector.returncode} "
                                             f"during {path.name}")
             finally:
-                _stop(detector)
+                replay_group.stop()
+                detector_group.stop()
                 executor.remove_node(listener)
             scores.append(judge(os.fspath(path), truth, listener.take(), start_s, end_s))
             listener.destroy_node()
