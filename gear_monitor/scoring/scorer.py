@@ -214,15 +214,14 @@ def stream_span_s(path: str | os.PathLike) -> tuple[str, float, float]:
     """(block topic, stream time of the first sample, of the last) of a recording."""
     with BagReader(path) as reader:
         topic = find_block_topic(reader)
-    start_s = end_s = math.nan
+    first = last = None
     for _, payload in recorded_messages(path, [topic]):
-        times = block_times_s(decode_block(payload))
-        if math.isnan(start_s):
-            start_s = float(times[0])
-        end_s = float(times[-1])
-    if math.isnan(start_s):
+        first = payload if first is None else first
+        last = payload
+    if first is None:
         raise RecordingError(f"{path}: {topic} holds no blocks")
-    return topic, start_s, end_s
+    # Only the first and the last block are decoded: the span is all that is asked.
+    return topic, float(block_times_s(decode_block(first))[0]), float(block_times_s(decode_block(last))[-1])
 
 
 def _stats(values: list[float]) -> dict[str, float | None]:
@@ -256,14 +255,13 @@ def summarize(scores: Iterable[RecordingScore]) -> dict[str, Any]:
     at detection; false alarms per hour of healthy running. JSON-ready (``None`` for none)."""
     scores = list(scores)
     healthy_h = sum(s.healthy_s for s in scores) / _S_PER_HOUR
-    healthy = [x for s in scores for x in s.healthy_scores]
     grades = []
     for grade in GRADES_MM:
         episodes = [e for s in scores for e in s.episodes if e.grade_mm == grade]
         if not episodes:
             continue
         row: dict[str, Any] = {"grade_mm": grade, "episodes": len(episodes),
-                               "auc": auc([x for e in episodes for x in e.scores], healthy),
+                               "auc": auc(*_grade_scores(scores, grade, None)),
                                "auc_by_indicator": {name: auc(*_grade_scores(scores, grade, name))
                                                     for name in _indicator_names(scores)}}
         for level in ("warn", "error"):
@@ -360,12 +358,11 @@ class SuiteScore:
             curves = [("score", grade_mm, None)] + [(name, grade_mm, name) for name in self.indicator_names]
             title = f"grade {grade_mm:g} mm"
         for label, grade, indicator in curves:
-            try:
-                fpr, tpr = self.roc(grade, indicator)
-            except TruthError:
-                continue
-            area = auc(*_grade_scores(list(self.recordings), grade, indicator))
-            ax.step(fpr, tpr, where="post", label=f"{label} (AUC {area:.3f})")
+            positive, negative = _grade_scores(list(self.recordings), grade, indicator)
+            if not positive or not negative:
+                continue                    # no ROC for it (see :meth:`roc`)
+            fpr, tpr = roc_curve(positive, negative)
+            ax.step(fpr, tpr, where="post", label=f"{label} (AUC {auc(positive, negative):.3f})")
         ax.plot([0, 1], [0, 1], color="0.7", linestyle=":", linewidth=0.8)
         ax.set(xlabel="false-positive rate (healthy decisions)", ylabel="true-positive rate",
                xlim=(0, 1), ylim=(0, 1.01), title=f"ROC, {title}")
