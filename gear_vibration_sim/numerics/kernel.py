@@ -505,10 +505,10 @@ def integrate(d_in, v_in, a_in, clock, first_step, n_steps, h, beta, omega, torq
                 seg_first, seg_scale = first[seg], scale[seg]
                 # ... and restart from the equation of motion with the right-hand limit.
                 mesh = _end_point(table_row, False)
-                jump_ax, jump_atheta, jump_force = a[0], a[2], force
+                left_ax, left_atheta, left_force = a[0], a[2], force
                 d, v, a, force = _newmark(d, v, a, 0.0, beta, inv_0, c_s, k_s, c_m, lever,
                                           _coefficients(mesh, 0.0, beta, inv_0, c_m, r_bp, r_bg, rigid), drive)
-                jump_ax, jump_atheta, jump_force = a[0] - jump_ax, a[2] - jump_atheta, force - jump_force
+                jump_ax, jump_atheta, jump_force = a[0] - left_ax, a[2] - left_atheta, force - left_force
                 # The jump sits at the fraction ``f`` of the step: spread it over the step's two
                 # samples as the linear B-spline prefilter does (see "Band-limited jumps").
                 f = 1.0 - remaining / h
