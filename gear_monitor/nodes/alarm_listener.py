@@ -16,14 +16,17 @@ from __future__ import annotations
 import math
 import threading
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from gear_monitor.scoring.detectors import LEVELS as DECISION_LEVELS
 from gear_monitor.scoring.detectors import Decision
+from gear_vibration_sim.messages.diagnostics import LEVELS
 from gear_vibration_sim.units import NS_PER_S
 
-_LEVEL_NAMES = {DiagnosticStatus.OK: "ok", DiagnosticStatus.WARN: "warn", DiagnosticStatus.ERROR: "error"}
+#: A status level as a decision's level: the project's diagnostic levels 0-2 are ok, warn, error.
+_LEVEL_NAMES = {LEVELS[rank]: name for rank, name in enumerate(DECISION_LEVELS)}
 
 
 def decision_of(msg: DiagnosticArray) -> Decision | None:
