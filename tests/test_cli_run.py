@@ -97,6 +97,9 @@ def test_one_process_hosts_a_fleet_each_gearbox_in_its_namespace_with_its_status
             status = statuses(recorder.wait_until(
                 "/diagnostics", lambda r: {"gearbox1", "gearbox2", "gearbox3"} <= set(statuses(r)),
                 timeout_s=30.0))
+            # Everything received by now: the snapshots above were taken one after another, and a
+            # gearbox discovered late may start after the first one's snapshot ended.
+            blocks = {ns: recorder.messages(f"{ns}/vibration/block") for ns in fleet}
         finally:
             exit_code = node.stop(signal.SIGINT)
             stderr = node.stderr
