@@ -1,9 +1,10 @@
 """Stopping cleanly on SIGINT and SIGTERM: within :func:`stop_on_signals` they only raise a flag.
 
 rclpy's own handlers (and Python's KeyboardInterrupt) would interrupt whatever runs: a write to a
-recording, or an import of rclpy or of a compiled module (a Ctrl-C there turns into an
-``ImportError`` or a traceback). With a flag, the tools that write or pace (recorder, player,
-demo) stop between two iterations and close everything in order, and a node whose start-up was
+recording, a publish, the creation of a DDS entity, or an import of rclpy or of a compiled module
+(a Ctrl-C there turns into an ``ImportError`` or a traceback). With a flag, every node and tool
+of the project (the nodes through :mod:`gear_vibration_sim.nodes.runner`; recorder, player,
+demo) stops between two iterations and closes everything in order, and a start-up that was
 interrupted returns 0, as it would a moment later. Pure standard library: the command lines use
 it before anything heavy is imported.
 """

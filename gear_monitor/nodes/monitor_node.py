@@ -52,7 +52,7 @@ from gear_vibration_sim.messages.stamps import time_msg
 from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
-from gear_vibration_sim.nodes.runner import default_gearbox_name, publishing_until_shutdown, spin_node
+from gear_vibration_sim.nodes.runner import default_gearbox_name, spin_node
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.numerics.limits import MAX_SPEED_RPM, MAX_TORQUE_NM
 from gear_vibration_sim.numerics.sample_block import BlockFormatError
@@ -311,27 +311,26 @@ class MonitorNode(Node):
 
     def _publish_update(self, update: MonitorUpdate) -> None:
         """Log the events and publish every completed window, at once (no extra hop)."""
-        with publishing_until_shutdown(self.context):
-            for event in update.events:
-                self._log_event(event)
-            for result in update.results:
-                self.windows_published += 1
-                status = self._status(self._level_of(result.level), self._window_message(result),
-                                      {**window_values(result), **self._common_values()})
-                stamp = time_msg(round(result.end_time_s * NS_PER_S))
-                self._indicators.publish(DiagnosticArray(header=Header(stamp=stamp),
-                                                         status=[status]))
-                self._publish_status(status)
-            bad = [e for e in update.events if isinstance(e, DetectorEvent)
-                   and e.kind is DetectorEventKind.BAD_DATA]
-            if update.events:
-                transitions = [e for e in update.events if isinstance(e, AlarmTransition)]
-                self._publish_alarm_state(transitions[-1] if transitions else
-                                          bad[-1].message if bad else "baseline learned")
-            if bad and self._monitor.detector.bad_samples:
-                # At once, not at the next heartbeat: the monitor is blind from now on.
-                self._publish_status(self._status(self._bad_data_level(), self._bad_data_message(),
-                                                  {"state": "bad_data", **self._common_values()}))
+        for event in update.events:
+            self._log_event(event)
+        for result in update.results:
+            self.windows_published += 1
+            status = self._status(self._level_of(result.level), self._window_message(result),
+                                  {**window_values(result), **self._common_values()})
+            stamp = time_msg(round(result.end_time_s * NS_PER_S))
+            self._indicators.publish(DiagnosticArray(header=Header(stamp=stamp),
+                                                     status=[status]))
+            self._publish_status(status)
+        bad = [e for e in update.events if isinstance(e, DetectorEvent)
+               and e.kind is DetectorEventKind.BAD_DATA]
+        if update.events:
+            transitions = [e for e in update.events if isinstance(e, AlarmTransition)]
+            self._publish_alarm_state(transitions[-1] if transitions else
+                                      bad[-1].message if bad else "baseline learned")
+        if bad and self._monitor.detector.bad_samples:
+            # At once, not at the next heartbeat: the monitor is blind from now on.
+            self._publish_status(self._status(self._bad_data_level(), self._bad_data_message(),
+                                              {"state": "bad_data", **self._common_values()}))
 
     def _log_event(self, event: Event) -> None:
         logger = self.get_logger()
@@ -356,9 +355,8 @@ class MonitorNode(Node):
         if not became_stale and now - self._last_status_s < HEARTBEAT_PERIOD_S:
             return
         level, message = self._heartbeat(state, now)
-        with publishing_until_shutdown(self.context):
-            self._publish_status(self._status(level, message, {"state": state,
-                                                               **self._common_values()}))
+        self._publish_status(self._status(level, message, {"state": state,
+                                                           **self._common_values()}))
         if became_stale and self._last_block_s is not None:
             self.get_logger().warning(message)
 
@@ -455,9 +453,8 @@ class MonitorNode(Node):
         self._alarm_state = state
         level = self._bad_data_level() if state == "bad_data" else self._level_of(detector.level)
         status = self._status(level, f"{state}: {message}", values)
-        with publishing_until_shutdown(self.context):
-            self._alarm.publish(DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)),
-                                                status=[status]))
+        self._alarm.publish(DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)),
+                                            status=[status]))
 
 
 def run(args: Sequence[str] | None = None, overrides: Iterable[Parameter] = ()) -> int:

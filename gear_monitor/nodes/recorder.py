@@ -55,6 +55,7 @@ from gear_vibration_sim.bag.schema import message_class
 from gear_vibration_sim.bag.writer import BagWriter
 from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.nodes.parameters import descriptor
+from gear_vibration_sim.nodes.runner import spin_until
 from gear_vibration_sim.shutdown import stop_on_signals
 
 from .defaults import RECORDER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS
@@ -63,8 +64,6 @@ from .defaults import RECORDER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: rosbag2's default topic polling interval.
 DEFAULT_DISCOVERY_PERIOD_S = 0.1
-#: How long the executor may block before the stop flag is looked at again.
-_SPIN_TIMEOUT_S = 0.1
 
 
 def subscription_qos(offered: Sequence[QoSProfile], depth: int = RECORDER_QUEUE_DEPTH) -> QoSProfile:
@@ -351,8 +350,7 @@ def _record(options: argparse.Namespace, ros_args: Sequence[str], stop: list[boo
         node = RecorderNode(parameter_overrides=_overrides(options))
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop and node.failure is None and rclpy.ok():
-            executor.spin_once(timeout_sec=_SPIN_TIMEOUT_S)
+        spin_until(executor, lambda: not stop and node.failure is None)
         if node.failure is not None:
             print(f"record: error: {node.failure}", file=sys.stderr)
             return 1

@@ -1,43 +1,43 @@
 """How the project's nodes run and stop: :func:`spin_node` runs a node until Ctrl-C or SIGTERM,
-the way every node of the project runs (the tools that write or pace use
-:func:`gear_vibration_sim.shutdown.stop_on_signals` instead).
+the way every node of the project runs.
+
+The whole run is inside :func:`gear_vibration_sim.shutdown.stop_on_signals`: SIGINT and SIGTERM
+only raise a flag, which the spin loop looks at between two executor waits (at most
+:data:`SPIN_POLL_S` apart), and then the main thread destroys the nodes and shuts rclpy down, in
+that order. rclpy's own handlers are never installed. They shut the context down from rclpy's
+signal-handling thread while the main thread may be creating DDS entities, publishing or
+building a wait set; that raised an exception in whatever ran, and on a busy machine it
+occasionally crashed the process (SIGSEGV) instead of stopping it.
 """
 
 from __future__ import annotations
 
-import contextlib
 import sys
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Sequence
 
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.context import Context
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions, install_signal_handlers
+from rclpy.signals import SignalHandlerOptions
 
 from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.shutdown import stop_on_signals
 
-
-@contextlib.contextmanager
-def publishing_until_shutdown(context: Context) -> Iterator[None]:
-    """Let a callback's publishing stop quietly once ``context`` is shut down.
-
-    rclpy's SIGINT/SIGTERM handler shuts the context down at once, even in the middle of a
-    callback, and the next ``publish`` then raises; the spin loop ends right after the callback.
-    """
-    try:
-        yield
-    except Exception:
-        if context.ok():
-            raise
+#: Longest an executor waits before the stop flag is looked at again, s.
+SPIN_POLL_S = 0.1
 
 
 def default_gearbox_name(namespace: str) -> str:
     """The namespace without its leading slash (``/plant/gb1`` -> ``plant/gb1``), or ``gearbox``."""
     return namespace.strip("/") or "gearbox"
+
+
+def spin_until(executor: Executor, keep_going: Callable[[], bool]) -> None:
+    """Spin ``executor`` while ``keep_going()`` and rclpy are ok, looking at both at least every
+    :data:`SPIN_POLL_S`."""
+    while keep_going() and rclpy.ok():
+        executor.spin_once(timeout_sec=SPIN_POLL_S)
 
 
 def spin_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
@@ -67,43 +67,28 @@ def spin_nodes(make_nodes: Callable[[], Sequence[Node]], name: str,
                args: Sequence[str] | None = None) -> int:
     """:func:`spin_node` for several nodes in one process, spun by one single-threaded executor
     (one DDS participant and one interpreter for all of them). ``make_nodes`` must leave no node
-    behind when it raises (see :func:`create_all`).
-
-    The start-up is atomic with respect to Ctrl-C and SIGTERM: during ``rclpy.init`` and the
-    creation of the nodes they only raise a flag (:func:`~gear_vibration_sim.shutdown.
-    stop_on_signals`); rclpy's own handlers are installed once the nodes exist, and a stop asked
-    for meanwhile returns 0 without spinning. Otherwise rclpy's handler shuts the context down
-    under a node whose DDS entities are still being created, which is no clean stop.
+    behind when it raises (see :func:`create_all`). A stop asked for during start-up returns 0
+    once the nodes exist, without spinning.
     """
     nodes: list[Node] = []
-    try:
-        with stop_on_signals() as stopped:
-            rclpy.init(args=None if args is None else list(args),
-                       signal_handler_options=SignalHandlerOptions.NO)
+    with stop_on_signals() as stopped:
+        rclpy.init(args=None if args is None else list(args),
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
             try:
                 nodes = list(make_nodes())
             except (GearSimError, ParameterException) as error:
                 print(f"{name}: error: {error}", file=sys.stderr)
                 return 2
-        if stopped:
-            return 0
-        install_signal_handlers(SignalHandlerOptions.ALL)
-        executor = SingleThreadedExecutor()
-        try:
-            for node in nodes:
-                executor.add_node(node)
-            executor.spin()
-        except RCLError:
-            # SIGINT shuts the context down from the signal handler; if that lands while the
-            # executor builds its wait set, rclpy raises this instead of ExternalShutdownException.
-            if rclpy.ok():
-                raise
+            executor = SingleThreadedExecutor()
+            try:
+                for node in nodes:
+                    executor.add_node(node)
+                spin_until(executor, lambda: not stopped)
+            finally:
+                executor.shutdown()
         finally:
-            executor.shutdown()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return 0

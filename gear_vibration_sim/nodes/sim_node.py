@@ -72,7 +72,7 @@ from gear_vibration_sim.numerics.operating import OperatingProfile
 from gear_vibration_sim.units import NS_PER_S
 
 from .parameters import descriptor, integers_as_doubles
-from .runner import default_gearbox_name, publishing_until_shutdown
+from .runner import default_gearbox_name
 
 NODE_NAME = "sim"
 #: Read-only parameters of the operating profile (``operating.OperatingProfile``'s fields).
@@ -370,17 +370,16 @@ class SimNode(Node):
                 self._block_timer.reset()
             return
         due = blocks_due(tick_ns - self._start_ns, self._rate, self.block_samples) - self.blocks_published
-        with publishing_until_shutdown(self.context):
-            for _ in range(min(due, self._max_blocks_per_tick)):
-                block = self._next_block()
-                # The state first: a subscriber knows what a block shows when the block arrives.
-                for truth in self._due_truth:
-                    self._topic_publishers[TRUTH_TOPIC].publish(truth)
-                self._due_truth.clear()
-                for topic, msg, _ in self._builder.build(block):
-                    self._topic_publishers[topic].publish(msg)
-                self.blocks_published += 1
-                self.samples_published += len(block)
+        for _ in range(min(due, self._max_blocks_per_tick)):
+            block = self._next_block()
+            # The state first: a subscriber knows what a block shows when the block arrives.
+            for truth in self._due_truth:
+                self._topic_publishers[TRUTH_TOPIC].publish(truth)
+            self._due_truth.clear()
+            for topic, msg, _ in self._builder.build(block):
+                self._topic_publishers[topic].publish(msg)
+            self.blocks_published += 1
+            self.samples_published += len(block)
         end_ns = clock.now().nanoseconds
         if end_ns - tick_ns > self._block_period_ns:
             self.overruns += 1
@@ -413,8 +412,7 @@ class SimNode(Node):
         values = {"lag_s": lag_s, "overruns": self.overruns, "blocks_published": self.blocks_published,
                   "samples_published": self.samples_published, **operating_point(self._engine),
                   "cpu_percent": cpu_percent, "seed": self.seed}
-        with publishing_until_shutdown(self.context):
-            self._topic_publishers[DIAGNOSTICS_TOPIC].publish(
-                diagnostics_message(now_ns, self.gearbox_name, level, message, values))
-            if self._truth.latest is not None:
-                self._topic_publishers[TRUTH_TOPIC].publish(self._truth.latest)
+        self._topic_publishers[DIAGNOSTICS_TOPIC].publish(
+            diagnostics_message(now_ns, self.gearbox_name, level, message, values))
+        if self._truth.latest is not None:
+            self._topic_publishers[TRUTH_TOPIC].publish(self._truth.latest)
