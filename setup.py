@@ -34,7 +34,7 @@ setup(
         # Each package's share holds its own configuration (the gear pairs belong to the simulator).
         ("share/gear_vibration_sim/config", ["config/paper_table2.yaml", "config/sim.yaml"]),
         ("share/gear_vibration_sim/config/scenarios", ["config/scenarios/smoke.yaml"]),
-        ("share/gear_monitor/config", ["config/monitor.yaml"]),
+        ("share/gear_monitor/config", ["config/monitor.yaml", "config/foxglove_layout.json"]),
     ] + [(f"lib/{package}", sorted(glob(f"ros2_executables/{package}/*")))
          for package in ROS_PACKAGES if glob(f"ros2_executables/{package}/*")],
     install_requires=[

@@ -5,7 +5,7 @@
    included, and its real-time factor D / wall), and from the ``--out`` run's report the time
    spent simulating (``simulate_s``) and writing (``write_s``) and their ratio.
 2. In process, the same blocks written two ways, each timed on the thread's CPU clock and on
-   the wall clock: the writer of today (``McapRunWriter``: blocks and dashboard messages
+   the wall clock: the writer of today (``McapRunWriter``: blocks and level messages
    encoded in batches, ``BagWriter.write_batch``, chunks uncompressed) and the former path as the baseline
    (each message built by rclpy, ``serialize_message``, and added one by one to the reference
    ``mcap.writer.Writer`` with zstd), against advancing the engine for those blocks.
@@ -46,12 +46,12 @@ def former_writer(path: Path, engine, blocks) -> None:
     from gear_vibration_sim.messages.block_msg import block_to_msg
     from gear_vibration_sim.messages.topics import BLOCK_TOPIC, MessageBuilder, topic_layout
 
-    builder = MessageBuilder.for_engine(engine, "gearbox", 800.0, 0)
+    builder = MessageBuilder.for_engine(engine, "gearbox", 0)
     with open(path, "wb") as stream:
         writer = Writer(stream, compression=CompressionType.ZSTD)
         writer.start(profile="ros2", library="baseline")
         channels = {}
-        for spec in topic_layout(engine.sample_rate, len(blocks[0]), builder.dashboard_rate_hz):
+        for spec in topic_layout(engine.sample_rate, len(blocks[0])):
             name = message_type_name(spec.msg_type)
             schema = writer.register_schema(name, "ros2msg", ros2msg_schema(name).encode())
             channels[spec.name] = writer.register_channel(spec.name, "cdr", schema)

@@ -2,7 +2,7 @@
 
 Each gearbox is a publisher process (this file, ``publish`` mode) sending what the simulator
 sends by default: 25.6 kHz x 18 float64 channels in 50 ms PointCloud2 blocks (20 messages/s of
-184 kB) and five dashboard topics at 800 Hz (AccelStamped x 2, Vector3Stamped x 3), all reliable
+184 kB) and the seven per-revolution level topics at 2400 rpm (Vector3Stamped, 40 Hz), all reliable
 with 1 s of history.
 For one and for four gearboxes (namespaces ``/bench_gb<i>``) the recorder
 (``python -m gear_monitor.cli.main record``) records them; the run prints messages published versus
@@ -36,18 +36,19 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_vibration_sim.messages.topics import DEFAULT_DASHBOARD_RATE_HZ
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
+from gear_vibration_sim.messages.topics import LEVEL_TOPICS
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_BLOCK_DURATION_S,
+    DEFAULT_SAMPLE_RATE_HZ,
+    DEFAULT_SPEED_RPM,
+)
 
 BLOCK_SAMPLES = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)
 CHANNELS = 18
 BLOCK_RATE_HZ = 1.0 / DEFAULT_BLOCK_DURATION_S
-DASHBOARD_RATE_HZ = DEFAULT_DASHBOARD_RATE_HZ
-DASHBOARD_TOPICS = {"dashboard/pinion_accel": "geometry_msgs/msg/AccelStamped",
-                    "dashboard/gear_accel": "geometry_msgs/msg/AccelStamped",
-                    "dashboard/pinion_displacement": "geometry_msgs/msg/Vector3Stamped",
-                    "dashboard/gear_displacement": "geometry_msgs/msg/Vector3Stamped",
-                    "dashboard/mesh": "geometry_msgs/msg/Vector3Stamped"}
+#: One level message per topic and revolution at the default speed (a multiple of the block rate).
+LEVEL_RATE_HZ = DEFAULT_SPEED_RPM / 60.0
+LEVEL_TYPES = {topic: "geometry_msgs/msg/Vector3Stamped" for topic in LEVEL_TOPICS}
 BLOCK_TOPIC = ("vibration/block", "sensor_msgs/msg/PointCloud2")
 _PUBLISHING = "PUBLISHING"
 _RESULT = "RESULT "
@@ -56,14 +57,14 @@ _NS = 1_000_000_000
 
 def topics_of(namespace: str) -> dict[str, str]:
     """Absolute topic -> type of one gearbox."""
-    relative = dict([BLOCK_TOPIC], **DASHBOARD_TOPICS)
+    relative = dict([BLOCK_TOPIC], **LEVEL_TYPES)
     return {f"{namespace}/{name}": type_name for name, type_name in relative.items()}
 
 
 def stream_messages(seed: int, variants: int = 8):
     """Block messages (several, and different per ``seed``, so that zstd meets no repeated block
-    within a 1 MiB chunk) and one message of each dashboard topic, as the publisher sends them."""
-    from geometry_msgs.msg import AccelStamped, Vector3Stamped
+    within a 1 MiB chunk) and one message of each level topic, as the publisher sends them."""
+    from geometry_msgs.msg import Vector3Stamped
 
     from gear_vibration_sim.messages.block_msg import block_to_msg
     from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
@@ -75,9 +76,8 @@ def stream_messages(seed: int, variants: int = 8):
               + 1e-3 * rng.normal(size=(variants, BLOCK_SAMPLES, CHANNELS)))
     blocks = [block_to_msg(table, 0, "bench", channel_names=CHANNEL_NAMES[:CHANNELS])
               for table in tables]
-    dashboard = {name: (AccelStamped() if "accel" in name else Vector3Stamped())
-                 for name in DASHBOARD_TOPICS}
-    return blocks, dashboard
+    levels = {name: Vector3Stamped() for name in LEVEL_TYPES}
+    return blocks, levels
 
 
 # --- processes -----------------------------------------------------------------------------------
@@ -90,14 +90,14 @@ def _publish(namespace: str, duration_s: float) -> int:
 
     rclpy.init()
     node = rclpy.create_node("bench_publisher", namespace=namespace)
-    blocks, dashboard = stream_messages(zlib.crc32(namespace.encode()))
+    blocks, levels = stream_messages(zlib.crc32(namespace.encode()))
     # Histories of 1 s, as the simulator's publishers keep (its BURST_S).
     block_publisher = node.create_publisher(PointCloud2, BLOCK_TOPIC[0],
                                             QoSProfile(depth=round(BLOCK_RATE_HZ)))
-    dashboard_publishers = {name: node.create_publisher(type(msg), name,
-                                                        QoSProfile(depth=round(DASHBOARD_RATE_HZ)))
-                            for name, msg in dashboard.items()}
-    publishers = [block_publisher, *dashboard_publishers.values()]
+    level_publishers = {name: node.create_publisher(type(msg), name,
+                                                        QoSProfile(depth=round(LEVEL_RATE_HZ)))
+                            for name, msg in levels.items()}
+    publishers = [block_publisher, *level_publishers.values()]
     deadline = time.monotonic() + 30.0
     while not all(p.get_subscription_count() for p in publishers):
         if time.monotonic() > deadline:
@@ -106,17 +106,17 @@ def _publish(namespace: str, duration_s: float) -> int:
         time.sleep(0.02)
     time.sleep(0.3)
     print(_PUBLISHING, flush=True)
-    ticks_per_block = round(DASHBOARD_RATE_HZ / BLOCK_RATE_HZ)
-    ticks = round(duration_s * DASHBOARD_RATE_HZ)
+    ticks_per_block = round(LEVEL_RATE_HZ / BLOCK_RATE_HZ)
+    ticks = round(duration_s * LEVEL_RATE_HZ)
     cpu0, start = time.process_time(), time.monotonic()
     for tick in range(ticks):
-        delay = start + tick / DASHBOARD_RATE_HZ - time.monotonic()
+        delay = start + tick / LEVEL_RATE_HZ - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-        stamp_sec, stamp_ns = divmod(tick * 1_000_000, _NS)
-        for name, msg in dashboard.items():
+        stamp_sec, stamp_ns = divmod(round(tick * _NS / LEVEL_RATE_HZ), _NS)
+        for name, msg in levels.items():
             msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_sec, stamp_ns
-            dashboard_publishers[name].publish(msg)
+            level_publishers[name].publish(msg)
         if tick % ticks_per_block == 0:
             block = blocks[tick // ticks_per_block % len(blocks)]
             block.header.stamp.sec, block.header.stamp.nanosec = stamp_sec, stamp_ns
@@ -125,7 +125,7 @@ def _publish(namespace: str, duration_s: float) -> int:
     cpu = time.process_time() - cpu0
     time.sleep(1.0)  # reliable deliveries still in flight
     sent = {f"{node.get_namespace()}/{BLOCK_TOPIC[0]}": -(-ticks // ticks_per_block)}
-    sent.update({f"{node.get_namespace()}/{name}": ticks for name in dashboard})
+    sent.update({f"{node.get_namespace()}/{name}": ticks for name in levels})
     print(_RESULT + json.dumps({"sent": sent, "cpu_share": cpu / wall, "wall_s": wall}),
           flush=True)
     node.destroy_node()
@@ -245,25 +245,25 @@ def bench_writer_baseline(duration_s: float, directory: Path) -> dict:
 
     from gear_vibration_sim.bag.writer import BagWriter
 
-    blocks, dashboard = stream_messages(0)
+    blocks, levels = stream_messages(0)
     block_bytes = [serialize_message(block) for block in blocks]
-    dashboard_bytes = {f"/g/{name}": serialize_message(msg) for name, msg in dashboard.items()}
-    ticks = round(duration_s * DASHBOARD_RATE_HZ)
-    ticks_per_block = round(DASHBOARD_RATE_HZ / BLOCK_RATE_HZ)
+    level_bytes = {f"/g/{name}": serialize_message(msg) for name, msg in levels.items()}
+    ticks = round(duration_s * LEVEL_RATE_HZ)
+    ticks_per_block = round(LEVEL_RATE_HZ / BLOCK_RATE_HZ)
     cpu0 = time.process_time()
     with BagWriter(directory / "baseline.mcap") as bag:
         bag.add_topic(f"/g/{BLOCK_TOPIC[0]}", BLOCK_TOPIC[1])
-        for name in dashboard_bytes:
-            bag.add_topic(name, DASHBOARD_TOPICS[name[3:]])
+        for name in level_bytes:
+            bag.add_topic(name, LEVEL_TYPES[name[3:]])
         for tick in range(ticks):
-            t = tick * 1_000_000
-            for name, data in dashboard_bytes.items():
+            t = round(tick * _NS / LEVEL_RATE_HZ)
+            for name, data in level_bytes.items():
                 bag.write(name, data, t)
             if tick % ticks_per_block == 0:
                 bag.write(f"/g/{BLOCK_TOPIC[0]}",
                           block_bytes[tick // ticks_per_block % len(block_bytes)], t)
     cpu = time.process_time() - cpu0
-    messages = ticks * len(dashboard_bytes) + -(-ticks // ticks_per_block)
+    messages = ticks * len(level_bytes) + -(-ticks // ticks_per_block)
     return {"cpu_s_per_sim_s": cpu / duration_s, "us_per_message": 1e6 * cpu / messages,
             "bytes_per_s": (directory / "baseline.mcap").stat().st_size / duration_s}
 
@@ -288,7 +288,7 @@ def bench_replay(path: Path) -> dict:
         listener.wait(30)
     rows = {}
     for label, names in ((f"block ({BLOCK_RATE_HZ:g} Hz)", [n for n in topics if n.endswith(BLOCK_TOPIC[0])]),
-                         (f"dashboard ({DASHBOARD_RATE_HZ:g} Hz)", [n for n in topics if "dashboard" in n])):
+                         (f"levels ({LEVEL_RATE_HZ:g} Hz)", [n for n in topics if "/dashboard/levels/" in n])):
         errors, missing = [], 0
         for name in names:
             got, want = np.array(received[name]), np.array(log_times[name])

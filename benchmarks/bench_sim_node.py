@@ -1,8 +1,8 @@
 """CPU share of the ``sim`` node at the default rate, and the highest sample rate it keeps up with.
 
 For each sample rate the node runs as its own process (``python -m gear_vibration_sim.cli.run``,
-dashboard at its default 800 Hz) with one subscriber process receiving the block stream and every
-dashboard and tach topic, as a monitor and a dashboard would. After a warm-up it is measured for
+its defaults otherwise) with one subscriber process receiving the block stream and every
+level and tach topic, as a monitor and a dashboard would. After a warm-up it is measured for
 ``--duration`` seconds:
 
 * CPU: the node process's user + system time from ``/proc/<pid>/stat`` over wall time (fraction of
@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from ros_harness import RosProcess, TopicRecorder  # noqa: E402
 
-from gear_vibration_sim.messages.topics import DEFAULT_DASHBOARD_RATE_HZ, MessageBuilder
+from gear_vibration_sim.messages.topics import LEVEL_TOPICS, MessageBuilder
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
@@ -45,11 +45,7 @@ NAMESPACE = "/bench_sim"
 BLOCK_DURATION_S = 0.05
 SUBSCRIBED = {
     "vibration/block": "sensor_msgs/msg/PointCloud2",
-    "dashboard/pinion_accel": "geometry_msgs/msg/AccelStamped",
-    "dashboard/gear_accel": "geometry_msgs/msg/AccelStamped",
-    "dashboard/pinion_displacement": "geometry_msgs/msg/Vector3Stamped",
-    "dashboard/gear_displacement": "geometry_msgs/msg/Vector3Stamped",
-    "dashboard/mesh": "geometry_msgs/msg/Vector3Stamped",
+    **{topic: "geometry_msgs/msg/Vector3Stamped" for topic in LEVEL_TOPICS},
     "tach": "sensor_msgs/msg/TimeReference",
 }
 _CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
@@ -72,7 +68,7 @@ def in_process_cpu_per_simulated_s(sample_rate_hz: float, seconds: float) -> tup
     for _ in range(blocks):
         engine.advance(block)
     engine_only = (time.process_time() - start) / (blocks * BLOCK_DURATION_S)
-    builder = MessageBuilder.for_engine(engine, "gearbox", DEFAULT_DASHBOARD_RATE_HZ, 0)   # the node's
+    builder = MessageBuilder.for_engine(engine, "gearbox", 0)
     builder.build(engine.advance(block))
     start = time.process_time()
     for _ in range(blocks):
@@ -116,9 +112,9 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=10.0, help="measured seconds per rate")
     parser.add_argument("--rates", type=float, nargs="+",
                         default=[DEFAULT_SAMPLE_RATE_HZ, 51_200.0, 76_800.0, 100_000.0],
-                        help="sample rates, Hz; the default dashboard rate must divide each")
+                        help="sample rates, Hz")
     args = parser.parse_args()
-    print(f"sim node, one subscriber of blocks + dashboard + tach, {args.duration:g} s per rate; "
+    print(f"sim node, one subscriber of blocks + levels + tach, {args.duration:g} s per rate; "
           f"CPU as a fraction of one core ({os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
     print(f"{'rate Hz':>9} {'engine':>8} {'+msgs':>8} {'node':>8} {'node/engine':>12} "
           f"{'node/+msgs':>11} {'worst lag s':>12} {'overruns':>9}  real time")

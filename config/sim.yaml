@@ -9,7 +9,6 @@
     # gearbox_name: gearbox1    # default: the namespace without '/', or "gearbox"
     sample_rate_hz: 25600.0     # Hz
     block_duration_s: 0.05      # s per vibration/block message (1280 samples at 25.6 kHz)
-    dashboard_rate_hz: 800.0    # Hz; must divide sample_rate_hz
     seed: -1                    # noise and profile seed; -1 = random (the seed used is logged)
     # Operating profile (docs/dynamics.md, "Operating conditions"): speed and torque vary about
     # their set points; fractions are half widths of the band, 0 = off (the default).

@@ -56,7 +56,7 @@ def _help_defaults() -> dict[str, float]:
 
 def test_a_gear_sim_run_process_publishes_contiguous_blocks_with_the_stated_defaults():
     defaults = _help_defaults()
-    assert {"speed_rpm", "crack_angle_deg", "block_duration_s", "dashboard_rate_hz", "seed"} <= set(defaults)
+    assert {"speed_rpm", "crack_angle_deg", "block_duration_s", "seed"} <= set(defaults)
     with TopicRecorder({BLOCKS: "sensor_msgs/msg/PointCloud2"}) as recorder:
         node = RosProcess.python_module(CLI, ["run", "--ros-args", "-r", f"__ns:={NAMESPACE}",
                                               "-p", "speed_rpm:=3000.0"])

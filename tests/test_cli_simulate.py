@@ -52,7 +52,7 @@ def test_out_writes_the_live_nodes_messages(tmp_path):
         counts = {c.topic: c.msgcount for c in reader.connections}
         assert counts["/vibration/block"] == 10          # 0.5 s in 50 ms blocks
         assert counts["/tach"] == 20                      # one pulse per revolution, 2400 rpm
-        assert "/dashboard/mesh" in counts and "/diagnostics" in counts
+        assert "/dashboard/levels/mesh_deflection_m" in counts and "/diagnostics" in counts
     existing = gear_sim("simulate", "--duration-s", "0.1", "--out", str(out), check=False)
     assert existing.returncode == 2 and "Traceback" not in existing.stderr
 

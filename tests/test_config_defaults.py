@@ -8,7 +8,6 @@ import yaml
 
 from gear_monitor.detection.detector import DetectorConfig
 from gear_monitor.detection.resampling import DEFAULT_POINTS_PER_REVOLUTION
-from gear_vibration_sim.messages.topics import DEFAULT_DASHBOARD_RATE_HZ
 from gear_vibration_sim.numerics.limits import (
     DEFAULT_BLOCK_DURATION_S,
     DEFAULT_NOISE_STD,
@@ -27,11 +26,9 @@ def _parameters(name: str, node: str) -> dict:
 def test_sim_yaml_holds_the_simulators_defaults():
     parameters = _parameters("sim.yaml", "/**")
     assert {name: parameters[name] for name in (
-        "sample_rate_hz", "block_duration_s", "dashboard_rate_hz", "speed_rpm", "torque_Nm",
-        "noise_std")} == {
+        "sample_rate_hz", "block_duration_s", "speed_rpm", "torque_Nm", "noise_std")} == {
         "sample_rate_hz": DEFAULT_SAMPLE_RATE_HZ, "block_duration_s": DEFAULT_BLOCK_DURATION_S,
-        "dashboard_rate_hz": DEFAULT_DASHBOARD_RATE_HZ, "speed_rpm": DEFAULT_SPEED_RPM,
-        "torque_Nm": DEFAULT_TORQUE_NM, "noise_std": DEFAULT_NOISE_STD}
+        "speed_rpm": DEFAULT_SPEED_RPM, "torque_Nm": DEFAULT_TORQUE_NM, "noise_std": DEFAULT_NOISE_STD}
 
 
 def test_monitor_yaml_holds_the_detectors_defaults():

@@ -29,16 +29,18 @@ from ros_harness import ParameterClient, RosProcess, TopicRecorder
 from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.detection.detector import DetectorConfig
+from gear_monitor.detection.indicators import INDICATOR_NAMES
 from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor
 from gear_monitor.detection.stream_events import StreamEvent, StreamEventKind
 from gear_monitor.messages.status import reported_operating_point, status_name
+from gear_monitor.messages.topics import SCORE_TOPIC, indicator_topic
 from gear_monitor.offline.analysis import learn_baseline
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.diagnostics import diagnostics_message, operating_point
 from gear_vibration_sim.messages.run_writer import write_mcap
-from gear_vibration_sim.messages.topics import DEFAULT_DASHBOARD_RATE_HZ, MessageBuilder
+from gear_vibration_sim.messages.topics import MessageBuilder
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import (
@@ -58,6 +60,7 @@ CRACK_ONSET_S = 6.0
 STALE_TIMEOUT_S = 1.0
 BLOCK = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)   # samples per block
 ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
+VECTOR = "geometry_msgs/msg/Vector3Stamped"
 
 # A late dashboard: subscribes transient-local to the alarm topic and prints the first message.
 LATE_SUBSCRIBER = r"""
@@ -145,6 +148,8 @@ class TestCrack:
     ALARM = f"{NAMESPACE}/monitor/alarm"
     INDICATORS = f"{NAMESPACE}/monitor/indicators"
     BLOCKS = f"{NAMESPACE}/vibration/block"
+    SCORE = f"{NAMESPACE}/{SCORE_TOPIC}"
+    INDICATOR_TOPICS = {name: f"/gb_crack/{indicator_topic(name)}" for name in INDICATOR_NAMES}
 
     @pytest.fixture(scope="class")
     @classmethod
@@ -152,7 +157,8 @@ class TestCrack:
         """Run the scenario; the monitor is left running for the tests that talk to it."""
         recorder = TopicRecorder({"/diagnostics": ARRAY, cls.ALARM: ARRAY,
                                   cls.INDICATORS: ARRAY,
-                                  cls.BLOCKS: "sensor_msgs/msg/PointCloud2"})
+                                  cls.BLOCKS: "sensor_msgs/msg/PointCloud2",
+                                  **{topic: VECTOR for topic in (cls.SCORE, *cls.INDICATOR_TOPICS.values())}})
         monitor = start_monitor(cls.NAMESPACE, baseline_file)
         sim = start_sim(cls.NAMESPACE, 2, "-p", f"crack_schedule_times_s:=[{CRACK_ONSET_S}]",
                         "-p", "crack_schedule_depths_mm:=[1.5]")
@@ -208,6 +214,30 @@ class TestCrack:
         assert received_ns <= next_window.receive_ns
         error_window = next(m.msg for m in windows if stamp_ns(m.msg) == transition_ns)
         assert float(values_of(error_window.status[0])["score"]) >= CONFIG.alarm.k_immediate
+
+    def test_numeric_topics_carry_each_windows_indicators_z_scores_and_score(self, run):
+        """The plot-friendly per-window topics hold the numbers of the window's status, stamped
+        alike; the score topic's level and the fired flags turn with the crack."""
+        windows = {stamp_ns(m.msg): values_of(m.msg.status[0])
+                   for m in run["recorder"].messages(self.INDICATORS)}
+        scores = {stamp_ns(m.msg): m.msg for m in run["recorder"].messages(self.SCORE)}
+        common = sorted(set(windows) & set(scores))
+        assert len(common) >= 0.8 * len(windows) and len(common) >= 10
+        for stamp in common:
+            values, score = windows[stamp], scores[stamp].vector
+            assert score.x == pytest.approx(float(values["score"]), rel=1e-5, nan_ok=True)
+            assert score.y == int(values["severity"])
+            assert scores[stamp].header.frame_id == self.GEARBOX
+        assert {scores[s].vector.z for s in common} >= {float(DiagnosticStatus.OK[0]),
+                                                        float(DiagnosticStatus.ERROR[0])}
+        for name, topic in self.INDICATOR_TOPICS.items():
+            levels = {stamp_ns(m.msg): m.msg.vector for m in run["recorder"].messages(topic)}
+            assert set(common) <= set(levels), name
+            for stamp in common:
+                values = windows[stamp]
+                assert levels[stamp].x == pytest.approx(float(values[name]), rel=1e-5), name
+                assert levels[stamp].y == pytest.approx(float(values[f"{name}_z"]), rel=1e-5, abs=1e-9), name
+                assert levels[stamp].z == (1.0 if name in values["fired"].split(",") else 0.0), name
 
     def test_diagnostics_carry_every_indicator_and_its_z_score(self, run):
         statuses = [s for _, s in monitor_statuses(run["recorder"].messages("/diagnostics"),
@@ -374,7 +404,7 @@ def _report(monitor: StreamMonitor, msg: DiagnosticArray, gearbox: str = "gb") -
 
 
 def _blocks(engine: StreamingEngine, seconds: float, gearbox: str, start_ns: int = 0):
-    builder = MessageBuilder.for_engine(engine, gearbox, DEFAULT_DASHBOARD_RATE_HZ, start_ns)
+    builder = MessageBuilder.for_engine(engine, gearbox, start_ns)
     for _ in range(round(seconds / DEFAULT_BLOCK_DURATION_S)):
         block = engine.advance(BLOCK)
         yield block, decode_block(builder.build(block)[0][1])

@@ -30,7 +30,7 @@ pytestmark = pytest.mark.ros
 
 BLOCK_SAMPLES = 100
 RATES_HZ = {"block": 20.0, "accel": 200.0, "diag": 5.0}
-RELATIVE_TOPICS = {"block": "vibration/block", "accel": "dashboard/pinion_accel",
+RELATIVE_TOPICS = {"block": "vibration/block", "accel": "sensor/accel",
                    "diag": "/diagnostics", "config": "config"}
 CONFIG_TEXT = "gear config v1"
 _SENT_PREFIX = "SENT "
@@ -267,7 +267,7 @@ def test_sigterm_topic_list_and_split_by_duration(tmp_path):
     namespace = "/rec_split"
     path = tmp_path / "split.mcap"
     with start_publisher(namespace, ["block", "accel"], 2.5) as publisher, \
-            start_recorder("-o", str(path), "--topics", "vibration/block", "dashboard/pinion_accel",
+            start_recorder("-o", str(path), "--topics", "vibration/block", "sensor/accel",
                            "--max-duration", "1", "--compression", "zstd",
                            "--ros-args", "-r", f"__ns:={namespace}") as recorder:
         sent = sent_counts(publisher)
@@ -365,7 +365,7 @@ def test_records_the_simulator_node(tmp_path):
             by_topic.setdefault(connection.topic, []).append(
                 reader.deserialize(raw, connection.msgtype))
     blocks = by_topic[f"{namespace}/vibration/block"]
-    assert len(blocks) >= 10 and f"{namespace}/dashboard/pinion_accel" in by_topic
+    assert len(blocks) >= 10 and f"{namespace}/dashboard/levels/pinion_y_acc_m_s2" in by_topic
     # Sample indices run on from block to block: no block was lost between two recorded ones.
     first_column = [np.frombuffer(b.data.tobytes(), "<f8").reshape(b.width, -1)[:, 0]
                     for b in blocks]

@@ -24,7 +24,7 @@ from sensor_msgs.msg import PointField
 
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.block_msg import msg_to_block
-from gear_vibration_sim.messages.topics import MessageBuilder, topic_layout
+from gear_vibration_sim.messages.topics import LEVEL_TOPICS, MessageBuilder, topic_layout
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.runner import default_gearbox_name
@@ -39,18 +39,13 @@ SEED = 7
 #: The node runs at these rates here (not its defaults): the figures below are of a 20 kHz run.
 RATE = 20_000.0
 BLOCK = 1000
-DASHBOARD_RATE = 1000.0
 SAMPLE_NS = 10**9 // round(RATE)          # exact at 20 kHz
-RATE_ARGS = ["-p", f"sample_rate_hz:={RATE}", "-p", f"dashboard_rate_hz:={DASHBOARD_RATE}"]
+RATE_ARGS = ["-p", f"sample_rate_hz:={RATE}"]
 SCHEDULE_SAMPLE = 40_250                  # 2.0125 s
 NODE_MODULE = "gear_vibration_sim.cli.run"
 TOPICS = {
     f"{NAMESPACE}/vibration/block": "sensor_msgs/msg/PointCloud2",
-    f"{NAMESPACE}/dashboard/pinion_accel": "geometry_msgs/msg/AccelStamped",
-    f"{NAMESPACE}/dashboard/gear_accel": "geometry_msgs/msg/AccelStamped",
-    f"{NAMESPACE}/dashboard/pinion_displacement": "geometry_msgs/msg/Vector3Stamped",
-    f"{NAMESPACE}/dashboard/gear_displacement": "geometry_msgs/msg/Vector3Stamped",
-    f"{NAMESPACE}/dashboard/mesh": "geometry_msgs/msg/Vector3Stamped",
+    **{f"{NAMESPACE}/{topic}": "geometry_msgs/msg/Vector3Stamped" for topic in LEVEL_TOPICS},
     f"{NAMESPACE}/tach": "sensor_msgs/msg/TimeReference",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
@@ -139,8 +134,8 @@ def reference(run, paper_pair):
     blocks, _ = _simulate(paper_pair, n_samples, schedule + [(changed, RootCrack.from_mm_deg(2.0, 50.0))])
     first = received[0][1]
     start_ns = first.stamp_ns - _first_index(first) * SAMPLE_NS
-    builder = MessageBuilder.for_engine(engine, NAMESPACE.strip("/"), DASHBOARD_RATE, start_ns)
-    types = {spec.name: spec.msg_type for spec in topic_layout(RATE, BLOCK, DASHBOARD_RATE)}
+    builder = MessageBuilder.for_engine(engine, NAMESPACE.strip("/"), start_ns)
+    types = {spec.name: spec.msg_type for spec in topic_layout(RATE, BLOCK)}
     built = [(topic, deserialize_message(data, types[topic]), stamp)
              for block in unchanged if block.start_index < changed
              for topic, data, stamp in builder.build(block)]
@@ -225,7 +220,7 @@ def test_block_values_equal_the_engine_run_here_with_the_same_seed(run, referenc
 
 
 @pytest.mark.ros
-def test_dashboard_and_tach_equal_the_message_builders(run, reference):
+def test_levels_and_tach_equal_the_message_builders(run, reference):
     expected = {(f"{NAMESPACE}/{topic}", _stamp_ns(topic, msg)): msg
                 for topic, msg, _ in reference["built"] if topic != "vibration/block"}
     compared = 0
@@ -235,7 +230,7 @@ def test_dashboard_and_tach_equal_the_message_builders(run, reference):
             if key in expected:
                 assert message.msg == expected[key], topic
                 compared += 1
-    assert compared >= 5 * 1500                     # 1.5 s or more of each dashboard stream
+    assert compared >= len(LEVEL_TOPICS) * 60       # 1.5 s or more of each level stream (40 rev/s)
     assert any(topic.endswith("tach") for topic, _ in expected)
 
 

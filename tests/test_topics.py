@@ -8,7 +8,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import AccelStamped, Vector3Stamped
+from geometry_msgs.msg import Vector3Stamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
@@ -17,39 +17,31 @@ from sensor_msgs.msg import PointCloud2, TimeReference
 from gear_vibration_sim.bag.errors import BagExistsError
 from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
 from gear_vibration_sim.bag.reader import BagReader
-from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.run_writer import McapRunWriter, write_mcap
 from gear_vibration_sim.messages.topics import (
     BLOCK_TOPIC,
-    DEFAULT_DASHBOARD_RATE_HZ,
     DIAGNOSTICS_TOPIC,
-    GEAR_ACCEL_TOPIC,
-    GEAR_DISPLACEMENT_TOPIC,
-    MESH_TOPIC,
-    PINION_ACCEL_TOPIC,
-    PINION_DISPLACEMENT_TOPIC,
+    LEVEL_TOPICS,
     TACH_TOPIC,
     BlockSequenceError,
     MessageBuilder,
-    StampedVectorsCdr,
     TimeReferenceCdr,
-    dashboard_decimation,
+    Vector3StampedCdr,
+    level_topic,
+    published_topics,
     topic_layout,
 )
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
+from gear_vibration_sim.numerics.revolution_levels import LEVEL_CHANNELS
 
 RATE = DEFAULT_SAMPLE_RATE_HZ                     # the engine's, as the node's, default output rate
-DASHBOARD_RATE = DEFAULT_DASHBOARD_RATE_HZ
 BLOCK = round(RATE * DEFAULT_BLOCK_DURATION_S)   # samples per 50 ms block
-GROUP = round(RATE / DASHBOARD_RATE)             # samples averaged into one dashboard message
 START_NS = 1_700_000_000_123_456_789
-DASHBOARD_TOPICS = (PINION_ACCEL_TOPIC, GEAR_ACCEL_TOPIC, PINION_DISPLACEMENT_TOPIC,
-                    GEAR_DISPLACEMENT_TOPIC, MESH_TOPIC)
-R_BP, R_BG = 0.0235, 0.0282
 
 
 def _stamp_ns(samples: float) -> int:
@@ -57,16 +49,15 @@ def _stamp_ns(samples: float) -> int:
     return START_NS + math.floor(Fraction(samples) * 10**9 / Fraction(RATE) + Fraction(1, 2))
 
 
-def _builder(rate: float = RATE, dashboard_rate: float = DASHBOARD_RATE, start_ns: int = START_NS) -> MessageBuilder:
-    return MessageBuilder("gb7", dashboard_rate, start_ns, sample_rate_hz=rate,
-                          pinion_base_radius_m=R_BP, gear_base_radius_m=R_BG)
+def _builder(rate: float = RATE, start_ns: int = START_NS) -> MessageBuilder:
+    return MessageBuilder("gb7", start_ns, sample_rate_hz=rate)
 
 
 def _synthetic_block(start: int, columns: np.ndarray, rate: float = RATE) -> SimulationBlock:
     return SimulationBlock(start, rate, columns, np.zeros((len(columns), 6)))
 
 
-_TYPES = {spec.name: spec.msg_type for spec in topic_layout(RATE, BLOCK, DASHBOARD_RATE)}
+_TYPES = {spec.name: spec.msg_type for spec in topic_layout(RATE, BLOCK)}
 
 
 def _by_topic(messages, topic):
@@ -84,12 +75,14 @@ def engine_blocks(paper_pair):
 
 
 def test_topics_are_relative_except_diagnostics_and_qos_is_reliable_with_one_second_of_history():
-    layout = {spec.name: spec for spec in topic_layout(RATE, BLOCK, DASHBOARD_RATE)}
+    layout = {spec.name: spec for spec in topic_layout(RATE, BLOCK)}
+    levels = {f"dashboard/levels/{name}": Vector3Stamped for name in (
+        "pinion_x_acc_m_s2", "pinion_y_acc_m_s2", "pinion_theta_acc_rad_s2",
+        "gear_x_acc_m_s2", "gear_y_acc_m_s2", "gear_theta_acc_rad_s2", "mesh_deflection_m")}
     assert {name: spec.msg_type for name, spec in layout.items()} == {
-        "vibration/block": PointCloud2, "dashboard/pinion_accel": AccelStamped,
-        "dashboard/gear_accel": AccelStamped, "dashboard/pinion_displacement": Vector3Stamped,
-        "dashboard/gear_displacement": Vector3Stamped, "dashboard/mesh": Vector3Stamped,
+        "vibration/block": PointCloud2, **levels,
         "tach": TimeReference, "/diagnostics": DiagnosticArray, "sim/truth": DiagnosticArray}
+    assert published_topics() == tuple(layout)
     for spec in layout.values():
         assert spec.qos.reliability == ReliabilityPolicy.RELIABLE
         assert spec.qos.history == HistoryPolicy.KEEP_LAST
@@ -97,8 +90,8 @@ def test_topics_are_relative_except_diagnostics_and_qos_is_reliable_with_one_sec
                                        else DurabilityPolicy.VOLATILE)
     assert layout["sim/truth"].qos.depth == 1
     assert layout[BLOCK_TOPIC].qos.depth == 20              # 1 s of 50 ms blocks
-    assert layout[MESH_TOPIC].qos.depth == DASHBOARD_RATE   # 1 s of dashboard messages
-    assert layout[TACH_TOPIC].qos.depth == 334              # 1 s at 20 000 rpm
+    for topic in (TACH_TOPIC, *LEVEL_TOPICS):
+        assert layout[topic].qos.depth == 334               # 1 s of revolutions at 20 000 rpm
 
 
 def test_block_message_holds_the_block_stamped_at_its_first_sample(engine_blocks):
@@ -114,55 +107,92 @@ def test_block_message_holds_the_block_stamped_at_its_first_sample(engine_blocks
 
 def test_stamps_are_exact_over_long_runs():
     # 1e10 samples at 44.1 kHz: k * 1e9 / rate in floats would be off by microseconds.
-    builder = _builder(rate=44_100.0, dashboard_rate=44_100.0 / 49, start_ns=0)
+    builder = _builder(rate=44_100.0, start_ns=0)
     k = 10**10
     assert builder.sample_stamp_ns(k) == (k * 10**9 * 2 + 44_100) // (2 * 44_100)
 
 
-def test_dashboard_is_the_mean_of_each_group_stamped_at_its_centre():
+def _revolution_block(samples_per_revolution: list[int], rng) -> np.ndarray:
+    """Random channels whose pinion angle wraps after each given number of samples (the first
+    revolution starts at angle 0)."""
+    angles = np.concatenate([np.linspace(0.0, 2 * math.pi, n, endpoint=False) for n in samples_per_revolution])
+    columns = rng.standard_normal((len(angles), len(CHANNEL_NAMES)))
+    columns[:, CHANNEL_INDEX["pinion_angle_rad"]] = angles
+    return columns
+
+
+def test_levels_are_rms_peak_and_crest_factor_of_each_revolution_stamped_at_its_end():
     rng = np.random.default_rng(3)
-    columns = rng.standard_normal((5 * GROUP, len(CHANNEL_NAMES)))
-    columns[:, CHANNEL_INDEX["pinion_angle_rad"]] = np.linspace(0.1, 0.2, 5 * GROUP)
-    builder = _builder()
-    start = 2 * GROUP                                 # groups are counted from sample 0
-    messages = builder.build(_synthetic_block(start, columns))
-    groups = columns.reshape(5, GROUP, -1).mean(axis=1)
-    col = CHANNEL_INDEX
-
-    pinion_accel = _by_topic(messages, PINION_ACCEL_TOPIC)
-    assert len(pinion_accel) == 5
-    for g, (msg, stamp) in enumerate(pinion_accel):
-        assert stamp == _stamp_ns(start + GROUP * g + Fraction(GROUP - 1, 2))   # its centre
-        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10**9)
-        assert msg.header.frame_id == "gb7"
-        assert msg.accel.linear.x == pytest.approx(groups[g, col["pinion_x_acc_m_s2"]], abs=1e-15)
-        assert msg.accel.linear.y == pytest.approx(groups[g, col["pinion_y_acc_m_s2"]], abs=1e-15)
-        assert msg.accel.angular.z == pytest.approx(groups[g, col["pinion_theta_acc_rad_s2"]], abs=1e-15)
-        assert (msg.accel.linear.z, msg.accel.angular.x, msg.accel.angular.y) == (0.0, 0.0, 0.0)
-    (gear_displacement, _) = _by_topic(messages, GEAR_DISPLACEMENT_TOPIC)[2]
-    assert gear_displacement.vector.x == pytest.approx(groups[2, col["gear_x_m"]], abs=1e-15)
-    assert gear_displacement.vector.z == pytest.approx(R_BG * groups[2, col["gear_theta_rad"]], abs=1e-15)
-    (pinion_displacement, _) = _by_topic(messages, PINION_DISPLACEMENT_TOPIC)[0]
-    assert pinion_displacement.vector.z == pytest.approx(R_BP * groups[0, col["pinion_theta_rad"]], abs=1e-15)
-    (mesh, _) = _by_topic(messages, MESH_TOPIC)[4]
-    assert (mesh.vector.x, mesh.vector.y, mesh.vector.z) == pytest.approx(
-        (groups[4, col["mesh_deflection_m"]], groups[4, col["mesh_force_N"]],
-         groups[4, col["mesh_stiffness_N_m"]]), abs=1e-12)
+    lengths = [640, 597, 701, 650]              # four revolutions at slightly different speeds
+    columns = _revolution_block(lengths, rng)
+    columns[:3, CHANNEL_INDEX["mesh_deflection_m"]] = [7.0, -9.0, 1.0]   # a peak, and its sign
+    messages = _builder().build(_synthetic_block(0, columns))
+    pulses = [msg.time_ref for msg, _ in _by_topic(messages, TACH_TOPIC)]
+    assert len(pulses) == 4                     # at samples 0, 640, 1237, 1938
+    ends = np.cumsum(lengths)
+    for channel, topic in zip(LEVEL_CHANNELS, LEVEL_TOPICS):
+        assert topic == level_topic(channel) == f"dashboard/levels/{channel}"
+        levels = _by_topic(messages, topic)
+        assert len(levels) == 3                 # the fourth revolution is still in progress
+        for k, (msg, stamp) in enumerate(levels):
+            x = columns[ends[k] - lengths[k]:ends[k], CHANNEL_INDEX[channel]]
+            rms, peak = math.sqrt(np.mean(x * x)), np.max(np.abs(x))
+            assert (msg.vector.x, msg.vector.y, msg.vector.z) == pytest.approx((rms, peak, peak / rms), rel=1e-12)
+            # Stamped at the pulse that ends the revolution (that starts the next one).
+            assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (pulses[k + 1].sec, pulses[k + 1].nanosec)
+            assert stamp == pulses[k + 1].sec * 10**9 + pulses[k + 1].nanosec
+            assert msg.header.frame_id == "gb7"
+    first_mesh, _ = _by_topic(messages, level_topic("mesh_deflection_m"))[0]
+    assert first_mesh.vector.y == 9.0
 
 
-def test_dashboard_and_tach_do_not_depend_on_how_the_run_is_cut_into_blocks(engine_blocks):
+def test_a_channel_that_is_zero_throughout_has_no_crest_factor():
+    columns = _revolution_block([100, 100], np.random.default_rng(1))
+    columns[:, CHANNEL_INDEX["pinion_x_acc_m_s2"]] = 0.0          # e.g. x without friction
+    (msg, _), = _by_topic(_builder().build(_synthetic_block(0, columns)),
+                          level_topic("pinion_x_acc_m_s2"))
+    assert (msg.vector.x, msg.vector.y) == (0.0, 0.0) and math.isnan(msg.vector.z)
+
+
+def test_levels_of_a_run_that_does_not_start_at_angle_zero_begin_at_its_first_pulse():
+    columns = _revolution_block([300, 400, 500], np.random.default_rng(2))[120:]   # starts mid-revolution
+    messages = _builder().build(_synthetic_block(0, columns))
+    assert len(_by_topic(messages, TACH_TOPIC)) == 2
+    (msg, _), = _by_topic(messages, LEVEL_TOPICS[1])                   # only the 400-sample one
+    x = columns[180:580, CHANNEL_INDEX[LEVEL_CHANNELS[1]]]
+    assert msg.vector.x == pytest.approx(math.sqrt(np.mean(x * x)), rel=1e-12)
+
+
+@pytest.mark.parametrize("speed_rpm, torque_Nm", [(1500.0, 0.62), (2400.0, 0.62), (3600.0, 1.5)])
+def test_a_cracked_tooth_raises_the_peak_mesh_deflection_not_its_rms(paper_pair, speed_rpm, torque_Nm):
+    """What peak delta is there for: the cracked tooth's extra compliance deepens the deflection
+    once per revolution, which the revolution's peak shows and its RMS hardly does."""
+    def levels(crack_mm: float) -> np.ndarray:
+        engine = StreamingEngine(paper_pair, seed=4, noise_std=0.0, speed_rpm=speed_rpm,
+                                 torque_Nm=torque_Nm, crack=RootCrack.from_mm_deg(crack_mm, 50.0))
+        builder = MessageBuilder.for_engine(engine, "gb", 0)
+        messages = [m for _ in range(16) for m in builder.build(engine.advance(BLOCK))]
+        rows = [(msg.vector.x, msg.vector.y, msg.vector.z)
+                for msg, _ in _by_topic(messages, level_topic("mesh_deflection_m"))]
+        return np.median(rows[3:], axis=0)             # past the start-up transient
+    rms_ratio, peak_ratio, crest_ratio = levels(1.5) / levels(0.0)
+    assert peak_ratio > 1.04 and crest_ratio > 1.04
+    assert abs(rms_ratio - 1.0) < 0.02
+
+
+def test_levels_and_tach_do_not_depend_on_how_the_run_is_cut_into_blocks(engine_blocks):
     whole = np.concatenate([b.columns for b in engine_blocks])
     in_one = _builder().build(_synthetic_block(0, whole))
     cut_builder, in_pieces, start = _builder(), [], 0
-    # Groups straddle blocks, wraps fall anywhere.
+    # Revolutions straddle blocks, wraps fall anywhere.
     for size in (7, BLOCK - 7, 1, 1, 2 * BLOCK - 2, 13, BLOCK - 13):
         in_pieces += cut_builder.build(_synthetic_block(start, whole[start:start + size]))
         start += size
-    for topic in DASHBOARD_TOPICS:
+    for topic in LEVEL_TOPICS:
         one, pieces = _by_topic(in_one, topic), _by_topic(in_pieces, topic)
-        assert len(one) == len(pieces) == round(0.2 * DASHBOARD_RATE)
+        assert len(one) == len(pieces) == 7         # 8 revolutions start in 0.2 s, 7 end
         assert [stamp for _, stamp in one] == [stamp for _, stamp in pieces]
-        assert [msg for msg, _ in one] == [msg for msg, _ in pieces]
+        assert [msg for msg, _ in one] == [msg for msg, _ in pieces]      # exactly
     one = [msg.time_ref for msg, _ in _by_topic(in_one, TACH_TOPIC)]
     pieces = [msg.time_ref for msg, _ in _by_topic(in_pieces, TACH_TOPIC)]
     assert one == pieces and len(one) == 8           # 40 rev/s for 0.2 s
@@ -230,33 +260,16 @@ def test_tach_serialization_equals_rclpys(frame_id):
 
 
 @pytest.mark.parametrize("frame_id", ["gearbox", "gb", "plant/gearbox_12", "", "Zahnrad-ü"])
-def test_dashboard_serialization_equals_rclpys(frame_id):
+def test_level_serialization_equals_rclpys(frame_id):
     stamps = [1_700_000_000_123_456_789, 7]
-    values = np.array([[1.5, -2.0, 3e-9, 4.0, 5.0, -6.0], [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]])
-    for msg_type, n_values in ((AccelStamped, 6), (Vector3Stamped, 3)):
-        encoded = StampedVectorsCdr(frame_id, n_values).encode(stamps, values[:, :n_values])
-        for data, stamp, row in zip(encoded, stamps, values):
-            expected = msg_type()
-            expected.header.frame_id = frame_id
-            expected.header.stamp.sec, expected.header.stamp.nanosec = divmod(stamp, 10**9)
-            if msg_type is AccelStamped:
-                (expected.accel.linear.x, expected.accel.linear.y, expected.accel.linear.z,
-                 expected.accel.angular.x, expected.accel.angular.y, expected.accel.angular.z) = row
-            else:
-                expected.vector.x, expected.vector.y, expected.vector.z = row[:3]
-            assert deserialize_message(data, msg_type) == expected
-            assert len(data) == len(serialize_message(expected))   # same layout, same padding
-
-
-@pytest.mark.parametrize("dashboard_rate, message", [
-    (3000.0, "whole n"), (0.0, "at most sample_rate_hz"), (40_000.0, "at most sample_rate_hz"),
-    (float("nan"), "at most sample_rate_hz")])
-def test_dashboard_rate_must_divide_the_sample_rate(dashboard_rate, message):
-    with pytest.raises(ParameterError, match=message) as error:
-        dashboard_decimation(RATE, dashboard_rate)
-    assert error.value.name == "dashboard_rate_hz"
-    assert dashboard_decimation(RATE, RATE / 10) == 10
-    assert dashboard_decimation(RATE, DASHBOARD_RATE) == GROUP     # the default divides it
+    values = np.array([[1.5, -2.0, 3e-9], [0.0, 1.0, float("inf")]])
+    for data, stamp, row in zip(Vector3StampedCdr(frame_id).encode(stamps, values), stamps, values):
+        expected = Vector3Stamped()
+        expected.header.frame_id = frame_id
+        expected.header.stamp.sec, expected.header.stamp.nanosec = divmod(stamp, 10**9)
+        expected.vector.x, expected.vector.y, expected.vector.z = row
+        assert deserialize_message(data, Vector3Stamped) == expected
+        assert len(data) == len(serialize_message(expected))   # same layout, same padding
 
 
 def test_blocks_must_be_contiguous_and_of_the_builders_rate(engine_blocks):
@@ -281,7 +294,7 @@ def recording(paper_pair, tmp_path_factory):
     write_mcap(StreamingEngine(paper_pair, seed=5), round(2.5 * RATE), path, frame_id="gb3",
                namespace="/gearbox3", start_stamp_ns=START_NS, progress=fractions.append)
     twin = StreamingEngine(paper_pair, seed=5)
-    builder = MessageBuilder.for_engine(twin, "gb3", DASHBOARD_RATE, START_NS)
+    builder = MessageBuilder.for_engine(twin, "gb3", START_NS)
     return path, [twin.advance(BLOCK) for _ in range(50)], builder, fractions
 
 
@@ -291,17 +304,13 @@ def test_offline_file_has_the_node_topics_types_and_qos(recording):
         topics = bag.topics
     assert {name: info.type_name for name, info in topics.items()} == {
         "/gearbox3/vibration/block": "sensor_msgs/msg/PointCloud2",
-        "/gearbox3/dashboard/pinion_accel": "geometry_msgs/msg/AccelStamped",
-        "/gearbox3/dashboard/gear_accel": "geometry_msgs/msg/AccelStamped",
-        "/gearbox3/dashboard/pinion_displacement": "geometry_msgs/msg/Vector3Stamped",
-        "/gearbox3/dashboard/gear_displacement": "geometry_msgs/msg/Vector3Stamped",
-        "/gearbox3/dashboard/mesh": "geometry_msgs/msg/Vector3Stamped",
+        **{f"/gearbox3/{topic}": "geometry_msgs/msg/Vector3Stamped" for topic in LEVEL_TOPICS},
         "/gearbox3/tach": "sensor_msgs/msg/TimeReference",
         "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
         "/gearbox3/sim/truth": "diagnostic_msgs/msg/DiagnosticArray"}
     counts = {name: info.message_count for name, info in topics.items()}
     assert counts["/gearbox3/vibration/block"] == 50
-    assert counts["/gearbox3/dashboard/mesh"] == round(2.5 * DASHBOARD_RATE)
+    assert counts["/gearbox3/dashboard/levels/mesh_deflection_m"] == 99     # 100 revolutions start
     assert counts["/gearbox3/tach"] == 100           # revolutions starting in [0, 2.5 s)
     assert counts["/diagnostics"] == 2               # at 1 s and 2 s
     assert counts["/gearbox3/sim/truth"] == 3        # the start, then at 1 s and 2 s
@@ -368,9 +377,9 @@ def test_writer_refuses_an_existing_file_unless_told(paper_pair, tmp_path):
 
 def test_run_writer_writes_block_by_block(paper_pair, tmp_path):
     engine = StreamingEngine(paper_pair, seed=2)
-    with McapRunWriter(tmp_path / "run.mcap", engine, frame_id="gb", dashboard_rate_hz=RATE / 40) as writer:
+    with McapRunWriter(tmp_path / "run.mcap", engine, frame_id="gb") as writer:
         for _ in range(3):
-            writer.write_block(engine.advance(400))
+            writer.write_block(engine.advance(2000))
     with BagReader(tmp_path / "run.mcap") as bag:
-        assert bag.topics["/dashboard/mesh"].message_count == 30       # 1200 samples / 40
+        assert bag.topics["/dashboard/levels/pinion_y_acc_m_s2"].message_count == 9   # 6000 samples: 9.4 rev
         assert bag.topics["/vibration/block"].message_count == 3

@@ -116,14 +116,14 @@ def demo_processes(gearboxes: int, onset_s: float, step_s: float, output: Path, 
     """The recorder, then a monitor per gearbox, then ``extra`` (e.g. a dashboard), then a
     simulator per gearbox (started in that order, so that nothing the simulators publish is
     missed)."""
-    from gear_vibration_sim.messages.topics import fleet_namespace
+    from gear_monitor.messages.topics import MONITOR_TOPICS
+    from gear_vibration_sim.messages.run_writer import absolute_topic
+    from gear_vibration_sim.messages.topics import fleet_namespace, published_topics
 
     python = sys.executable
     namespaces = [fleet_namespace(k) for k in range(1, gearboxes + 1)]
-    topics = ["/diagnostics"] + [f"{ns}/{topic}" for ns in namespaces for topic in (
-        "vibration/block", "tach", "dashboard/pinion_accel", "dashboard/gear_accel",
-        "dashboard/pinion_displacement", "dashboard/gear_displacement", "dashboard/mesh",
-        "monitor/indicators", "monitor/alarm")]
+    topics = sorted({absolute_topic(ns, topic) for ns in namespaces
+                     for topic in (*published_topics(), *MONITOR_TOPICS)})
     record = [python, "-m", "gear_monitor.cli.record", "--output", str(output), "--topics", *topics]
     if overwrite:
         record.append("--overwrite")

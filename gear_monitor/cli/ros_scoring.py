@@ -23,6 +23,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from gear_monitor.errors import MonitorError
+from gear_monitor.messages.topics import ALARM_TOPIC
 from gear_monitor.nodes.alarm_listener import AlarmListener
 from gear_monitor.scoring.scorer import SuiteScore, judge, stream_span_s
 from gear_monitor.scoring.truth import TruthError, read_truth
@@ -30,8 +31,6 @@ from gear_vibration_sim.messages.topics import BLOCK_TOPIC
 
 from .processes import ProcessGroup, ProcessSpec
 
-#: The detector node's alarm topic, relative to the recording's namespace.
-ALARM_TOPIC = "monitor/alarm"
 #: Seconds the detector gets to start (its alarm publisher matched) before a recording is played.
 START_TIMEOUT_S = 60.0
 #: Seconds between seeing the detector's publisher and starting the replay.

@@ -32,6 +32,7 @@ from gear_monitor.dashboard.server import DashboardServer, is_loopback
 from gear_monitor.detection.baseline import Baseline
 from gear_monitor.detection.detector import DetectorConfig
 from gear_monitor.errors import MonitorError
+from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
@@ -41,8 +42,6 @@ from gear_vibration_sim.nodes.runner import default_gearbox_name, spin_node
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.numerics.sample_block import BlockFormatError
 from gear_vibration_sim.units import NS_PER_S
-
-from .monitor_node import ALARM_TOPIC, INDICATORS_TOPIC
 
 NODE_NAME = "dashboard"
 BLOCK_TYPE = "sensor_msgs/msg/PointCloud2"

@@ -24,6 +24,7 @@ from dataclasses import replace
 from typing import Any, Iterable, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -45,6 +46,7 @@ from gear_monitor.detection.indicators import INDICATOR_NAMES
 from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor, monitor_state, window_values
 from gear_monitor.detection.stream_events import StreamEvent
 from gear_monitor.messages.status import reported_operating_point, status_name
+from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC, MONITOR_TOPICS, window_levels
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.diagnostics import LEVELS, diagnostic_name, key_values
@@ -59,8 +61,6 @@ from gear_vibration_sim.numerics.sample_block import BlockFormatError
 from gear_vibration_sim.units import NS_PER_S
 
 NODE_NAME = "monitor"
-INDICATORS_TOPIC = "monitor/indicators"
-ALARM_TOPIC = "monitor/alarm"
 
 #: A status on ``/diagnostics`` at least this often even when no window completes, s.
 HEARTBEAT_PERIOD_S = 1.0
@@ -114,6 +114,8 @@ class MonitorNode(Node):
             DiagnosticArray, DIAGNOSTICS_TOPIC,
             QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE, **reliable))
         self._indicators = self.create_publisher(DiagnosticArray, INDICATORS_TOPIC, volatile)
+        self._window_levels = {topic: self.create_publisher(Vector3Stamped, topic, volatile)
+                               for topic in MONITOR_TOPICS if topic not in (INDICATORS_TOPIC, ALARM_TOPIC)}
         # Latched: a dashboard that starts later gets the current alarm state at once.
         self._alarm = self.create_publisher(
             DiagnosticArray, ALARM_TOPIC,
@@ -320,6 +322,8 @@ class MonitorNode(Node):
             stamp = time_msg(round(result.end_time_s * NS_PER_S))
             self._indicators.publish(DiagnosticArray(header=Header(stamp=stamp),
                                                      status=[status]))
+            for topic, message in window_levels(result, status.level[0], self.gearbox_name):
+                self._window_levels[topic].publish(message)
             self._publish_status(status)
         bad = [e for e in update.events if isinstance(e, DetectorEvent)
                and e.kind is DetectorEventKind.BAD_DATA]

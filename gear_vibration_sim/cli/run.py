@@ -36,8 +36,8 @@ HELP = "start the ROS 2 simulator node, publishing the vibration in real time"
 DESCRIPTION = (
     "The ROS 2 node 'sim': the 6-DOF model run in real time, publishing <ns>/vibration/block\n"
     f"(every channel, {1.0 / DEFAULT_BLOCK_DURATION_S:g} blocks/s of "
-    f"{round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)} samples by default), <ns>/dashboard/*, "
-    "<ns>/tach,\n/diagnostics and its true state on <ns>/sim/truth.\n"
+    f"{round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)} samples by default), per-revolution\n"
+    "levels on <ns>/dashboard/levels/*, <ns>/tach, /diagnostics and its true state on <ns>/sim/truth.\n"
     "Ctrl-C or SIGTERM stop it (exit 0); a bad start-up parameter stops it with one line (exit 2).")
 
 #: The node's parameters in brief; the full table is docs/ros_interface.md. The defaults not
@@ -57,7 +57,6 @@ parameters (-p NAME:=VALUE; the full table: docs/ros_interface.md):
     sample_rate_hz     output sample rate, Hz, [{MIN_SAMPLE_RATE_HZ:g}, {MAX_SAMPLE_RATE_HZ:g}] \
 (default {DEFAULT_SAMPLE_RATE_HZ!r})
     block_duration_s   duration of one vibration/block message, s (default {DEFAULT_BLOCK_DURATION_S!r})
-    dashboard_rate_hz  rate of the dashboard/* streams, Hz, dividing sample_rate_hz (default 800.0)
     seed               noise seed (default -1 = random, logged)
     gear_config        gear-pair YAML (default "" = the paper's Table 2)
     gearbox_name       frame_id and diagnostics name (default: the namespace, or gearbox)"""

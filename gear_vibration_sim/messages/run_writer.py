@@ -30,7 +30,6 @@ from gear_vibration_sim.validation import require_int
 
 from .diagnostics import TruthTracker, diagnostics_message, operating_point
 from .topics import (
-    DEFAULT_DASHBOARD_RATE_HZ,
     DIAGNOSTICS_TOPIC,
     TRUTH_TOPIC,
     MessageBuilder,
@@ -53,13 +52,11 @@ class McapRunWriter:
     path : str or os.PathLike
         The ``.mcap`` file to create.
     engine : StreamingEngine
-        The engine the blocks come from (sample rate, base radii, operating point).
+        The engine the blocks come from (sample rate, operating point).
     frame_id : str
         Gearbox name (``header.frame_id``, diagnostics ``hardware_id``).
     namespace : str
         Namespace the relative topics are recorded under, as ``-r __ns:=...`` does for the node.
-    dashboard_rate_hz : float
-        Rate of the dashboard streams (the node's ``dashboard_rate_hz``).
     start_stamp_ns : int
         Stamp of sample 0, ns.
     overwrite : bool
@@ -69,19 +66,16 @@ class McapRunWriter:
 
     Raises
     ------
-    ParameterError
-        If the dashboard rate does not divide the sample rate.
     BagExistsError, BagNotFoundError
         From :class:`~gear_vibration_sim.mcap_io.BagWriter`.
     """
 
     def __init__(self, path: str | os.PathLike, engine: StreamingEngine, *, frame_id: str = "gearbox",
-                 namespace: str = "/", dashboard_rate_hz: float = DEFAULT_DASHBOARD_RATE_HZ,
-                 start_stamp_ns: int = 0, overwrite: bool = False, compression: str = CHUNK_COMPRESSION):
+                 namespace: str = "/", start_stamp_ns: int = 0, overwrite: bool = False, compression: str = CHUNK_COMPRESSION):
         self._engine = engine
         self._frame_id = frame_id
         self._namespace = namespace
-        self._builder = MessageBuilder.for_engine(engine, frame_id, dashboard_rate_hz, start_stamp_ns)
+        self._builder = MessageBuilder.for_engine(engine, frame_id, start_stamp_ns)
         self._bag = BagWriter(path, overwrite=overwrite, compression=compression)
         self._truth = TruthTracker(frame_id, engine.seed)
         self._truth_topic = absolute_topic(namespace, TRUTH_TOPIC)
@@ -96,8 +90,7 @@ class McapRunWriter:
         """Write the messages of the next block (blocks must be contiguous)."""
         if not self._topics_added:
             # The block QoS depth depends on the block length, known from the first block.
-            for spec in topic_layout(self._engine.sample_rate, max(1, len(block)),
-                                     self._builder.dashboard_rate_hz):
+            for spec in topic_layout(self._engine.sample_rate, max(1, len(block))):
                 self._topic_names[spec.name] = absolute_topic(self._namespace, spec.name)
                 self._bag.add_topic(self._topic_names[spec.name], spec.msg_type, spec.qos)
             self._topics_added = True
@@ -106,7 +99,7 @@ class McapRunWriter:
         truth = self._truth.observe(self._engine, block.start_index, stamp_ns)
         if truth is not None:
             self._bag.write(self._truth_topic, truth, stamp_ns)
-        # A topic's messages of the block (40 dashboard messages each by default) as one batch.
+        # A topic's messages of the block as one batch.
         for topic, datas, stamps in self._builder.build_batches(block):
             self._bag.write_batch(self._topic_names[topic], datas, stamps)
         self._blocks += 1
@@ -139,8 +132,7 @@ class McapRunWriter:
 
 def write_mcap(engine: StreamingEngine, n_samples: int, path: str | os.PathLike, *,
                block_samples: int | None = None, frame_id: str = "gearbox", namespace: str = "/",
-               dashboard_rate_hz: float = DEFAULT_DASHBOARD_RATE_HZ, start_stamp_ns: int = 0,
-               overwrite: bool = False, progress: Callable[[float], None] | None = None) -> None:
+               start_stamp_ns: int = 0, overwrite: bool = False, progress: Callable[[float], None] | None = None) -> None:
     """Advance ``engine`` by ``n_samples`` and record them as the live node publishes them.
 
     Parameters
@@ -154,7 +146,7 @@ def write_mcap(engine: StreamingEngine, n_samples: int, path: str | os.PathLike,
     block_samples : int or None
         Samples per block message (the node's ``block_duration_s * sample_rate_hz``; ``None``:
         its default, ``DEFAULT_BLOCK_DURATION_S`` of samples); the last block may be shorter.
-    frame_id, namespace, dashboard_rate_hz, start_stamp_ns, overwrite
+    frame_id, namespace, start_stamp_ns, overwrite
         As for :class:`McapRunWriter`.
     progress : callable, optional
         Called with the fraction done after every block.
@@ -164,7 +156,6 @@ def write_mcap(engine: StreamingEngine, n_samples: int, path: str | os.PathLike,
         block_samples = max(1, round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
     block_samples = require_int("block_samples", block_samples, 1)
     with McapRunWriter(path, engine, frame_id=frame_id, namespace=namespace,
-                       dashboard_rate_hz=dashboard_rate_hz,
                        start_stamp_ns=start_stamp_ns, overwrite=overwrite) as writer:
         done = 0
         while done < total:

@@ -40,11 +40,9 @@ from gear_vibration_sim.messages.diagnostics import TruthTracker, diagnostics_me
 from gear_vibration_sim.messages.topics import (
     BLOCK_TOPIC,
     BURST_S,
-    DEFAULT_DASHBOARD_RATE_HZ,
     DIAGNOSTICS_TOPIC,
     TRUTH_TOPIC,
     MessageBuilder,
-    dashboard_decimation,
     topic_layout,
 )
 from gear_vibration_sim.model.crack import RootCrack
@@ -85,7 +83,7 @@ DIAGNOSTICS_PERIOD_S = 1.0
 # Double parameters (an integer set at run time is taken as the double it means), the schedule
 # arrays, and every parameter the set-parameters callback applies.
 _DOUBLE_PARAMETERS = ("speed_rpm", "torque_Nm", "crack_depth_mm", "crack_angle_deg", "noise_std",
-                      "sample_rate_hz", "block_duration_s", "dashboard_rate_hz") + PROFILE_PARAMETERS
+                      "sample_rate_hz", "block_duration_s") + PROFILE_PARAMETERS
 _SCHEDULE_PARAMETERS = ("crack_schedule_times_s", "crack_schedule_depths_mm",
                         "crack_schedule_angles_deg")
 _RUNTIME_PARAMETERS = ("speed_rpm", "torque_Nm", "noise_std", "crack_depth_mm", "crack_angle_deg",
@@ -143,8 +141,6 @@ class SimNode(Node):
             raise ParameterError("seed", seed, f"[-1, {MAX_SEED - seed_offset}] for gearbox "
                                  f"{seed_offset} of a fleet (seed + {seed_offset} <= {MAX_SEED})")
         sample_rate_hz = self._value("sample_rate_hz")
-        dashboard_rate_hz = self._value("dashboard_rate_hz")
-        dashboard_decimation(sample_rate_hz, dashboard_rate_hz)
         # The engine checks speed, torque, noise, profile and the crack, with the parameters' names.
         self.operating_profile = OperatingProfile(**{name: self._value(name) for name in PROFILE_PARAMETERS})
         self._engine = StreamingEngine(
@@ -171,11 +167,10 @@ class SimNode(Node):
                 spec.msg_type, spec.name, spec.qos,
                 qos_overriding_options=None if spec.name in (DIAGNOSTICS_TOPIC, TRUTH_TOPIC)
                 else QoSOverridingOptions.with_default_policies())
-            for spec in topic_layout(sample_rate_hz, self.block_samples, dashboard_rate_hz)}
+            for spec in topic_layout(sample_rate_hz, self.block_samples)}
         self._builder: MessageBuilder | None = None
         self._truth = TruthTracker(self.gearbox_name, self.seed)
         self._due_truth: list[DiagnosticArray] = []
-        self._dashboard_rate_hz = dashboard_rate_hz
 
         self.blocks_published = 0
         self.samples_published = 0
@@ -195,8 +190,7 @@ class SimNode(Node):
         self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.get_logger().info(
             f"{self.gearbox_name}: {self.block_samples} samples x {sample_rate_hz:g} Hz per block "
-            f"on {self._topic_publishers[BLOCK_TOPIC].topic_name}, dashboard {dashboard_rate_hz:g} Hz, "
-            f"seed {self.seed}")
+            f"on {self._topic_publishers[BLOCK_TOPIC].topic_name}, seed {self.seed}")
 
     # -- parameters -----------------------------------------------------------------------------
     def _declare(self, name: str, default: Any, description: str, *, read_only: bool = False,
@@ -220,10 +214,6 @@ class SimNode(Node):
         self._declare("block_duration_s", DEFAULT_BLOCK_DURATION_S,
                       "Duration of one vibration/block message, s (rounded to whole samples)." + fixed,
                       read_only=True, value_range=(0.001, 1.0))
-        self._declare("dashboard_rate_hz", DEFAULT_DASHBOARD_RATE_HZ,
-                      "Rate of the dashboard/* streams, Hz (block means of sample_rate_hz / "
-                      "dashboard_rate_hz samples, a whole number)." + fixed,
-                      read_only=True, value_range=(1.0, MAX_SAMPLE_RATE_HZ))
         self._declare("seed", -1, "Seed of the measurement noise and of the operating profile; -1 = a "
                       "random seed (logged)." + fixed, read_only=True, value_range=(-1, MAX_SEED))
         # The operating profile (OperatingProfile's fields): speed wander and jitter, torque band.
@@ -323,8 +313,7 @@ class SimNode(Node):
     # -- publishing -----------------------------------------------------------------------------
     def _start(self, now_ns: int) -> None:
         self._start_ns = now_ns
-        self._builder = MessageBuilder.for_engine(self._engine, self.gearbox_name,
-                                                  self._dashboard_rate_hz, now_ns)
+        self._builder = MessageBuilder.for_engine(self._engine, self.gearbox_name, now_ns)
 
     def _next_block(self) -> SimulationBlock:
         """Simulate one block, changing the crack mid-block where the schedule says."""

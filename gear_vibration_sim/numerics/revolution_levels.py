@@ -1,0 +1,109 @@
+"""Overall vibration levels per pinion revolution: RMS, peak and crest factor of a channel.
+
+These are the classic overall condition indicators of a vibration signal (e.g. Randall,
+*Vibration-based Condition Monitoring*, 2011, sec. 5.2; ISO 13373-1): over the samples
+``x_1 .. x_n`` of one revolution,
+
+* ``rms = sqrt(mean(x_i^2))`` (about zero, not about the mean, so the static mesh deflection
+  counts in ``mesh_deflection_m``'s level as it does in its peak);
+* ``peak = max |x_i|``;
+* ``crest_factor = peak / rms`` (NaN for a signal that is zero throughout, e.g. ``x`` with no
+  friction, where it is undefined).
+
+A revolution runs from the first sample at or after one tach pulse (the nominal pinion angle
+wrapping to 0) to the last sample before the next, so each sample belongs to exactly one
+revolution; a revolution is complete when the next pulse is seen. They are computed on the
+full-band samples, so the mesh-frequency vibration is in them, not averaged away. They are what a
+person watching a dashboard reads at a glance, not a crack detector: in this model the
+accelerations' peaks come from the mesh-stiffness jumps at tooth entry and exit, which every
+tooth has, and a root crack changes them little; the cracked tooth's extra compliance shows in
+the peak mesh deflection. Detection is the monitor's residual analysis (``gear_monitor``).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from .channels import CHANNEL_INDEX
+
+#: Channels whose levels the simulator publishes: each wheel's three accelerations and the mesh
+#: deflection delta (its peak is the largest tooth deflection of the revolution).
+LEVEL_CHANNELS: tuple[str, ...] = (
+    "pinion_x_acc_m_s2", "pinion_y_acc_m_s2", "pinion_theta_acc_rad_s2",
+    "gear_x_acc_m_s2", "gear_y_acc_m_s2", "gear_theta_acc_rad_s2",
+    "mesh_deflection_m",
+)
+#: The levels of one channel, in this order.
+LEVEL_NAMES: tuple[str, ...] = ("rms", "peak", "crest_factor")
+
+
+def overall_levels(samples: np.ndarray) -> np.ndarray:
+    """RMS, peak and crest factor of each column of ``samples`` (shape ``(n, channels)``, ``n >= 1``).
+
+    Returns
+    -------
+    ndarray, shape (channels, 3)
+        One row per column, in the order of :data:`LEVEL_NAMES`.
+    """
+    rms = np.sqrt(np.mean(samples * samples, axis=0))
+    peak = np.max(np.abs(samples), axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        crest = np.where(rms > 0.0, peak / rms, np.nan)
+    return np.stack([rms, peak, crest], axis=1)
+
+
+class RevolutionLevels:
+    """Levels of :data:`LEVEL_CHANNELS` per revolution, from consecutive sample blocks.
+
+    It holds the samples of the revolution in progress across blocks; a revolution that started
+    before the first pulse seen (a run that does not start at angle 0) is never reported.
+    The levels of a revolution do not depend on how the run is cut into blocks: they are
+    computed once, on all its samples together.
+
+    Parameters
+    ----------
+    channels : sequence of str
+        Channels to follow (default :data:`LEVEL_CHANNELS`).
+    """
+
+    def __init__(self, channels: Sequence[str] = LEVEL_CHANNELS):
+        self.channels = tuple(channels)
+        self._columns = np.array([CHANNEL_INDEX[name] for name in self.channels])
+        self._pending: list[np.ndarray] = []
+        self._started = False
+
+    def add(self, columns: np.ndarray, pulse_positions: Sequence[int]) -> np.ndarray:
+        """Take one block and return the levels of the revolutions it completes.
+
+        Parameters
+        ----------
+        columns : ndarray, shape (n, all channels)
+            The block's samples, columns in :data:`~.channels.CHANNEL_NAMES` order.
+        pulse_positions : sequence of int
+            Positions in the block of the first sample of each revolution that starts in it
+            (the first sample at or after a tach pulse), increasing.
+
+        Returns
+        -------
+        ndarray, shape (len(pulse_positions) or one less, channels, 3)
+            Levels of each revolution that ends before one of the pulses, in time order:
+            revolution ``k`` ends at pulse ``k + 1`` (one less row when the block holds the
+            first pulse ever seen).
+        """
+        # C order whatever the block's layout: the sums of a revolution then run in the same
+        # order however its samples were cut into blocks.
+        rows = np.ascontiguousarray(columns[:, self._columns])
+        levels = []
+        start = 0
+        for position in pulse_positions:
+            if self._started:
+                self._pending.append(rows[start:position])
+                levels.append(overall_levels(np.concatenate(self._pending)))
+            self._pending, self._started, start = [], True, position
+        if self._started and start < len(rows):
+            self._pending.append(rows[start:])
+        if not levels:
+            return np.empty((0, len(self.channels), len(LEVEL_NAMES)))
+        return np.stack(levels)
