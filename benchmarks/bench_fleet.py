@@ -12,7 +12,7 @@ clock:
   learning its baseline live (``--baseline-revolutions``, finished before the onset);
 * **recorder**: one ``gear-monitor record`` of the whole fleet: every gearbox's
   ``vibration/block``, ``tach``, ``monitor/indicators``, ``monitor/alarm`` and ``/diagnostics``
-  (not the 800 Hz dashboard streams, which are decimated copies of the blocks).
+  (not the per-revolution level topics, which a dashboard plots).
 
 Started recorder, monitors, simulators (so nothing published is missed once discovered); the
 window starts when every simulator's status reports blocks. Per N it prints the CPU of each role
@@ -48,7 +48,8 @@ from pathlib import Path
 from bench_dashboard import cpu_seconds
 
 from gear_monitor.cli.processes import ProcessGroup, ProcessSpec
-from gear_vibration_sim.messages.topics import fleet_namespace
+from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC
+from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, TACH_TOPIC, fleet_namespace
 
 _CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 CRACK_DEPTH_MM = 2.0
@@ -93,8 +94,8 @@ def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_re
                     one_monitor_process: bool) -> list[ProcessSpec]:
     python = sys.executable
     namespaces = [fleet_namespace(k) for k in range(1, gearboxes + 1)]
-    topics = ["/diagnostics"] + [f"{ns}/{topic}" for ns in namespaces for topic in (
-        "vibration/block", "tach", "monitor/indicators", "monitor/alarm")]
+    topics = [DIAGNOSTICS_TOPIC] + [f"{ns}/{topic}" for ns in namespaces for topic in (
+        BLOCK_TOPIC, TACH_TOPIC, INDICATORS_TOPIC, ALARM_TOPIC)]
     specs = [ProcessSpec("recorder", (python, "-m", "gear_monitor.cli.record", "--output",
                                       str(directory / "fleet.mcap"), "--topics", *topics))]
     baseline = ("-p", f"baseline_revolutions:={baseline_revolutions}")

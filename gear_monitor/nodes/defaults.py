@@ -1,8 +1,9 @@
 """Defaults of the recorder and player nodes, pure Python (their command lines' ``--help`` states
 them without importing rclpy)."""
 
-#: Recorder subscription history depth: 1 s of a topic at up to 1 kHz (the simulator's dashboards
-#: run at 800 Hz by default), the burst the simulator's own publishers keep. Memory is used only while messages wait, up to depth x message size.
+#: Recorder subscription history depth: more than the one-second burst the simulator's own
+#: publishers keep, for any of its topics (the per-revolution ones reach 334 a second at the
+#: highest speed). Memory is used only while messages wait, up to depth x message size.
 RECORDER_QUEUE_DEPTH = 1000
 #: ``--clock`` given without a rate.
 PLAYER_CLOCK_HZ = 100.0
