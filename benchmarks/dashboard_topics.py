@@ -34,15 +34,15 @@ from typing import Iterator
 
 from mcap.reader import make_reader
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_dashboard import cpu_seconds  # noqa: E402
+
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
-_CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+#: The block stream of a gearbox in the root namespace (the old revision's name is the same).
 BLOCK_TOPIC = "/vibration/block"
-
-
-def process_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process, from /proc/<pid>/stat (fields 14 and 15)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
 
 
 @contextlib.contextmanager
@@ -69,7 +69,7 @@ def recording_figures(path: Path) -> dict[str, float]:
     counts = summary.statistics.channel_message_counts
     topics = {channel.id: channel.topic for channel in summary.channels.values()}
     blocks = sum(n for cid, n in counts.items() if topics[cid] == BLOCK_TOPIC)
-    simulated_s = blocks * 0.05
+    simulated_s = blocks * DEFAULT_BLOCK_DURATION_S       # the same default in both revisions
     return {"messages_per_s": sum(counts.values()) / simulated_s,
             "bytes_per_s": path.stat().st_size / simulated_s}
 
@@ -89,11 +89,11 @@ def live(tree: Path, workdir: Path, warm_up_s: float, seconds: float) -> dict[st
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         time.sleep(warm_up_s)
-        marks = {name: process_cpu_s(p.pid) for name, p in (("sim", sim), ("recorder", recorder))}
+        marks = {name: cpu_seconds(p.pid) for name, p in (("sim", sim), ("recorder", recorder))}
         start = time.monotonic()
         time.sleep(seconds)
         wall = time.monotonic() - start
-        cpu = {f"{name}_cpu": (process_cpu_s(p.pid) - marks[name]) / wall
+        cpu = {f"{name}_cpu": (cpu_seconds(p.pid) - marks[name]) / wall
                for name, p in (("sim", sim), ("recorder", recorder))}
     finally:
         for process in (sim, recorder):

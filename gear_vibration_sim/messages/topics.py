@@ -26,8 +26,8 @@ revolution usefully; it cannot plot a 25.6 kHz stream, and means of a few sample
 earlier dashboard streams, at 800 Hz) average away the mesh vibration and its peaks while
 costing most of the node's messages. The levels are computed on the full band
 (:mod:`~gear_vibration_sim.numerics.revolution_levels`); the waveform itself is only in the
-block stream. The revolution in
-progress when a run ends is never published.
+block stream. A revolution's levels are published with the block in which it ends; the
+revolution in progress when a run ends is never published.
 
 Tach. A pulse is the instant the nominal pinion angle wraps from ``2 pi`` to 0, interpolated
 linearly between the two samples around the wrap (exact for a constant speed between them). The
