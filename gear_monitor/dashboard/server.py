@@ -268,7 +268,10 @@ class DashboardServer:
         if len(self._clients) >= MAX_CLIENTS:
             self.clients_refused += 1
             return web.Response(status=503, text="too many clients\n")
-        ws = web.WebSocketResponse(max_msg_size=MAX_INCOMING_BYTES, heartbeat=None)
+        # No permessage-deflate: zlib shrinks the base64 chart arrays by only about a quarter,
+        # for as much CPU as their reduction, in a worker thread aiohttp hands large frames to.
+        ws = web.WebSocketResponse(max_msg_size=MAX_INCOMING_BYTES, heartbeat=None,
+                                   compress=False)
         await ws.prepare(request)
         client = _Client(ws, request.transport, asyncio.Queue(self._queue_size))
         self._clients.add(client)
