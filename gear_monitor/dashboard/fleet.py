@@ -9,6 +9,7 @@ the text as published.
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 import time
@@ -212,7 +213,8 @@ class Fleet:
         monitor_state = (gearbox.monitor_status["values"].get("state")
                          if gearbox.monitor_status else None)
         stale = silent_s > self.stale_timeout_s or monitor_state == "stale"
-        recent = [(t, n) for t, n in gearbox.block_times if t >= now - 2.0]
+        recent = list(itertools.takewhile(lambda entry: entry[0] >= now - 2.0,
+                                          reversed(gearbox.block_times)))[::-1]
         # Samples per second from the blocks while they are received, else from the
         # simulator's 1 Hz count of published samples.
         rate = (sum(n for _, n in recent[1:]) / (recent[-1][0] - recent[0][0])

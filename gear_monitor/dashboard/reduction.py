@@ -95,8 +95,7 @@ def peak_bins(amplitude: np.ndarray, bins: int) -> tuple[np.ndarray, int]:
         At most ``bins`` values, and ``g`` (display bin ``i`` covers FFT bins ``i g .. i g + g - 1``).
     """
     group = max(1, math.ceil(amplitude.size / require_int("bins", bins, 1)))
-    padded = np.pad(amplitude, (0, -amplitude.size % group))
-    return padded.reshape(-1, group).max(axis=1), group
+    return np.maximum.reduceat(amplitude, np.arange(0, amplitude.size, group)), group
 
 
 def mesh_marks(shaft_hz: float, teeth: int, max_hz: float,
@@ -200,10 +199,10 @@ class GearboxView:
         self.stream_events = 0
         self.last_stamp_ns: int | None = None
         self._capacity = 0
-        self._ring = np.empty(0)
-        self._ring_angle = np.empty(0)
+        self._ring = np.empty((2, 0))
         self._filled = 0
         self._end = 0
+        self._last_angle = math.nan
 
     @property
     def baseline_learned(self) -> bool:
@@ -218,6 +217,7 @@ class GearboxView:
         self._pending_samples = 0
         self._filled = 0
         self._end = 0
+        self._last_angle = math.nan
 
     @property
     def baseline_progress(self) -> tuple[int, int]:
@@ -252,7 +252,7 @@ class GearboxView:
         self.blocks += 1
         self.samples += times.size
         self.last_stamp_ns = block.stamp_ns
-        self._append(values, angle)
+        self._append(values, self._angle_steps(angle))
         self._pending.append((block.stamp_ns / NS_PER_S + (times - times[0]), angle.copy(),
                               values.copy(), index.copy()))
         self._pending_samples += times.size
@@ -276,26 +276,36 @@ class GearboxView:
     def _resize(self, rate_hz: float) -> None:
         """A new sample rate (first block, or a restarted stream at another rate)."""
         self.sample_rate_hz = rate_hz
-        self._capacity = max(2, round(self.config.waveform_seconds * rate_hz))
-        self._ring = np.zeros(self._capacity)
-        self._ring_angle = np.zeros(self._capacity)
+        capacity = self._capacity = max(2, round(self.config.waveform_seconds * rate_hz))
+        # Rows: the channel and the pinion angle step to each sample. Every sample is held at
+        # ring position p and at p + capacity, so the last second is one slice (no copy).
+        self._ring = np.zeros((2, 2 * capacity))
         self._filled = 0
         self._end = 0
+        self._last_angle = math.nan
 
-    def _append(self, values: np.ndarray, angle: np.ndarray) -> None:
-        n = min(values.size, self._capacity)
-        values, angle = values[-n:], angle[-n:]
+    def _angle_steps(self, angle: np.ndarray) -> np.ndarray:
+        """The angle advance to each sample from the one before, wrapped to [0, 2 pi) (NaN for
+        the first sample of a stream)."""
+        steps = np.empty(angle.size)
+        steps[0] = angle[0] - self._last_angle
+        np.subtract(angle[1:], angle[:-1], out=steps[1:])
+        self._last_angle = angle[-1]
+        return np.mod(steps, TWO_PI, out=steps)
+
+    def _append(self, values: np.ndarray, steps: np.ndarray) -> None:
+        capacity = self._capacity
+        n = min(values.size, capacity)
         first = self._end
-        stop = first + n
-        if stop <= self._capacity:
-            self._ring[first:stop], self._ring_angle[first:stop] = values, angle
-        else:
-            split = self._capacity - first
-            self._ring[first:], self._ring_angle[first:] = values[:split], angle[:split]
-            self._ring[:stop - self._capacity] = values[split:]
-            self._ring_angle[:stop - self._capacity] = angle[split:]
-        self._end = stop % self._capacity
-        self._filled = min(self._filled + n, self._capacity)
+        stop = first + n                                # <= 2 capacity - 1
+        rows = self._ring
+        rows[0, first:stop], rows[1, first:stop] = values[-n:], steps[-n:]
+        low = min(stop, capacity)                       # positions below capacity ...
+        rows[:, first + capacity:low + capacity] = rows[:, first:low]
+        if stop > capacity:                             # ... and those past it, mirrored
+            rows[:, :stop - capacity] = rows[:, capacity:stop]
+        self._end = stop % capacity
+        self._filled = min(self._filled + n, capacity)
 
     def _add_revolution(self, revolution: np.ndarray) -> None:
         self._seen_revolutions += 1
@@ -307,27 +317,30 @@ class GearboxView:
                 self._baseline = self._baseline_sum / self._baseline_count
 
     def last_samples(self) -> tuple[np.ndarray, np.ndarray]:
-        """The last ``waveform_seconds`` of the channel and the pinion angle, oldest first."""
-        order = np.roll(np.arange(self._capacity), -self._end)[self._capacity - self._filled:]
-        return self._ring[order], self._ring_angle[order]
+        """The last ``waveform_seconds`` of the channel and the angle steps to its samples
+        (:meth:`_angle_steps`), oldest first; read-only views of the ring."""
+        stop = self._end + self._capacity
+        window = self._ring[:, stop - self._filled:stop]
+        window.flags.writeable = False
+        return window[0], window[1]
 
-    def shaft_hz(self, angle: np.ndarray) -> float:
-        """Mean pinion shaft frequency over ``angle`` (samples at the sample rate), Hz."""
-        if angle.size < 2 or not math.isfinite(self.sample_rate_hz):
+    def shaft_hz(self, steps: np.ndarray) -> float:
+        """Mean pinion shaft frequency over the samples of :meth:`last_samples`, from their
+        angle ``steps``, Hz (the step to the oldest sample reaches outside them)."""
+        if steps.size < 2 or not math.isfinite(self.sample_rate_hz):
             return math.nan
-        steps = np.mod(np.diff(angle), TWO_PI)
-        return float(steps.mean() / TWO_PI * self.sample_rate_hz)
+        return float(steps[1:].mean() / TWO_PI * self.sample_rate_hz)
 
     def snapshot(self) -> dict:
         """Everything the gearbox view draws: numbers JSON-ready (NaN as ``None``), chart arrays
         :func:`packed`."""
         config = self.config
         self._resample()
-        values, angle = self.last_samples()
+        values, steps = self.last_samples()
         lows, highs = minmax_envelope(values, config.waveform_columns)
         amplitude, df = amplitude_spectrum(values, self.sample_rate_hz if values.size else 0.0)
         peaks, group = peak_bins(amplitude, config.spectrum_bins)
-        shaft = self.shaft_hz(angle)
+        shaft = self.shaft_hz(steps)
         nyquist = 0.5 * self.sample_rate_hz if math.isfinite(self.sample_rate_hz) else 0.0
         harmonics, sidebands = mesh_marks(shaft, config.pinion_teeth, nyquist)
         strongest = int(np.argmax(amplitude)) if amplitude.size > 1 else 0
@@ -340,8 +353,8 @@ class GearboxView:
             "waveform": {
                 "seconds": values.size / self.sample_rate_hz if values.size else 0.0,
                 "samples": int(values.size), "min": packed(lows), "max": packed(highs),
-                "lowest": _number(values.min()) if values.size else None,
-                "highest": _number(values.max()) if values.size else None,
+                "lowest": _number(lows.min()) if values.size else None,
+                "highest": _number(highs.max()) if values.size else None,
                 "rms": _number(np.sqrt(np.mean(values ** 2))) if values.size else None},
             "spectrum": {
                 "bin_hz": df * group, "amplitude": packed(peaks),
