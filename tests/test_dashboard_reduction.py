@@ -98,6 +98,31 @@ def test_view_measures_the_shaft_and_averages_a_phase_locked_signal():
     assert angles[np.argmax(residual)] == pytest.approx(math.pi / 2, abs=0.02)
 
 
+def test_waveform_is_the_last_second_of_the_stream_whatever_the_block_sizes():
+    """The ring gives the newest ``waveform_seconds`` of the stream in order, across wraps, a
+    block longer than the ring and a restart; the shaft speed is that of those samples."""
+    view = GearboxView(DashboardConfig(waveform_seconds=0.05))          # 1000 samples
+    rng = np.random.default_rng(7)
+    first, stream, angles = 0, np.empty(0), np.empty(0)
+    for size in (600, 1, 399, 250, 1700, 3, 999, 1000, 7, 480):
+        index = np.arange(first, first + size)
+        angle = np.mod(2 * math.pi * (SHAFT_HZ + 5 * np.sin(index / 3000)) * index / RATE,
+                       2 * math.pi)
+        values = rng.normal(size=size)
+        view.push(SampleBlock(NAMES, np.column_stack([index, index / RATE, angle, values]),
+                              stamp_ns=round(first / RATE * 1e9), frame_id="gb"))
+        first += size
+        stream, angles = np.append(stream, values), np.append(angles, angle)
+        if size == 3:                                    # the subscription was paused
+            view.restart()
+            stream, angles = np.empty(0), np.empty(0)
+        shown, steps = view.last_samples()
+        assert shown.tolist() == stream[-1000:].tolist()
+        expected_hz = np.mod(np.diff(angles[-1000:]), 2 * math.pi).mean() / (2 * math.pi) * RATE
+        if shown.size > 1:
+            assert view.shaft_hz(steps) == pytest.approx(expected_hz, rel=1e-12)
+
+
 def test_a_given_baseline_is_used_and_its_shape_checked():
     config = DashboardConfig(points_per_revolution=64, window_revolutions=4)
     view = GearboxView(config, baseline_average=np.ones(64))
