@@ -7,8 +7,10 @@ path and the security rules are described in ``docs/dashboard.md``.
 Gearboxes are found by their topics: every ``<ns>/vibration/block`` (``sensor_msgs/PointCloud2``)
 on the graph, in any namespace, is a gearbox, checked every second. For each the node subscribes
 to ``<ns>/monitor/indicators`` and the latched ``<ns>/monitor/alarm``; ``/diagnostics`` gives the
-simulator's true state and the monitor's status. Its blocks (raw CDR, decoded with numpy) are
-subscribed to while the baseline average shown is learned from the stream's start, and after
+simulator's true state and the monitor's status. Every message is taken as raw CDR and read
+without rclpy message objects (statuses by
+:func:`~gear_vibration_sim.messages.diagnostics_cdr.decode_statuses`, blocks by
+:func:`~gear_vibration_sim.messages.block_cdr.decode_block`). Its blocks are subscribed to while the baseline average shown is learned from the stream's start, and after
 that only while a page shows that gearbox. The web server (:mod:`gear_monitor.dashboard.server`) runs in a thread of this process
 and reads what the callbacks store in a :class:`~gear_monitor.dashboard.fleet.Fleet`.
 """
@@ -34,13 +36,17 @@ from gear_monitor.detection.detector import DetectorConfig
 from gear_monitor.errors import MonitorError
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.block_cdr import decode_block
+from gear_vibration_sim.messages.diagnostics_cdr import (
+    DiagnosticsFormatError,
+    Status,
+    decode_statuses,
+)
 from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
 from gear_vibration_sim.nodes.runner import default_gearbox_name, spin_node
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.numerics.sample_block import BlockFormatError
-from gear_vibration_sim.units import NS_PER_S
 
 from .monitor_node import ALARM_TOPIC, INDICATORS_TOPIC
 
@@ -57,14 +63,6 @@ _DOUBLES = ("update_rate_hz", "stale_timeout_s", "history_s", "k_warn", "k_error
 
 class DashboardError(MonitorError):
     """The dashboard cannot serve (its address cannot be bound)."""
-
-
-def _stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * NS_PER_S + int(header.stamp.nanosec)
-
-
-def _values(status: Any) -> dict[str, str]:
-    return {kv.key: kv.value for kv in status.values}
 
 
 class DashboardNode(Node):
@@ -106,8 +104,9 @@ class DashboardNode(Node):
         self._block_subscriptions: dict[str, Any] = {}
         self._last_viewed_s: dict[str, float] = {}
         self._bad_block_reported = False
+        self._bad_status_reported = False
         self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
-                                 QoSProfile(depth=50, **reliable))
+                                 QoSProfile(depth=50, **reliable), raw=True)
         self.add_pre_set_parameters_callback(integers_as_doubles(_DOUBLES))
         try:
             self.server.start()
@@ -207,9 +206,11 @@ class DashboardNode(Node):
             self.fleet.add(namespace, default_gearbox_name(namespace))
             self._gearbox_subscriptions[namespace] = [
                 self.create_subscription(DiagnosticArray, f"{namespace}/{INDICATORS_TOPIC}",
-                                         self._indicators_callback(namespace), self._indicator_qos),
+                                         self._indicators_callback(namespace), self._indicator_qos,
+                                         raw=True),
                 self.create_subscription(DiagnosticArray, f"{namespace}/{ALARM_TOPIC}",
-                                         self._alarm_callback(namespace), self._alarm_qos)]
+                                         self._alarm_callback(namespace), self._alarm_qos,
+                                         raw=True)]
             self.get_logger().info(f"found gearbox {namespace or '/'}")
 
     def _follow_views(self) -> None:
@@ -240,25 +241,41 @@ class DashboardNode(Node):
                     self._bad_block_reported = True
         return on_block
 
+    def _statuses(self, data: bytes, topic: str) -> tuple[int, list[Status]]:
+        """The stamp and statuses of a raw ``DiagnosticArray`` (none if it is not one)."""
+        try:
+            return decode_statuses(data)
+        except DiagnosticsFormatError as error:
+            if not self._bad_status_reported:
+                self.get_logger().error(f"ignoring a message on {topic}: {error}")
+                self._bad_status_reported = True
+            return 0, []
+
     def _indicators_callback(self, namespace: str):
-        def on_indicators(msg: DiagnosticArray) -> None:
-            for status in msg.status:
-                self.fleet.on_indicators(namespace, _stamp_ns(msg.header), status.level[0],
-                                         status.message, _values(status))
+        topic = f"{namespace}/{INDICATORS_TOPIC}"
+
+        def on_indicators(data: bytes) -> None:
+            stamp_ns, statuses = self._statuses(data, topic)
+            for status in statuses:
+                self.fleet.on_indicators(namespace, stamp_ns, status.level, status.message,
+                                         status.values)
         return on_indicators
 
     def _alarm_callback(self, namespace: str):
-        def on_alarm(msg: DiagnosticArray) -> None:
+        topic = f"{namespace}/{ALARM_TOPIC}"
+
+        def on_alarm(data: bytes) -> None:
             received = time.time()
-            for status in msg.status:
-                self.fleet.on_alarm(namespace, _stamp_ns(msg.header), status.level[0],
-                                    status.message, _values(status), received)
+            stamp_ns, statuses = self._statuses(data, topic)
+            for status in statuses:
+                self.fleet.on_alarm(namespace, stamp_ns, status.level, status.message,
+                                    status.values, received)
         return on_alarm
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        for status in msg.status:
-            self.fleet.on_status(status.hardware_id, status.name, status.level[0], status.message,
-                                 _values(status))
+    def _on_diagnostics(self, data: bytes) -> None:
+        for status in self._statuses(data, DIAGNOSTICS_TOPIC)[1]:
+            self.fleet.on_status(status.hardware_id, status.name, status.level, status.message,
+                                 status.values)
 
     def destroy_node(self) -> None:
         self.server.stop()

@@ -18,11 +18,7 @@ from sensor_msgs.msg import PointCloud2
 from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlock
 
 from .block_msg import _stamp_from_ns, block_to_msg, msg_to_block
-
-_UINT32 = struct.Struct("<I")
-_INT32 = struct.Struct("<i")
-#: CDR encapsulation header of a little-endian plain CDR payload (rclpy's).
-_CDR_LITTLE_ENDIAN = b"\x00\x01"
+from .cdr import CDR_LITTLE_ENDIAN, INT32, UINT32, CdrReader
 
 
 class _Stamp(NamedTuple):
@@ -56,42 +52,6 @@ class _PointCloud2(NamedTuple):
     is_dense: bool
 
 
-class _CdrCursor:
-    """Little-endian CDR (XCDR1) reader; alignment counts from the end of the 4-byte
-    encapsulation header."""
-
-    def __init__(self, payload: bytes):
-        self._buffer = memoryview(payload)[4:]
-        self.position = 0
-
-    def uint8(self) -> int:
-        value = self._buffer[self.position]
-        self.position += 1
-        return value
-
-    def uint32(self, layout: struct.Struct = _UINT32) -> int:
-        self.position = (self.position + 3) & ~3
-        (value,) = layout.unpack_from(self._buffer, self.position)
-        self.position += 4
-        return value
-
-    def string(self) -> str:
-        length = self.uint32()  # includes the terminating NUL
-        end = self.position + length
-        text = bytes(self._buffer[self.position:end - 1]).decode()
-        self.position = end
-        return text
-
-    def octets(self) -> memoryview:
-        length = self.uint32()
-        end = self.position + length
-        if end > len(self._buffer):
-            raise ValueError("sequence runs past the end of the message")
-        data = self._buffer[self.position:end]
-        self.position = end
-        return data
-
-
 def decode_block(payload: bytes) -> SampleBlock:
     """A recorded ``PointCloud2`` payload as a :class:`SampleBlock` (data not copied).
 
@@ -104,11 +64,11 @@ def decode_block(payload: bytes) -> SampleBlock:
     BlockFormatError
         If the message is not a sample table.
     """
-    if payload[:2] != _CDR_LITTLE_ENDIAN:
+    if payload[:2] != CDR_LITTLE_ENDIAN:
         return msg_to_block(deserialize_message(payload, PointCloud2))
-    cursor = _CdrCursor(payload)
+    cursor = CdrReader(payload)
     try:
-        stamp = _Stamp(cursor.uint32(_INT32), cursor.uint32())
+        stamp = _Stamp(cursor.uint32(INT32), cursor.uint32())
         header = _Header(stamp, cursor.string())
         height, width = cursor.uint32(), cursor.uint32()
         fields = tuple(_PointField(cursor.string(), cursor.uint32(), cursor.uint8(),
@@ -172,7 +132,7 @@ class BlockCdrEncoder:
         message = bytearray(len(prefix) + 4 + data_bytes + 1)
         message[:len(prefix)] = prefix
         self._STAMP.pack_into(message, 4, stamp.sec, stamp.nanosec)
-        _UINT32.pack_into(message, len(prefix), data_bytes)
+        UINT32.pack_into(message, len(prefix), data_bytes)
         # Filled from the engine's strided block in one pass, without a contiguous copy first.
         np.frombuffer(message, "<f8", table.size, len(prefix) + 4).reshape(table.shape)[...] = table
         message[-1] = 1                  # is_dense
