@@ -268,8 +268,8 @@ class DashboardServer:
         if len(self._clients) >= MAX_CLIENTS:
             self.clients_refused += 1
             return web.Response(status=503, text="too many clients\n")
-        # No permessage-deflate: zlib shrinks the base64 chart arrays by only about a quarter,
-        # for as much CPU as their reduction, in a worker thread aiohttp hands large frames to.
+        # No permessage-deflate: zlib shrinks the base64 chart arrays little, for about as much
+        # CPU as their reduction, in a worker thread aiohttp hands large frames to.
         ws = web.WebSocketResponse(max_msg_size=MAX_INCOMING_BYTES, heartbeat=None,
                                    compress=False)
         await ws.prepare(request)
