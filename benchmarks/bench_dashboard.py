@@ -11,8 +11,10 @@ warm-up, two phases of ``--seconds`` each:
   them 10 times a second. The page's frame rate is its ``requestAnimationFrame`` count over the
   phase; its update rate the WebSocket messages applied.
 
-CPU is user + system time from ``/proc/<pid>/stat`` over the phase, as a share of one core. The
-baseline measured in the same run is a bare rclpy subscriber of the same topics (the statuses,
+CPU is user + system time from ``/proc/<pid>/stat`` over the phase, as a share of one core; the
+dashboard's is also split into its main thread (the rclpy executor: callbacks, decoding, the
+view's block intake) and the others (the web server's thread, which reduces and pushes the view,
+and the DDS threads). The baseline measured in the same run is a bare rclpy subscriber of the same topics (the statuses,
 windows and alarms of the four gearboxes, plus gb1's blocks in the second phase): what receiving
 them costs any Python node, without the reduction and the web server.
 
@@ -72,9 +74,11 @@ except (KeyboardInterrupt, ExternalShutdownException):
 """
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU seconds of a process (``/proc/<pid>/stat`` fields 14 and 15)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+def cpu_seconds(pid: int, thread: int | None = None) -> float:
+    """User + system CPU seconds of a process, or of one of its threads (``/proc/<pid>/stat``
+    or ``/proc/<pid>/task/<tid>/stat``, fields 14 and 15)."""
+    stat = Path(f"/proc/{pid}" + ("" if thread is None else f"/task/{thread}") + "/stat")
+    fields = stat.read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
 
 
@@ -93,13 +97,16 @@ def as_list(values: list[float]) -> str:
 
 
 def measure(processes: dict[str, subprocess.Popen], seconds: float) -> dict[str, float]:
-    """CPU share of one core of each process over ``seconds``."""
-    before = {name: cpu_seconds(p.pid) for name, p in processes.items()}
+    """CPU share of one core of each process over ``seconds``, and of the main thread of each
+    (``<name> main``)."""
+    def sample() -> dict[str, float]:
+        return {key: value for name, p in processes.items() for key, value in
+                ((name, cpu_seconds(p.pid)), (f"{name} main", cpu_seconds(p.pid, p.pid)))}
+    before = sample()
     start_s = time.monotonic()
     time.sleep(seconds)
     wall = time.monotonic() - start_s
-    return {name: 100.0 * (cpu_seconds(p.pid) - before[name]) / wall
-            for name, p in processes.items()}
+    return {key: 100.0 * (value - before[key]) / wall for key, value in sample().items()}
 
 
 def main() -> int:
@@ -188,6 +195,8 @@ def main() -> int:
         ratio = shares["dashboard"] / shares["bare"] if shares["bare"] > 0 else float("nan")
         print(f"  {label:34s} dashboard {shares['dashboard']:5.1f} %   bare subscriber "
               f"{shares['bare']:5.1f} %   ratio {ratio:4.2f}")
+        print(f"  {'':34s} (dashboard main thread {shares['dashboard main']:5.1f} %, "
+              f"other threads {shares['dashboard'] - shares['dashboard main']:5.1f} %)")
     print(f"server: {(ticks1 - ticks0) / wall:5.1f} pushes/s (fleet + the gearbox view)")
     print(f"headless chromium: {frames:5.1f} frames/s; per second {messages:5.1f} WebSocket "
           f"messages received, {updates:5.1f} fleet and {details:5.1f} gearbox updates drawn")
