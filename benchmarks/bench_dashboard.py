@@ -14,9 +14,10 @@ warm-up, two phases of ``--seconds`` each:
 CPU is user + system time from ``/proc/<pid>/stat`` over the phase, as a share of one core; the
 dashboard's is also split into its main thread (the rclpy executor: callbacks, decoding, the
 view's block intake) and the others (the web server's thread, which reduces and pushes the view,
-and the DDS threads). The baseline measured in the same run is a bare rclpy subscriber of the same topics (the statuses,
-windows and alarms of the four gearboxes, plus gb1's blocks in the second phase): what receiving
-them costs any Python node, without the reduction and the web server.
+and the DDS threads). The baseline measured in the same run is a bare rclpy subscriber of the
+same topics (the statuses, windows and alarms of the four gearboxes, plus gb1's blocks in the
+second phase): what receiving them costs any Python node, without the reduction and the web
+server.
 
     python benchmarks/bench_dashboard.py                          # 10 s per phase
     python benchmarks/bench_dashboard.py --seconds 20 --screenshot docs/dashboard.png

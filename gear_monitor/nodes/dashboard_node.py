@@ -10,9 +10,11 @@ to ``<ns>/monitor/indicators`` and the latched ``<ns>/monitor/alarm``; ``/diagno
 simulator's true state and the monitor's status. Every message is taken as raw CDR and read
 without rclpy message objects (statuses by
 :func:`~gear_vibration_sim.messages.diagnostics_cdr.decode_statuses`, blocks by
-:func:`~gear_vibration_sim.messages.block_cdr.decode_block`). Its blocks are subscribed to while the baseline average shown is learned from the stream's start, and after
-that only while a page shows that gearbox. The web server (:mod:`gear_monitor.dashboard.server`) runs in a thread of this process
-and reads what the callbacks store in a :class:`~gear_monitor.dashboard.fleet.Fleet`.
+:func:`~gear_vibration_sim.messages.block_cdr.decode_block`). A gearbox's blocks are subscribed
+to while the baseline average shown is learned from the stream's start, and after that only
+while a page shows that gearbox. The web server (:mod:`gear_monitor.dashboard.server`) runs in a
+thread of this process and reads what the callbacks store in a
+:class:`~gear_monitor.dashboard.fleet.Fleet`.
 """
 
 from __future__ import annotations
