@@ -43,7 +43,7 @@ setup(
         "PyYAML>=6",
         "mcap>=1.1",
         "numba>=0.58",
-        "ros-jazzy-rclpy[fastrtps]",
+        "ros-jazzy-rclpy[fastrtps]>=7.1.4",       # rclpy.experimental.EventsExecutor
         "ros-jazzy-common-interfaces",
         "aiohttp>=3.9",
     ],

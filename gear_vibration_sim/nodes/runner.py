@@ -8,6 +8,14 @@ that order. rclpy's own handlers are never installed. They shut the context down
 signal-handling thread while the main thread may be creating DDS entities, publishing or
 building a wait set; that raised an exception in whatever ran, and on a busy machine it
 occasionally crashed the process (SIGSEGV) instead of stopping it.
+
+The executor is rclpy's ``EventsExecutor`` (``rclpy.experimental``, in Jazzy since rclpy
+7.1.4): it dispatches each ready entity from C++, where the ``SingleThreadedExecutor`` rebuilds
+its wait set in Python on every wake, walking every entity of every node it spins. That cost
+grows with the entities, so with the nodes of a fleet in one process (``--gearboxes N``) it was
+the larger part of the process's CPU (README, "Fleet scale"). It does not pass message info to
+callbacks, which none of these nodes asks for (the recorder, which does, keeps rclpy's
+``SingleThreadedExecutor``).
 """
 
 from __future__ import annotations
@@ -17,7 +25,8 @@ from typing import Callable, Sequence
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.executors import Executor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -65,8 +74,8 @@ def create_all(makers: Sequence[Callable[[], Node]]) -> list[Node]:
 
 def spin_nodes(make_nodes: Callable[[], Sequence[Node]], name: str,
                args: Sequence[str] | None = None) -> int:
-    """:func:`spin_node` for several nodes in one process, spun by one single-threaded executor
-    (one DDS participant and one interpreter for all of them). ``make_nodes`` must leave no node
+    """:func:`spin_node` for several nodes in one process, spun by one ``EventsExecutor``
+    (one DDS participant, one interpreter and one thread for all of them). ``make_nodes`` must leave no node
     behind when it raises (see :func:`create_all`). A stop asked for during start-up returns 0
     once the nodes exist, without spinning.
     """
@@ -80,7 +89,7 @@ def spin_nodes(make_nodes: Callable[[], Sequence[Node]], name: str,
             except (GearSimError, ParameterException) as error:
                 print(f"{name}: error: {error}", file=sys.stderr)
                 return 2
-            executor = SingleThreadedExecutor()
+            executor = EventsExecutor()
             try:
                 for node in nodes:
                     executor.add_node(node)
