@@ -29,7 +29,9 @@ whether every cracked gearbox alarmed (WARN or ERROR after the onset) and no hea
     python benchmarks/bench_fleet.py --one-monitor-process
 
 ``ROS_DOMAIN_ID`` is taken from ``--domain-id`` (default: the environment's, else 47); discovery
-stays on this machine.
+stays on this machine. ``--transport UDPv4`` sets Fast DDS's ``FASTDDS_BUILTIN_TRANSPORTS`` for
+every process: no shared memory, so simulators, monitors and recorder (each its own process and
+DDS participant) exchange everything over UDP, as they would on separate hosts.
 """
 
 from __future__ import annotations
@@ -378,6 +380,8 @@ def main() -> int:
                         help="all monitors in one process (gear-monitor monitor --gearboxes N) "
                              "instead of one process per gearbox")
     parser.add_argument("--domain-id", type=int, default=None)
+    parser.add_argument("--transport", choices=("DEFAULT", "UDPv4", "SHM", "LARGE_DATA"),
+                        default="DEFAULT", help="FASTDDS_BUILTIN_TRANSPORTS of every process")
     parser.add_argument("--rss-every-s", type=float, default=60.0, metavar="S",
                         help="sample every process's RSS this often (a long run: is memory flat?)")
     parser.add_argument("--plot", type=Path, metavar="FILE.png", help="draw CPU against N")
@@ -393,10 +397,12 @@ def main() -> int:
     env = dict(os.environ)
     env.update({"ROS_DOMAIN_ID": str(options.domain_id if options.domain_id is not None
                                      else os.environ.get("ROS_DOMAIN_ID", 47)),
-                "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1"})
+                "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1",
+                "FASTDDS_BUILTIN_TRANSPORTS": options.transport})
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
     print(f"bench_fleet: {options.seconds:g} s per fleet, crack {CRACK_DEPTH_MM:g} mm on the odd "
-          f"gearboxes at {onset:g} s, {os.cpu_count()} cores, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}",
+          f"gearboxes at {onset:g} s, {os.cpu_count()} cores, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
+          f"transport {options.transport}",
           flush=True)
     results = []
     for n in options.gearboxes:

@@ -338,8 +338,9 @@ def test_diagnostics_report_the_operating_point_at_one_hertz(run):
     arrays = run["messages"]["/diagnostics"]
     assert len(arrays) >= 3
     stamps = [a.msg.header.stamp.sec + a.msg.header.stamp.nanosec * 1e-9 for a in arrays]
-    # 1 Hz on average (one report may come late while the node is busy, e.g. starting up).
-    assert (stamps[-1] - stamps[0]) / (len(stamps) - 1) == pytest.approx(1.0, rel=0.05)
+    # 1 Hz: the timer runs on a fixed grid, so the typical interval is 1 s; one report may come
+    # late while the node is busy (starting up, on a loaded machine), the next then on time.
+    assert float(np.median(np.diff(stamps))) == pytest.approx(1.0, rel=0.05)
     status = arrays[-1].msg.status[0]
     values = {kv.key: kv.value for kv in status.values}
     assert status.hardware_id == "gearbox1" and status.name == "gear_vibration_sim: gearbox1"
