@@ -36,6 +36,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_dashboard import cpu_seconds
+
 from gear_monitor.offline.analysis import analyze_recording
 from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
@@ -51,7 +53,6 @@ RATE = DEFAULT_SAMPLE_RATE_HZ
 #: Warm-up of the live part: start-up, the first status (1 s), 10 settling and 400 baseline
 #: revolutions at 2400 rpm (10.25 s), with margin.
 WARM_UP_S = 15.0
-_CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 BARE_SUBSCRIBER = r"""
 import rclpy
@@ -121,12 +122,6 @@ def offline(path: Path, minutes: float, repeats: int) -> dict:
         results[name] = {"wall_s_per_hour": wall * per_hour, "cpu_s_per_hour": cpu * per_hour}
     results["analyze"]["windows"] = windows[-1]
     return results
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process so far."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
 
 
 def live(seconds: float) -> dict:

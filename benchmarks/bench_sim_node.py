@@ -34,6 +34,7 @@ from pathlib import Path
 # The test harness starts processes and subscribers in the environment the tests use.
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
+from bench_dashboard import cpu_seconds  # noqa: E402
 from ros_harness import RosProcess, TopicRecorder  # noqa: E402
 
 from gear_vibration_sim.messages.topics import LEVEL_TOPICS, MessageBuilder
@@ -48,13 +49,6 @@ SUBSCRIBED = {
     **{topic: "geometry_msgs/msg/Vector3Stamped" for topic in LEVEL_TOPICS},
     "tach": "sensor_msgs/msg/TimeReference",
 }
-_CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def process_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process, from /proc/<pid>/stat (fields 14 and 15)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
 
 
 def in_process_cpu_per_simulated_s(sample_rate_hz: float, seconds: float) -> tuple[float, float]:
@@ -94,9 +88,9 @@ def measure_node(sample_rate_hz: float, duration_s: float) -> dict[str, float]:
             subscriber.wait_for(block_topic, 1, timeout_s=60.0)
             time.sleep(2.0)                                 # past start-up and the first catch-up
             before = [_values(m) for m in subscriber.messages("/diagnostics")]
-            cpu_start, wall_start = process_cpu_s(node.pid), time.monotonic()
+            cpu_start, wall_start = cpu_seconds(node.pid), time.monotonic()
             time.sleep(duration_s)
-            cpu = (process_cpu_s(node.pid) - cpu_start) / (time.monotonic() - wall_start)
+            cpu = (cpu_seconds(node.pid) - cpu_start) / (time.monotonic() - wall_start)
             window = [_values(m) for m in subscriber.messages("/diagnostics")][len(before):]
         finally:
             node.stop(signal.SIGINT)

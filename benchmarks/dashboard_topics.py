@@ -32,13 +32,10 @@ import time
 from pathlib import Path
 from typing import Iterator
 
+from bench_dashboard import cpu_seconds
 from mcap.reader import make_reader
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_dashboard import cpu_seconds  # noqa: E402
-
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S  # noqa: E402
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The block stream of a gearbox in the root namespace (the old revision's name is the same).

@@ -32,9 +32,7 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_dashboard import cpu_seconds  # noqa: E402
+from bench_dashboard import cpu_seconds
 
 ROOT = Path(__file__).resolve().parents[1]
 
