@@ -288,7 +288,8 @@ def bench_replay(path: Path) -> dict:
         listener.wait(30)
     rows = {}
     for label, names in ((f"block ({BLOCK_RATE_HZ:g} Hz)", [n for n in topics if n.endswith(BLOCK_TOPIC[0])]),
-                         (f"levels ({LEVEL_RATE_HZ:g} Hz)", [n for n in topics if "/dashboard/levels/" in n])):
+                         (f"levels ({LEVEL_RATE_HZ:g} Hz)",
+                          [n for n in topics if "/dashboard/levels/" in n])):
         errors, missing = [], 0
         for name in names:
             got, want = np.array(received[name]), np.array(log_times[name])

@@ -6,9 +6,9 @@ import json
 import re
 from pathlib import Path
 
-from gear_monitor.messages.topics import MONITOR_TOPICS
+from gear_monitor.messages.topics import MONITOR_TOPICS, WINDOW_LEVEL_TOPICS
 from gear_vibration_sim.messages.run_writer import absolute_topic
-from gear_vibration_sim.messages.topics import fleet_namespace, published_topics
+from gear_vibration_sim.messages.topics import LEVEL_TOPICS, fleet_namespace, published_topics
 
 LAYOUT = Path(__file__).resolve().parent.parent / "config" / "foxglove_layout.json"
 #: The gearbox the layout shows: the demo's first.
@@ -35,8 +35,7 @@ def test_every_panel_is_placed_and_every_placed_panel_is_configured():
 def test_every_message_path_names_a_published_topic_and_a_field_it_has():
     layout = json.loads(LAYOUT.read_text())
     published = {absolute_topic(NAMESPACE, topic) for topic in (*published_topics(), *MONITOR_TOPICS)}
-    vectors = {absolute_topic(NAMESPACE, topic) for topic in published_topics() + MONITOR_TOPICS
-               if "/levels/" in topic or topic.endswith("/score")}
+    vectors = {absolute_topic(NAMESPACE, topic) for topic in (*LEVEL_TOPICS, *WINDOW_LEVEL_TOPICS)}
     paths = [path for config in layout["configById"].values() for path in _paths(config)]
     assert len(paths) >= 10
     for path in paths:

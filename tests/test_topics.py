@@ -115,7 +115,8 @@ def test_stamps_are_exact_over_long_runs():
 def _revolution_block(samples_per_revolution: list[int], rng) -> np.ndarray:
     """Random channels whose pinion angle wraps after each given number of samples (the first
     revolution starts at angle 0)."""
-    angles = np.concatenate([np.linspace(0.0, 2 * math.pi, n, endpoint=False) for n in samples_per_revolution])
+    angles = np.concatenate([np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+                             for n in samples_per_revolution])
     columns = rng.standard_normal((len(angles), len(CHANNEL_NAMES)))
     columns[:, CHANNEL_INDEX["pinion_angle_rad"]] = angles
     return columns
@@ -137,10 +138,12 @@ def test_levels_are_rms_peak_and_crest_factor_of_each_revolution_stamped_at_its_
         for k, (msg, stamp) in enumerate(levels):
             x = columns[ends[k] - lengths[k]:ends[k], CHANNEL_INDEX[channel]]
             rms, peak = math.sqrt(np.mean(x * x)), np.max(np.abs(x))
-            assert (msg.vector.x, msg.vector.y, msg.vector.z) == pytest.approx((rms, peak, peak / rms), rel=1e-12)
+            assert (msg.vector.x, msg.vector.y, msg.vector.z) == pytest.approx(
+                (rms, peak, peak / rms), rel=1e-12)
             # Stamped at the pulse that ends the revolution (that starts the next one).
-            assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (pulses[k + 1].sec, pulses[k + 1].nanosec)
-            assert stamp == pulses[k + 1].sec * 10**9 + pulses[k + 1].nanosec
+            end = pulses[k + 1]
+            assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (end.sec, end.nanosec)
+            assert stamp == end.sec * 10**9 + end.nanosec
             assert msg.header.frame_id == "gb7"
     first_mesh, _ = _by_topic(messages, level_topic("mesh_deflection_m"))[0]
     assert first_mesh.vector.y == 9.0

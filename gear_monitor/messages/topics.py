@@ -23,8 +23,6 @@ from std_msgs.msg import Header
 
 from gear_monitor.detection.detector import WindowResult
 from gear_monitor.detection.indicators import INDICATOR_NAMES
-from gear_vibration_sim.messages.stamps import time_msg
-from gear_vibration_sim.units import NS_PER_S
 
 INDICATORS_TOPIC = "monitor/indicators"
 ALARM_TOPIC = "monitor/alarm"
@@ -39,11 +37,13 @@ def indicator_topic(indicator: str) -> str:
 
 #: The indicator topics, in the order of ``INDICATOR_NAMES``.
 INDICATOR_TOPICS: tuple[str, ...] = tuple(indicator_topic(name) for name in INDICATOR_NAMES)
+#: The per-window ``Vector3Stamped`` topics, in the order :func:`window_levels` gives them.
+WINDOW_LEVEL_TOPICS: tuple[str, ...] = (SCORE_TOPIC, *INDICATOR_TOPICS)
 #: Every topic the monitor publishes in its namespace (``/diagnostics`` aside).
-MONITOR_TOPICS: tuple[str, ...] = (INDICATORS_TOPIC, ALARM_TOPIC, SCORE_TOPIC, *INDICATOR_TOPICS)
+MONITOR_TOPICS: tuple[str, ...] = (INDICATORS_TOPIC, ALARM_TOPIC, *WINDOW_LEVEL_TOPICS)
 
 
-def window_levels(result: WindowResult, level: int, frame_id: str) -> list[tuple[str, Vector3Stamped]]:
+def window_levels(result: WindowResult, level: int, header: Header) -> list[tuple[str, Vector3Stamped]]:
     """The numeric messages of one window: ``(topic, message)`` for ``monitor/score`` and each
     ``monitor/levels/<indicator>``.
 
@@ -53,10 +53,9 @@ def window_levels(result: WindowResult, level: int, frame_id: str) -> list[tuple
         The window.
     level : int
         Its ``DiagnosticStatus.level`` (as the window's status on ``monitor/indicators``).
-    frame_id : str
-        Gearbox name (``header.frame_id``).
+    header : Header
+        Of every message: the window's end and the gearbox name.
     """
-    header = Header(stamp=time_msg(round(result.end_time_s * NS_PER_S)), frame_id=frame_id)
     fired = set(result.fired)
     messages = [(SCORE_TOPIC, Vector3Stamped(header=header, vector=Vector3(
         x=float(result.score), y=float(result.severity), z=float(level))))]

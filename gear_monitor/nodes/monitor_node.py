@@ -46,7 +46,7 @@ from gear_monitor.detection.indicators import INDICATOR_NAMES
 from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor, monitor_state, window_values
 from gear_monitor.detection.stream_events import StreamEvent
 from gear_monitor.messages.status import reported_operating_point, status_name
-from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC, MONITOR_TOPICS, window_levels
+from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC, WINDOW_LEVEL_TOPICS, window_levels
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.block_msg import msg_to_block
 from gear_vibration_sim.messages.diagnostics import LEVELS, diagnostic_name, key_values
@@ -115,7 +115,7 @@ class MonitorNode(Node):
             QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE, **reliable))
         self._indicators = self.create_publisher(DiagnosticArray, INDICATORS_TOPIC, volatile)
         self._window_levels = {topic: self.create_publisher(Vector3Stamped, topic, volatile)
-                               for topic in MONITOR_TOPICS if topic not in (INDICATORS_TOPIC, ALARM_TOPIC)}
+                               for topic in WINDOW_LEVEL_TOPICS}
         # Latched: a dashboard that starts later gets the current alarm state at once.
         self._alarm = self.create_publisher(
             DiagnosticArray, ALARM_TOPIC,
@@ -322,7 +322,8 @@ class MonitorNode(Node):
             stamp = time_msg(round(result.end_time_s * NS_PER_S))
             self._indicators.publish(DiagnosticArray(header=Header(stamp=stamp),
                                                      status=[status]))
-            for topic, message in window_levels(result, status.level[0], self.gearbox_name):
+            header = Header(stamp=stamp, frame_id=self.gearbox_name)
+            for topic, message in window_levels(result, status.level[0], header):
                 self._window_levels[topic].publish(message)
             self._publish_status(status)
         bad = [e for e in update.events if isinstance(e, DetectorEvent)

@@ -71,7 +71,8 @@ class McapRunWriter:
     """
 
     def __init__(self, path: str | os.PathLike, engine: StreamingEngine, *, frame_id: str = "gearbox",
-                 namespace: str = "/", start_stamp_ns: int = 0, overwrite: bool = False, compression: str = CHUNK_COMPRESSION):
+                 namespace: str = "/", start_stamp_ns: int = 0, overwrite: bool = False,
+                 compression: str = CHUNK_COMPRESSION):
         self._engine = engine
         self._frame_id = frame_id
         self._namespace = namespace
@@ -132,7 +133,8 @@ class McapRunWriter:
 
 def write_mcap(engine: StreamingEngine, n_samples: int, path: str | os.PathLike, *,
                block_samples: int | None = None, frame_id: str = "gearbox", namespace: str = "/",
-               start_stamp_ns: int = 0, overwrite: bool = False, progress: Callable[[float], None] | None = None) -> None:
+               start_stamp_ns: int = 0, overwrite: bool = False,
+               progress: Callable[[float], None] | None = None) -> None:
     """Advance ``engine`` by ``n_samples`` and record them as the live node publishes them.
 
     Parameters

@@ -330,5 +330,6 @@ class MessageBuilder:
             a0, a1 = float(before[i]), float(after[i])
             fraction = (_TWO_PI - a0) / (a1 + _TWO_PI - a0)
             positions.append(position)
-            pulse_ns.append(self.sample_stamp_ns(block.start_index + position - 1) + round(fraction * sample_ns))
+            previous_ns = self.sample_stamp_ns(block.start_index + position - 1)
+            pulse_ns.append(previous_ns + round(fraction * sample_ns))
         return positions, pulse_ns
