@@ -12,6 +12,8 @@ UINT32 = struct.Struct("<I")
 INT32 = struct.Struct("<i")
 #: CDR encapsulation header of a little-endian plain CDR payload (rclpy's).
 CDR_LITTLE_ENDIAN = b"\x00\x01"
+#: The 4 bytes that open every payload rclpy writes: that encapsulation, no options.
+CDR_LITTLE_ENDIAN_HEADER = CDR_LITTLE_ENDIAN + b"\x00\x00"
 
 
 class CdrReader:

@@ -67,6 +67,7 @@ from gear_vibration_sim.numerics.revolution_levels import LEVEL_CHANNELS, Revolu
 from gear_vibration_sim.units import NS_PER_S
 
 from .block_cdr import BlockCdrEncoder
+from .cdr import CDR_LITTLE_ENDIAN_HEADER
 
 BLOCK_TOPIC = "vibration/block"
 LEVELS_NAMESPACE = "dashboard/levels"
@@ -153,20 +154,19 @@ class Vector3StampedCdr:
     frame_id : str
     """
 
-    _ENCAPSULATION = b"\x00\x01\x00\x00"          # CDR little endian, no options
+    _VALUES = 3                                   # x, y, z
 
     def __init__(self, frame_id: str):
-        n_values = 3
         frame = frame_id.encode("utf-8") + b"\0"
         body_header = 12 + len(frame)                 # sec, nanosec, string length, string
         values_offset = 4 + body_header + (-body_header % 8)
         self._dtype = np.dtype({
             "names": ["encapsulation", "sec", "nanosec", "frame_length", "frame", "values"],
-            "formats": ["V4", "<i4", "<u4", "<u4", f"V{len(frame)}", ("<f8", (n_values,))],
+            "formats": ["V4", "<i4", "<u4", "<u4", f"V{len(frame)}", ("<f8", (self._VALUES,))],
             "offsets": [0, 4, 8, 12, 16, values_offset],
-            "itemsize": values_offset + 8 * n_values})
+            "itemsize": values_offset + 8 * self._VALUES})
         self._template = np.zeros((), self._dtype)
-        self._template["encapsulation"] = self._ENCAPSULATION
+        self._template["encapsulation"] = CDR_LITTLE_ENDIAN_HEADER
         self._template["frame_length"] = len(frame)
         self._template["frame"] = frame
 
@@ -197,7 +197,7 @@ class TimeReferenceCdr:
     def __init__(self, frame_id: str, source: str):
         frame = frame_id.encode("utf-8") + b"\0"
         body = 8 + 4 + len(frame)
-        self._head = Vector3StampedCdr._ENCAPSULATION + bytes(8) + struct.pack("<I", len(frame)) + frame \
+        self._head = CDR_LITTLE_ENDIAN_HEADER + bytes(8) + struct.pack("<I", len(frame)) + frame \
             + bytes(-body % 4)
         source_bytes = source.encode("utf-8") + b"\0"
         self._tail = struct.pack("<I", len(source_bytes)) + source_bytes
