@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gear_vibration_sim.messages.topics import BLOCK_TOPIC as BLOCK_NAME
 from gear_vibration_sim.messages.topics import LEVEL_TOPICS
 from gear_vibration_sim.numerics.limits import (
     DEFAULT_BLOCK_DURATION_S,
@@ -49,7 +50,7 @@ BLOCK_RATE_HZ = 1.0 / DEFAULT_BLOCK_DURATION_S
 #: One level message per topic and revolution at the default speed (a multiple of the block rate).
 LEVEL_RATE_HZ = DEFAULT_SPEED_RPM / 60.0
 LEVEL_TYPES = {topic: "geometry_msgs/msg/Vector3Stamped" for topic in LEVEL_TOPICS}
-BLOCK_TOPIC = ("vibration/block", "sensor_msgs/msg/PointCloud2")
+BLOCK_TOPIC = (BLOCK_NAME, "sensor_msgs/msg/PointCloud2")
 _PUBLISHING = "PUBLISHING"
 _RESULT = "RESULT "
 _NS = 1_000_000_000

@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from bench_dashboard import cpu_seconds  # noqa: E402
 from ros_harness import RosProcess, TopicRecorder  # noqa: E402
 
-from gear_vibration_sim.messages.topics import LEVEL_TOPICS, MessageBuilder
+from gear_vibration_sim.messages.topics import BLOCK_TOPIC, LEVEL_TOPICS, TACH_TOPIC, MessageBuilder
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
@@ -45,9 +45,9 @@ from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
 NAMESPACE = "/bench_sim"
 BLOCK_DURATION_S = 0.05
 SUBSCRIBED = {
-    "vibration/block": "sensor_msgs/msg/PointCloud2",
+    BLOCK_TOPIC: "sensor_msgs/msg/PointCloud2",
     **{topic: "geometry_msgs/msg/Vector3Stamped" for topic in LEVEL_TOPICS},
-    "tach": "sensor_msgs/msg/TimeReference",
+    TACH_TOPIC: "sensor_msgs/msg/TimeReference",
 }
 
 

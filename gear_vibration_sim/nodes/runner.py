@@ -74,10 +74,10 @@ def create_all(makers: Sequence[Callable[[], Node]]) -> list[Node]:
 
 def spin_nodes(make_nodes: Callable[[], Sequence[Node]], name: str,
                args: Sequence[str] | None = None) -> int:
-    """:func:`spin_node` for several nodes in one process, spun by one ``EventsExecutor``
-    (one DDS participant, one interpreter and one thread for all of them). ``make_nodes`` must leave no node
-    behind when it raises (see :func:`create_all`). A stop asked for during start-up returns 0
-    once the nodes exist, without spinning.
+    """:func:`spin_node` for several nodes in one process, spun by one ``EventsExecutor`` (one
+    DDS participant, one interpreter and one thread for all of them). ``make_nodes`` must leave no
+    node behind when it raises (see :func:`create_all`). A stop asked for during start-up returns
+    0 once the nodes exist, without spinning.
     """
     nodes: list[Node] = []
     with stop_on_signals() as stopped:
