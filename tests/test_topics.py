@@ -201,6 +201,30 @@ def test_levels_and_tach_do_not_depend_on_how_the_run_is_cut_into_blocks(engine_
     assert one == pieces and len(one) == 8           # 40 rev/s for 0.2 s
 
 
+def test_levels_left_out_for_some_blocks_resume_at_the_next_whole_revolution(engine_blocks):
+    """What the node does while no one subscribes to a level topic: the blocks are built without
+    levels, and once levels are wanted again the first revolution reported is the first that
+    starts after that, with the same levels and stamp as in an uninterrupted run."""
+    whole = np.concatenate([b.columns for b in engine_blocks])
+    reference = _builder().build(_synthetic_block(0, whole))
+    builder, built = _builder(), []
+    for k, block in enumerate(engine_blocks):
+        built += builder.build(block, levels=k != 1)     # the second block without levels
+    pulse_ns = [msg.time_ref.sec * 10**9 + msg.time_ref.nanosec
+                for msg, _ in _by_topic(reference, TACH_TOPIC)]
+    for topic in LEVEL_TOPICS:
+        full, resumed = _by_topic(reference, topic), _by_topic(built, topic)
+        # Revolution k runs from pulse k to pulse k + 1, its stamp. Kept: those that end in
+        # block 0, and those that start at a pulse whose first sample is in block 2 or later.
+        start_of = {pulse_ns[k + 1]: pulse_ns[k] for k in range(len(pulse_ns) - 1)}
+        kept = [item for item in full if item[1] < _stamp_ns(BLOCK)
+                or start_of[item[1]] > _stamp_ns(2 * BLOCK - 1)]
+        assert resumed == kept and 2 <= len(kept) <= len(full) - 2
+    # The tach is not affected.
+    assert [msg.time_ref for msg, _ in _by_topic(built, TACH_TOPIC)] == [
+        msg.time_ref for msg, _ in _by_topic(reference, TACH_TOPIC)]
+
+
 def _angle_block(start: int, angles: list[float]) -> SimulationBlock:
     columns = np.zeros((len(angles), len(CHANNEL_NAMES)))
     columns[:, CHANNEL_INDEX["pinion_angle_rad"]] = angles

@@ -16,3 +16,6 @@ PLAYER_DELAY_S = 0.5
 #: pose as parameter changes and log lines of nodes that are not running. Named explicitly, they
 #: are recorded and played.
 ROS_INFRASTRUCTURE_TOPICS = ("/rosout", "/parameter_events")
+#: The simulated-time topic a ``use_sim_time`` node follows (the player publishes it with
+#: ``--clock``; the recorder reads it to log simulated reception times).
+CLOCK_TOPIC = "/clock"

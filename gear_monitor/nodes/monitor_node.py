@@ -322,9 +322,14 @@ class MonitorNode(Node):
             stamp = time_msg(round(result.end_time_s * NS_PER_S))
             self._indicators.publish(DiagnosticArray(header=Header(stamp=stamp),
                                                      status=[status]))
-            header = Header(stamp=stamp, frame_id=self.gearbox_name)
-            for topic, message in window_levels(result, status.level[0], header):
-                self._window_levels[topic].publish(message)
+            # Numeric copies for plotting: built and published only while subscribed.
+            heard = {topic: publisher for topic, publisher in self._window_levels.items()
+                     if publisher.get_subscription_count()}
+            if heard:
+                header = Header(stamp=stamp, frame_id=self.gearbox_name)
+                for topic, message in window_levels(result, status.level[0], header):
+                    if topic in heard:
+                        heard[topic].publish(message)
             self._publish_status(status)
         bad = [e for e in update.events if isinstance(e, DetectorEvent)
                and e.kind is DetectorEventKind.BAD_DATA]

@@ -44,9 +44,8 @@ from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.shutdown import stop_on_signals
 from gear_vibration_sim.units import NS_PER_S
 
-from .defaults import PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS
+from .defaults import CLOCK_TOPIC, PLAYER_DELAY_S, PLAYER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS
 
-CLOCK_TOPIC = "/clock"
 #: Longest wait for reliable subscribers to acknowledge the last messages: a little more than
 #: Fast DDS's 3 s heartbeat period, after which a reader acknowledges at the latest.
 ACK_TIMEOUT_S = 4.0

@@ -1,9 +1,21 @@
 """MCAP recorder node: what ``ros2 bag record -s mcap`` does, for this project's topics.
 
 The node polls the ROS graph and subscribes to each wanted topic as soon as it has a publisher
-(graph polling, as rosbag2 does), with a *raw* subscription: the executor hands over the CDR
-bytes, which go to :class:`~gear_vibration_sim.mcap_io.BagWriter` as they are, so recording costs
-no deserialization and memory stays bounded (the writer flushes each full chunk to the OS).
+(graph polling, as rosbag2 does), with a *raw* subscription: the CDR bytes go to
+:class:`~gear_vibration_sim.mcap_io.BagWriter` as they are, so recording costs no
+deserialization and memory stays bounded (the writer flushes each full chunk to the OS).
+
+How messages are taken
+    The subscriptions belong to a hidden node that no executor spins (``_<name>_intake``); a
+    timer of the recorder takes every message waiting on each of them every
+    :data:`TAKE_PERIOD_S`, with its message info. An executor would wake once per message: with
+    the topics of a fleet (65 subscriptions for 16 gearboxes, over a thousand messages a second)
+    rclpy's ``SingleThreadedExecutor``, which rebuilds its wait set in Python on each wake, took
+    half a core, and the ``EventsExecutor`` that spins the other nodes cannot pass message info
+    (README, "Fleet scale"). The recorder node itself (parameters, timers) is spun by
+    :func:`~gear_vibration_sim.nodes.runner.spin_until` on an ``EventsExecutor``. Messages wait in
+    the subscriptions' keep-last ``queue_depth`` history meanwhile: a topic faster than
+    ``queue_depth`` messages per take period would lose some.
 
 Which topics
     ``topics`` (``--topics``) lists them (relative names are resolved in the node's namespace);
@@ -21,8 +33,12 @@ QoS
     metadata ``offered_qos_profiles`` for the player. This is rosbag2's rule. A publisher that
     joins later with an incompatible profile is reported by a warning.
 Time stamps
-    ``log_time`` is the node clock when the message is taken: system time, or ``/clock`` with
-    ``use_sim_time:=true`` (rosbag2 uses its node clock too). ``publish_time`` is the DDS source
+    ``log_time`` is when the message was received, on the node clock: the middleware's reception
+    time stamp (system time), with ``use_sim_time:=true`` shifted onto ``/clock`` by the offset
+    between the two clocks when it is taken (exact while ``/clock`` runs at real-time rate, else
+    off by at most a take period times the rate's difference from 1); the node clock when taken
+    if the middleware gives no reception stamp. rosbag2 logs its node clock when its callback
+    runs, which an executor's delay makes later. ``publish_time`` is the DDS source
     timestamp of the message (the sender's system time) from rclpy's message info, or
     ``log_time`` when the middleware gives none.
 Stopping
@@ -34,36 +50,44 @@ Stopping
 from __future__ import annotations
 
 import argparse
+import bisect
 import datetime
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import rclpy
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock as NodeClock
+from rclpy.clock import ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
 
 from gear_vibration_sim.bag.errors import BagExistsError, MessageTypeError
 from gear_vibration_sim.bag.format import COMPRESSION_CHOICES, DEFAULT_CHUNK_SIZE
 from gear_vibration_sim.bag.schema import message_class
 from gear_vibration_sim.bag.writer import BagWriter
 from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.messages.cdr import INT32, CdrReader
 from gear_vibration_sim.nodes.parameters import descriptor
 from gear_vibration_sim.nodes.runner import spin_until
 from gear_vibration_sim.shutdown import stop_on_signals
+from gear_vibration_sim.units import NS_PER_S
 
-from .defaults import RECORDER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS
+from .defaults import CLOCK_TOPIC, RECORDER_QUEUE_DEPTH, ROS_INFRASTRUCTURE_TOPICS
 
 #: Topic recorded besides the namespace's topics when no list is given (aggregated diagnostics).
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: rosbag2's default topic polling interval.
 DEFAULT_DISCOVERY_PERIOD_S = 0.1
+#: How often the waiting messages are taken, s (see "How messages are taken").
+TAKE_PERIOD_S = 0.02
 
 
 def subscription_qos(offered: Sequence[QoSProfile], depth: int = RECORDER_QUEUE_DEPTH) -> QoSProfile:
@@ -107,9 +131,11 @@ def _matches(offered: QoSProfile, requested: QoSProfile) -> bool:
 
 @dataclass
 class _Recording:
-    """A recorded topic's subscription and the publisher count last looked at."""
+    """A recorded topic's subscription, its message class and the publisher count last looked
+    at."""
 
     subscription: Any
+    msg_class: type
     publishers: int
 
 
@@ -190,8 +216,13 @@ class RecorderNode(Node):
         except BagExistsError as error:
             raise BagExistsError(f"{error} (command line: --overwrite)") from None
         self._topic_subscriptions: dict[str, _Recording] = {}
+        self._intake = Node(f"_{self.get_name()}_intake", namespace=self.get_namespace(),
+                            context=self.context, start_parameter_services=False,
+                            enable_rosout=False)
+        self._sim_clock = _ClockAtReception(self._intake, self._depth)
         self._skipped: set[str] = set()
         self._counts: dict[str, int] = {}
+        self._last_log_time = 0
         #: Set when writing failed (disk full...): the recording stops with a non-zero status.
         self.failure: str | None = None
         self.get_logger().info(
@@ -199,7 +230,9 @@ class RecorderNode(Node):
             f"({', '.join(sorted(self._wanted)) if self._wanted else self._scope()})")
         # Steady clock: with use_sim_time a node-clock timer would wait for /clock, and a player
         # waiting for our subscriptions before it publishes /clock would wait forever.
-        self.create_timer(period, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = NodeClock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(period, self._discover, clock=steady)
+        self.create_timer(TAKE_PERIOD_S, self.take_waiting, clock=steady)
         self._discover()
 
     @property
@@ -219,6 +252,10 @@ class RecorderNode(Node):
         self.get_logger().info(
             f"recorded {total} messages on {len(self._counts)} topics to "
             f"{', '.join(str(p) for p in self._writer.paths)}")
+
+    def destroy_node(self) -> None:
+        self._intake.destroy_node()
+        super().destroy_node()
 
     # discovery
 
@@ -260,10 +297,12 @@ class RecorderNode(Node):
             return
         qos = subscription_qos(offered, self._depth)
         self._counts[topic] = 0
-        self._topic_subscriptions[topic] = _Recording(
-            self.create_subscription(msg_class, topic, self._receiver(topic, msg_class), qos,
-                                     raw=True),
-            len(offered))
+        # No QoS event handlers (they would be waitables of an executor) and a callback that
+        # never runs: the intake node is not spun, take_waiting takes the messages.
+        subscription = self._intake.create_subscription(
+            msg_class, topic, _taken_by_timer, qos, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        self._topic_subscriptions[topic] = _Recording(subscription, msg_class, len(offered))
         self.get_logger().info(f"subscribed to {topic} [{type_name}] "
                                f"{qos.reliability.name.lower()}/{qos.durability.name.lower()}")
 
@@ -287,35 +326,91 @@ class RecorderNode(Node):
                     f"recorder's {qos.reliability.name.lower()}/{qos.durability.name.lower()} "
                     f"subscription does not match: their messages are not recorded")
 
-    def _receiver(self, topic: str, msg_class: type) -> Callable[[bytes, dict], None]:
+    def take_waiting(self) -> None:
+        """Take every message waiting on every subscription (at most ``queue_depth`` each) with
+        rclpy's own take call, and write them in the order they were received; a write that
+        fails stops the recording.
+
+        The log times are made non-decreasing in file order, as an executor's receive times
+        are: a message that arrives on a topic already taken from waits for the next take, and
+        may have been received before the last one written (by less than a take's duration).
+        """
+        if self.failure is not None:
+            return
         clock = self.get_clock()
-        write = self._writer.write
+        taken: list[tuple[int, str, bytes, int]] = []
+        for topic, recording in self._topic_subscriptions.items():
+            handle = recording.subscription.handle
+            with handle:
+                for _ in range(self._depth):
+                    message = handle.take_message(recording.msg_class, True)
+                    if message is None:
+                        break
+                    data, info = message
+                    taken.append((info.get("received_timestamp") or 0, topic, data,
+                                  info.get("source_timestamp") or 0))
+        taken.sort(key=lambda message: message[0])
+        if clock.ros_time_is_active:
+            self._sim_clock.take()      # after the messages: every /clock received before them
+            on_clock = self._sim_clock.at
+        else:
+            on_clock = None
+        now_ns = clock.now().nanoseconds
         counts = self._counts
-
-        def record(data: bytes, info: dict) -> None:
-            log_time = clock.now().nanoseconds
-            write(topic, data, log_time, info.get("source_timestamp") or log_time)
-            counts[topic] += 1
-
-        def receive(data: bytes, info: dict) -> None:
-            if self.failure is not None:
-                return
+        for received, topic, data, publish_time in taken:
+            log_time = (on_clock(received) if on_clock else received) or now_ns
+            log_time = max(log_time, self._last_log_time)
+            publish_time = publish_time or log_time
             try:
-                record(data, info)
-                # Take what queued up meanwhile in this same callback: one executor wake (about
-                # 0.1 ms of Python) then serves a batch, so a loaded recorder catches up instead
-                # of falling further behind. This is the executor's own take call.
-                handle = self._topic_subscriptions[topic].subscription.handle
-                with handle:
-                    for _ in range(self._depth):
-                        taken = handle.take_message(msg_class, True)
-                        if taken is None:
-                            break
-                        record(*taken)
+                self._writer.write(topic, data, log_time, publish_time)
             except (OSError, GearSimError) as error:
                 self.failure = f"cannot write {topic}: {error}"
+                return
+            self._last_log_time = log_time
+            counts[topic] += 1
 
-        return receive
+
+class _ClockAtReception:
+    """The ``/clock`` in force when a message was received, from the system-time reception
+    stamps of the ``/clock`` messages (taken like the recorded ones, so the recorder's log time
+    on simulated time is what its node clock read when the message arrived).
+
+    Parameters
+    ----------
+    intake : Node
+        The recorder's node that is not spun.
+    depth : int
+        ``/clock`` messages kept between two takes.
+    """
+
+    def __init__(self, intake: Node, depth: int):
+        self._subscription = intake.create_subscription(
+            Clock, CLOCK_TOPIC, _taken_by_timer,
+            QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        self._received_ns: list[int] = []
+        self._clock_ns: list[int] = []
+
+    def take(self) -> None:
+        """Take the ``/clock`` messages received since the last take, keeping the last before."""
+        del self._received_ns[:-1], self._clock_ns[:-1]
+        handle = self._subscription.handle
+        with handle:
+            while (message := handle.take_message(Clock, True)) is not None:
+                data, info = message
+                reader = CdrReader(data)
+                sec, nanosec = reader.uint32(INT32), reader.uint32()
+                self._received_ns.append(info.get("received_timestamp") or 0)
+                self._clock_ns.append(sec * NS_PER_S + nanosec)
+
+    def at(self, received_ns: int) -> int:
+        """The clock in force at system time ``received_ns`` (0: none yet, or no stamp)."""
+        k = bisect.bisect_right(self._received_ns, received_ns) - 1
+        return self._clock_ns[k] if received_ns and k >= 0 else 0
+
+
+def _taken_by_timer(_: bytes) -> None:
+    """The intake subscriptions' callback, never called: their node is not spun."""
 
 
 def _overrides(options: argparse.Namespace) -> list[Parameter]:
@@ -348,9 +443,13 @@ def _record(options: argparse.Namespace, ros_args: Sequence[str], stop: list[boo
     node = None
     try:
         node = RecorderNode(parameter_overrides=_overrides(options))
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spin_until(executor, lambda: not stop and node.failure is None)
+        executor = EventsExecutor()
+        try:
+            executor.add_node(node)
+            spin_until(executor, lambda: not stop and node.failure is None)
+        finally:
+            executor.shutdown()
+        node.take_waiting()  # what arrived since the last take
         if node.failure is not None:
             print(f"record: error: {node.failure}", file=sys.stderr)
             return 1

@@ -255,7 +255,7 @@ class MessageBuilder:
         numerator = sample_index * self._ns_numerator
         return self.start_stamp_ns + (2 * numerator + self._ns_denominator) // (2 * self._ns_denominator)
 
-    def build(self, block: SimulationBlock) -> list[tuple[str, bytes, int]]:
+    def build(self, block: SimulationBlock, *, levels: bool = True) -> list[tuple[str, bytes, int]]:
         """The messages of one block: the block, the levels of the revolutions it completes and
         its tach pulses.
 
@@ -263,6 +263,10 @@ class MessageBuilder:
         ----------
         block : SimulationBlock
             The block that follows the previous one given (any length).
+        levels : bool
+            Whether to compute the level topics' messages. Without them the revolution in
+            progress is forgotten, so levels asked for again start with the next whole
+            revolution.
 
         Returns
         -------
@@ -278,10 +282,12 @@ class MessageBuilder:
         BlockSequenceError
             If the block does not follow the previous one or has another sample rate.
         """
-        return [(topic, data, stamp_ns) for topic, datas, stamps in self.build_batches(block)
+        return [(topic, data, stamp_ns)
+                for topic, datas, stamps in self.build_batches(block, levels=levels)
                 for data, stamp_ns in zip(datas, stamps)]
 
-    def build_batches(self, block: SimulationBlock) -> list[tuple[str, list[bytes], list[int]]]:
+    def build_batches(self, block: SimulationBlock, *, levels: bool = True,
+                      ) -> list[tuple[str, list[bytes], list[int]]]:
         """The messages of :meth:`build`, in the same order, grouped by topic:
         ``(topic, datas, stamps_ns)`` per topic with messages in this block."""
         if block.sample_rate != self.sample_rate_hz:
@@ -296,12 +302,15 @@ class MessageBuilder:
         stamp_ns = self.sample_stamp_ns(block.start_index)
         batches = [(BLOCK_TOPIC, [self._block_cdr.encode(block.columns, stamp_ns)], [stamp_ns])]
         positions, pulses_ns = self._pulses(block)
-        levels = self._levels.add(block.columns, positions)
-        if len(levels):
+        if levels:
+            revolutions = self._levels.add(block.columns, positions)
             # Revolution k ends at the pulse that starts revolution k + 1.
-            ends_ns = pulses_ns[len(pulses_ns) - len(levels):]
-            for channel, topic in enumerate(LEVEL_TOPICS):
-                batches.append((topic, self._vector_cdr.encode(ends_ns, levels[:, channel, :]), ends_ns))
+            ends_ns = pulses_ns[len(pulses_ns) - len(revolutions):]
+            for channel, topic in enumerate(LEVEL_TOPICS if len(revolutions) else ()):
+                batches.append((topic, self._vector_cdr.encode(ends_ns, revolutions[:, channel, :]),
+                                ends_ns))
+        else:
+            self._levels.reset()
         if pulses_ns:
             publish_ns = self.sample_stamp_ns(block.start_index + len(block))
             batches.append((TACH_TOPIC, [self._tach_cdr.encode(publish_ns, instant_ns)

@@ -41,6 +41,7 @@ from gear_vibration_sim.messages.topics import (
     BLOCK_TOPIC,
     BURST_S,
     DIAGNOSTICS_TOPIC,
+    LEVEL_TOPICS,
     TRUTH_TOPIC,
     MessageBuilder,
     topic_layout,
@@ -359,14 +360,19 @@ class SimNode(Node):
                 self._block_timer.reset()
             return
         due = blocks_due(tick_ns - self._start_ns, self._rate, self.block_samples) - self.blocks_published
+        # The level topics are derived for dashboards: computed and published only while
+        # subscribed (a volatile message no subscription has matched reaches nobody).
+        unheard = {topic for topic in LEVEL_TOPICS
+                   if self._topic_publishers[topic].get_subscription_count() == 0}
         for _ in range(min(due, self._max_blocks_per_tick)):
             block = self._next_block()
             # The state first: a subscriber knows what a block shows when the block arrives.
             for truth in self._due_truth:
                 self._topic_publishers[TRUTH_TOPIC].publish(truth)
             self._due_truth.clear()
-            for topic, msg, _ in self._builder.build(block):
-                self._topic_publishers[topic].publish(msg)
+            for topic, msg, _ in self._builder.build(block, levels=len(unheard) < len(LEVEL_TOPICS)):
+                if topic not in unheard:
+                    self._topic_publishers[topic].publish(msg)
             self.blocks_published += 1
             self.samples_published += len(block)
         end_ns = clock.now().nanoseconds

@@ -107,3 +107,8 @@ class RevolutionLevels:
         if not levels:
             return np.empty((0, len(self.channels), len(LEVEL_NAMES)))
         return np.stack(levels)
+
+    def reset(self) -> None:
+        """Forget the revolution in progress: after blocks that were not added, the next
+        revolution reported is the first that starts at a pulse seen after this."""
+        self._pending, self._started = [], False
