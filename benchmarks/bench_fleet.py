@@ -12,9 +12,11 @@ clock:
   learning its baseline live (``--baseline-revolutions``, finished before the onset);
 * **recorder**: one ``gear-monitor record`` of the whole fleet: every gearbox's
   ``vibration/block``, ``tach``, ``monitor/indicators``, ``monitor/alarm`` and ``/diagnostics``
-  (not the per-revolution level topics, which a dashboard plots).
+  (not the per-revolution level topics, which a dashboard plots);
+* **dashboard**: one ``gear-monitor dashboard`` of the fleet, no page open (it learns each
+  gearbox's baseline average from its first blocks, then follows statuses and alarms).
 
-Started recorder, monitors, simulators (so nothing published is missed once discovered); the
+Started recorder, monitors, dashboard, simulators (so nothing published is missed once discovered); the
 window starts when every simulator's status reports blocks. Per N it prints the CPU of each role
 over the window (user + system time from ``/proc/<pid>/stat``, % of one core) and what the
 machine's other processes used meanwhile (``/proc/stat``, this benchmark's own process
@@ -109,6 +111,9 @@ def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_re
             specs.append(ProcessSpec(f"monitor{k}", (
                 python, "-m", "gear_monitor.cli.main", "monitor", "--ros-args", "-r", f"__ns:={ns}",
                 "-p", f"gearbox_name:=gearbox{k}", *baseline)))
+    # No page open: what a fleet costs while nobody watches (bench_dashboard.py measures a page).
+    specs.append(ProcessSpec("dashboard", (python, "-m", "gear_monitor.cli.main", "dashboard",
+                                           "--port", "0")))
     specs.append(ProcessSpec("simulators", (
         python, "-m", "gear_vibration_sim.cli.main", "run", "--gearboxes", str(gearboxes),
         "--ros-args", "-p", "seed:=0", "--params-file",
@@ -287,11 +292,12 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
         "gearboxes": gearboxes, "seconds": wall, "exit_codes": codes, "file_mb": size_mb,
         "load_average_1min": load, "cpu_percent_others": others,
         "cpu_percent": {"simulators": cpu["simulators"],
-                        "monitors": sum(cpu[m] for m in monitors), "recorder": cpu["recorder"]},
+                        "monitors": sum(cpu[m] for m in monitors), "recorder": cpu["recorder"],
+                        "dashboard": cpu["dashboard"]},
         "monitor_processes": len(monitors),
         "cpu_percent_per_monitor": sum(cpu[m] for m in monitors) / gearboxes,
         "rss_mb": {"simulators": rss["simulators"], "monitors": sum(rss[m] for m in monitors),
-                   "recorder": rss["recorder"]},
+                   "recorder": rss["recorder"], "dashboard": rss["dashboard"]},
         "worst_lag_s": max(watch.worst_lag_s.values(), default=float("nan")),
         "rss_series_mb": [{"t_s": t, **values} for t, values in rss_series],
         "gearbox": {name: {"published": c.published, "received": c.received, "recorded": c.recorded,
@@ -315,9 +321,10 @@ def print_result(result: dict) -> None:
     print(f"N = {n:2d}: CPU % of a core over {result['seconds']:.1f} s: simulators {cpu['simulators']:5.1f}, "
           f"monitors {cpu['monitors']:5.1f} ({result['cpu_percent_per_monitor']:.1f} per gearbox, "
           f"{result['monitor_processes']} process(es)), "
-          f"recorder {cpu['recorder']:5.1f}; total {total:5.1f} ({total / n:.1f} per gearbox)")
+          f"recorder {cpu['recorder']:5.1f}, dashboard {cpu['dashboard']:4.1f}; "
+          f"total {total:5.1f} ({total / n:.1f} per gearbox)")
     print(f"        RSS MB: simulators {rss['simulators']:.0f}, monitors {rss['monitors']:.0f}, "
-          f"recorder {rss['recorder']:.0f}; worst simulator lag {result['worst_lag_s']:.3f} s; "
+          f"recorder {rss['recorder']:.0f}, dashboard {rss['dashboard']:.0f}; worst simulator lag {result['worst_lag_s']:.3f} s; "
           f"file {result['file_mb']:.0f} MB; other processes of the machine {result['cpu_percent_others']:.0f} % "
           f"of a core (load average {result['load_average_1min']:.1f})")
     series = result["rss_series_mb"]
@@ -347,7 +354,7 @@ def plot(results: list[dict], path: Path, one_monitor_process: bool) -> None:
 
     ns = [r["gearboxes"] for r in results]
     figure, axis = plt.subplots(figsize=(7, 4.5))
-    for role in ("simulators", "monitors", "recorder"):
+    for role in ("simulators", "monitors", "recorder", "dashboard"):
         axis.plot(ns, [r["cpu_percent"][role] for r in results], "o-", label=role)
     axis.plot(ns, [sum(r["cpu_percent"].values()) for r in results], "ks-", label="total")
     axis.plot(ns, [r["cpu_percent_others"] for r in results], "x:", color="grey",
@@ -360,7 +367,7 @@ def plot(results: list[dict], path: Path, one_monitor_process: bool) -> None:
     axis.set_ylabel("CPU, % of one core")
     layout = "one monitor process" if one_monitor_process else "a monitor process per gearbox"
     axis.set_title(f"bench_fleet.py: CPU of each role against the fleet size\n(simulators in one "
-                   f"process, {layout}, one recorder)")
+                   f"process, {layout}, one recorder, one dashboard)")
     axis.legend()
     axis.grid(True, alpha=0.3)
     figure.tight_layout()

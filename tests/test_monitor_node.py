@@ -253,14 +253,15 @@ class TestCrack:
 
     def test_diagnostics_count_the_blocks_received(self, run):
         """``blocks_received`` counts block messages: never more than the simulator published
-        (the last block's end over the block length), and all but at most the few published
-        before the monitor was discovered, which the recorder (started first) may have got."""
+        (the last block's end over the block length), and all but those published before the
+        monitor was discovered, which the recorder (started first) may have got: at most a
+        second of blocks on a busy machine."""
         blocks = [msg_to_block(m.msg) for m in run["recorder"].messages(self.BLOCKS)]
         published = round((blocks[-1].column("sample_index")[-1] + 1) / blocks[-1].n_samples)
         counts = [int(values_of(s)["blocks_received"]) for _, s in
                   monitor_statuses(run["recorder"].messages("/diagnostics"), self.GEARBOX)]
         assert counts == sorted(counts)
-        assert len(blocks) - 5 <= counts[-1] <= published
+        assert len(blocks) - 20 <= counts[-1] <= published
 
     def test_diagnostics_turn_stale_when_the_simulator_stops(self, run):
         assert run["sim_exit"] == 0

@@ -29,6 +29,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
@@ -122,14 +123,20 @@ class MonitorNode(Node):
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, **reliable))
         self._block_subscription = self.create_subscription(
             PointCloud2, BLOCK_TOPIC, self._on_block, volatile)
+        # Raw: every status of the fleet arrives here, for every monitor of a process; only the
+        # messages that hold this gearbox's simulator status (its name, NUL-terminated in the
+        # CDR) are deserialized.
+        self._status_key = diagnostic_name(self.gearbox_name).encode() + b"\x00"
         self._status_subscription = self.create_subscription(
-            DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_status, QoSProfile(depth=50, **reliable))
+            DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_status_bytes,
+            QoSProfile(depth=50, **reliable), raw=True)
 
         self.windows_published = 0
         self.stream_events = 0
         self.blocks_received = 0
         self._last_block_s: float | None = None
         self._last_status_s = -math.inf
+        self._status_level: bytes | None = None
         self._state = ""
         self._alarm_state = ""
         self._bad_block_reported = False
@@ -289,6 +296,10 @@ class MonitorNode(Node):
         return SetParametersResult(successful=True)
 
     # -- callbacks ------------------------------------------------------------------------------
+    def _on_status_bytes(self, data: bytes) -> None:
+        if self._status_key in data:
+            self._on_status(deserialize_message(data, DiagnosticArray))
+
     def _on_status(self, msg: DiagnosticArray) -> None:
         try:
             operating_point = reported_operating_point(msg, self.gearbox_name)
@@ -330,7 +341,12 @@ class MonitorNode(Node):
                 for topic, message in window_levels(result, status.level[0], header):
                     if topic in heard:
                         heard[topic].publish(message)
-            self._publish_status(status)
+            # /diagnostics at the rate of diagnostic_updater, and at once when the level moves:
+            # every monitor and recorder of the fleet receives it (each window is on
+            # monitor/indicators).
+            if (status.level != self._status_level
+                    or time.monotonic() - self._last_status_s >= HEARTBEAT_PERIOD_S):
+                self._publish_status(status)
         bad = [e for e in update.events if isinstance(e, DetectorEvent)
                and e.kind is DetectorEventKind.BAD_DATA]
         if update.events:
@@ -439,7 +455,7 @@ class MonitorNode(Node):
                                 hardware_id=self.gearbox_name, values=key_values(values))
 
     def _publish_status(self, status: DiagnosticStatus) -> None:
-        self._last_status_s = time.monotonic()
+        self._last_status_s, self._status_level = time.monotonic(), status.level
         stamp = time_msg(self.get_clock().now().nanoseconds)
         self._diagnostics.publish(DiagnosticArray(header=Header(stamp=stamp), status=[status]))
 
