@@ -95,13 +95,14 @@ def params_file(path: Path, gearboxes: int, onset_s: float) -> Path:
 
 
 def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_revolutions: int,
-                    one_monitor_process: bool) -> list[ProcessSpec]:
+                    one_monitor_process: bool, part_bytes: int | None = None) -> list[ProcessSpec]:
     python = sys.executable
     namespaces = [fleet_namespace(k) for k in range(1, gearboxes + 1)]
     topics = [DIAGNOSTICS_TOPIC] + [f"{ns}/{topic}" for ns in namespaces for topic in (
         BLOCK_TOPIC, TACH_TOPIC, INDICATORS_TOPIC, ALARM_TOPIC)]
+    split = () if part_bytes is None else ("--max-bytes", str(part_bytes))
     specs = [ProcessSpec("recorder", (python, "-m", "gear_monitor.cli.record", "--output",
-                                      str(directory / "fleet.mcap"), "--topics", *topics))]
+                                      str(directory / "fleet.mcap"), *split, "--topics", *topics))]
     baseline = ("-p", f"baseline_revolutions:={baseline_revolutions}")
     if one_monitor_process:
         specs.append(ProcessSpec("monitor", (python, "-m", "gear_monitor.cli.main", "monitor",
@@ -184,60 +185,87 @@ class Gearbox:
     alarm_states: list[tuple[float, str]] = field(default_factory=list)
 
 
-def read_recording(path: Path, gearboxes: int) -> dict[str, Gearbox]:
-    """Per gearbox: blocks recorded (and the last block's number), the monitor's last counts,
-    the alarm states with their stream times."""
-    from gear_vibration_sim.bag.reader import BagReader
-    from gear_vibration_sim.messages.block_cdr import decode_block
+class RecordingTally:
+    """Per gearbox, from the recording (one file, or split parts tallied as each is closed):
+    blocks recorded (and the last block's number), the monitors' last counts, the alarm states
+    with their stream times."""
 
-    names = {f"gearbox{k}": k for k in range(1, gearboxes + 1)}
-    result = {name: Gearbox() for name in names}
-    blocks = {f"{fleet_namespace(k)}/vibration/block": name for name, k in names.items()}
-    alarms = {f"{fleet_namespace(k)}/monitor/alarm": name for name, k in names.items()}
-    start_s: dict[str, float] = {}      # ROS time of each simulator's sample 0
-    with BagReader(path) as reader:
-        for message in reader.messages(list(blocks), deserialize=False):
-            block = decode_block(message.message)
-            name = blocks[message.topic]
-            gearbox = result[name]
-            if not gearbox.recorded:
-                gearbox.first_recorded = round(block.column("sample_index")[0] / block.n_samples)
-                start_s[name] = block.stamp_ns / 1e9 - float(block.column("time_s")[0])
-            gearbox.recorded += 1
-            number = round((block.column("sample_index")[-1] + 1) / block.n_samples)
-            gearbox.published = max(gearbox.published, number)
-        for message in reader.messages(["/diagnostics", *alarms]):
-            for status in message.message.status:
-                values = {pair.key: pair.value for pair in status.values}
-                name = status.hardware_id
-                if name not in result:
-                    continue
-                if message.topic in alarms:
-                    # Stream time: s since the simulator's sample 0 (its crack schedule's clock).
-                    result[name].alarm_states.append(
-                        (float(values.get("transition_time_s", "nan")) - start_s.get(name, 0.0),
-                         values.get("state", "")))
-                elif status.name.startswith("gear_vibration_sim"):
-                    result[name].published = max(result[name].published,
-                                                  int(values.get("blocks_published", 0)))
-                elif "blocks_received" in values:
-                    result[name].received = max(result[name].received, int(values["blocks_received"]))
-                    result[name].stream_events = max(result[name].stream_events,
-                                                     int(values.get("stream_events", 0)))
-    for gearbox in result.values():
-        # A block after the simulator's last status that the recorder missed may still have
-        # reached the monitor.
-        gearbox.published = max(gearbox.published, gearbox.received)
-    return result
+    def __init__(self, gearboxes: int):
+        names = {f"gearbox{k}": k for k in range(1, gearboxes + 1)}
+        self.gearboxes = {name: Gearbox() for name in names}
+        self._blocks = {f"{fleet_namespace(k)}/vibration/block": name for name, k in names.items()}
+        self._alarms = {f"{fleet_namespace(k)}/monitor/alarm": name for name, k in names.items()}
+        self._start_s: dict[str, float] = {}      # ROS time of each simulator's sample 0
+
+    def add(self, path: Path) -> None:
+        """Tally one file (the parts in order)."""
+        from gear_vibration_sim.bag.reader import BagReader
+        from gear_vibration_sim.messages.block_cdr import decode_block
+
+        result = self.gearboxes
+        with BagReader(path) as reader:
+            for message in reader.messages(list(self._blocks), deserialize=False):
+                block = decode_block(message.message)
+                name = self._blocks[message.topic]
+                gearbox = result[name]
+                if not gearbox.recorded:
+                    gearbox.first_recorded = round(block.column("sample_index")[0] / block.n_samples)
+                    self._start_s[name] = block.stamp_ns / 1e9 - float(block.column("time_s")[0])
+                gearbox.recorded += 1
+                number = round((block.column("sample_index")[-1] + 1) / block.n_samples)
+                gearbox.published = max(gearbox.published, number)
+            for message in reader.messages(["/diagnostics", *self._alarms]):
+                for status in message.message.status:
+                    values = {pair.key: pair.value for pair in status.values}
+                    name = status.hardware_id
+                    if name not in result:
+                        continue
+                    if message.topic in self._alarms:
+                        # Stream time: s since the simulator's sample 0 (its crack schedule's clock).
+                        result[name].alarm_states.append(
+                            (float(values.get("transition_time_s", "nan"))
+                             - self._start_s.get(name, 0.0), values.get("state", "")))
+                    elif status.name.startswith("gear_vibration_sim"):
+                        result[name].published = max(result[name].published,
+                                                      int(values.get("blocks_published", 0)))
+                    elif "blocks_received" in values:
+                        result[name].received = max(result[name].received,
+                                                    int(values["blocks_received"]))
+                        result[name].stream_events = max(result[name].stream_events,
+                                                         int(values.get("stream_events", 0)))
+
+    def result(self) -> dict[str, Gearbox]:
+        for gearbox in self.gearboxes.values():
+            # A block after the simulator's last status that the recorder missed may still have
+            # reached the monitor.
+            gearbox.published = max(gearbox.published, gearbox.received)
+        return self.gearboxes
+
+
+def recording_parts(directory: Path) -> list[Path]:
+    """The split parts ``fleet_<n>.mcap`` of a recording, in order."""
+    return sorted(directory.glob("fleet_*.mcap"), key=lambda path: int(path.stem.split("_")[1]))
 
 
 def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutions: int,
               one_monitor_process: bool, env: dict[str, str], keep: Path | None,
-              rss_every_s: float = 60.0) -> dict:
+              rss_every_s: float = 60.0, part_bytes: int | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix=f"bench_fleet_{gearboxes}_") as name:
         directory = Path(name)
         group = ProcessGroup(fleet_processes(gearboxes, directory, onset_s, baseline_revolutions,
-                                             one_monitor_process))
+                                             one_monitor_process, part_bytes))
+        tally, size_mb = RecordingTally(gearboxes), 0.0
+
+        def tally_parts(closed_only: bool) -> None:
+            # A split recording is tallied part by part and each part deleted once read, so a
+            # run may record more than the disk holds.
+            nonlocal size_mb
+            parts = recording_parts(directory)
+            for part in parts[:-1] if closed_only else parts:
+                tally.add(part)
+                size_mb += part.stat().st_size / 1e6
+                part.unlink()
+
         watch = StatusWatch()
         names = [f"gearbox{k}" for k in range(1, gearboxes + 1)]
         with open(directory / "nodes.log", "wb") as log:
@@ -260,6 +288,8 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
                     time.sleep(min(rss_every_s, left))
                     rss_series.append((time.monotonic() - start_wall,
                                        {role: rss_mb(pid) for role, pid in pids.items()}))
+                    if part_bytes is not None:
+                        tally_parts(closed_only=True)
                 wall = time.monotonic() - start_wall
                 machine = 100.0 * (machine_busy_seconds() - start_machine) / wall
                 own = 100.0 * (time.process_time() - start_own) / wall
@@ -278,8 +308,12 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
                 time.sleep(2.0)
                 codes = group.stop()
                 watch.close()
-        counts = read_recording(directory / "fleet.mcap", gearboxes)
-        size_mb = (directory / "fleet.mcap").stat().st_size / 1e6
+        if part_bytes is None:
+            tally.add(directory / "fleet.mcap")
+            size_mb = (directory / "fleet.mcap").stat().st_size / 1e6
+        else:
+            tally_parts(closed_only=False)
+        counts = tally.result()
         if keep is not None:
             keep.mkdir(parents=True, exist_ok=True)
             (directory / "nodes.log").replace(keep / f"fleet_{gearboxes}.log")
@@ -394,7 +428,13 @@ def main() -> int:
     parser.add_argument("--plot", type=Path, metavar="FILE.png", help="draw CPU against N")
     parser.add_argument("--json", type=Path, metavar="FILE", help="write every figure as JSON")
     parser.add_argument("--keep-logs", type=Path, metavar="DIR", help="keep the nodes' logs here")
+    parser.add_argument("--part-gb", type=float, metavar="GB",
+                        help="split the recording into parts of GB (recorder --max-bytes) and "
+                             "tally, then delete, each part once closed: runs longer than the "
+                             "disk holds (the parts are read while the fleet runs)")
     options = parser.parse_args()
+    if options.part_gb is not None and not options.part_gb > 0:
+        parser.error(f"--part-gb must be > 0, got {options.part_gb}")
     if options.seconds < 16:
         parser.error("--seconds must be at least 16 (baseline, crack, alarm)")
     onset = options.crack_onset_s or max(12.0, options.seconds / 2)
@@ -414,7 +454,8 @@ def main() -> int:
     results = []
     for n in options.gearboxes:
         result = run_fleet(n, options.seconds, onset, options.baseline_revolutions,
-                           options.one_monitor_process, env, options.keep_logs, options.rss_every_s)
+                           options.one_monitor_process, env, options.keep_logs, options.rss_every_s,
+                           None if options.part_gb is None else round(options.part_gb * 1e9))
         print_result(result)
         sys.stdout.flush()
         results.append(result)
