@@ -23,12 +23,16 @@ machine's other processes used meanwhile (``/proc/stat``, this benchmark's own p
 excluded); their resident memory at the end (``VmRSS``); the worst real-time lag a simulator
 reported; per gearbox the blocks published over the whole run (the simulator's last count, or
 the last recorded block's number or the monitor's count if higher), received (the monitor's
-``blocks_received``) and recorded (in the file), lost = published - received or - recorded; and
+``blocks_received``) and recorded (in the file), lost = published - received or - recorded,
+and the stream gaps the monitors saw (a block lost mid-stream is one; those published before
+a monitor had matched its simulator are not); and
 whether every cracked gearbox alarmed (WARN or ERROR after the onset) and no healthy one did.
 ``--plot FILE.png`` draws CPU against N (needs matplotlib).
 
     python benchmarks/bench_fleet.py --gearboxes 1 2 4 8 16 --seconds 30 --plot fleet.png
     python benchmarks/bench_fleet.py --one-monitor-process
+    python benchmarks/bench_fleet.py --gearboxes 16 --seconds 1800 --rss-every-s 60 \
+        --one-monitor-process --part-gb 4      # 30 minutes, memory every minute, 107 GB recorded
 
 ``ROS_DOMAIN_ID`` is taken from ``--domain-id`` (default: the environment's, else 47); discovery
 stays on this machine. ``--transport UDPv4`` sets Fast DDS's ``FASTDDS_BUILTIN_TRANSPORTS`` for
@@ -369,10 +373,14 @@ def print_result(result: dict) -> None:
                   f"{role} {series[0][role]:.0f} -> {series[-1][role]:.0f} (max "
                   f"{max(sample[role] for sample in series):.0f})" for role in roles))
     early = sum(g["before_discovery"] for g in gearboxes)
+    gaps = sum(g["stream_events"] for g in gearboxes)
+    # A block lost mid-stream is a gap the monitor reports (a stream event); those published
+    # before a monitor had matched its simulator are not.
     print(f"        blocks published {published}, received by the monitors {received} (lost "
-          f"{published - received}), recorded {recorded} (lost {published - recorded}: "
-          f"{early} before the recorder discovered the simulator, {published - recorded - early} "
-          f"during the run); alarms {'right' if result['alarms_right'] else 'WRONG'}")
+          f"{published - received}; stream gaps they saw: {gaps}), recorded {recorded} (lost "
+          f"{published - recorded}: {early} before the recorder discovered the simulator, "
+          f"{published - recorded - early} during the run); "
+          f"alarms {'right' if result['alarms_right'] else 'WRONG'}")
     for name, g in result["gearbox"].items():
         if g["published"] != g["recorded"] or g["published"] != g["received"] or not g["alarm_right"]:
             states = ", ".join(f"{s}@{t:.1f}s" for t, s in g["alarm_states"])

@@ -251,6 +251,22 @@ class TestCrack:
         assert statuses[-1].level == DiagnosticStatus.ERROR
         assert statuses[-1].hardware_id == self.GEARBOX
 
+    def test_diagnostics_turn_error_with_the_window_and_come_about_once_a_second(self, run):
+        """/diagnostics carries the window's status when its level changes (with the alarm, not
+        a second later) and otherwise about once a second, though windows come several times a
+        second (each is on monitor/indicators)."""
+        statuses = [(receive, s) for receive, s in monitor_statuses(
+            run["recorder"].messages("/diagnostics"), self.GEARBOX) if "rms_z" in values_of(s)]
+        first_error_ns = next(receive for receive, s in statuses
+                              if s.level == DiagnosticStatus.ERROR)
+        alarm_ns = next(m.receive_ns for m in run["recorder"].messages(self.ALARM)
+                        if values_of(m.msg.status[0])["state"] == "error")
+        assert abs(first_error_ns - alarm_ns) < 0.5e9        # published in the same callback
+        windows = run["recorder"].messages(self.INDICATORS)
+        span_s = (windows[-1].receive_ns - windows[0].receive_ns) / 1e9
+        assert len(windows) > 4 * span_s
+        assert 0.5 * span_s <= len(statuses) <= span_s + 4    # + the level changes
+
     def test_diagnostics_count_the_blocks_received(self, run):
         """``blocks_received`` counts block messages: never more than the simulator published
         (the last block's end over the block length), and all but those published before the

@@ -234,6 +234,21 @@ def test_mcap_ros2_decodes_every_message_and_sees_rosbag2_times(live_run):
     assert sum(t != 0 for t in transit) > 0.9 * len(transit)
 
 
+def test_log_times_never_decrease_in_file_order_and_follow_the_sending(live_run):
+    """The recorder takes its messages in batches, topic by topic: it writes them in the order
+    they were received, so the log times read in file order (the mcap package's reader, not in
+    log-time order) never decrease, and no message is logged before it was sent."""
+    from mcap.reader import make_reader
+
+    with open(live_run["path"], "rb") as f:
+        records = [(message.log_time, message.publish_time, channel.topic) for _, channel, message
+                   in make_reader(f).iter_messages(log_time_order=False)]
+    log_times = [log_time for log_time, _, _ in records]
+    assert log_times == sorted(log_times)
+    assert len({topic for _, _, topic in records}) >= 4      # interleaved topics, not one
+    assert all(log_time >= publish_time - 1_000_000 for log_time, publish_time, _ in records)
+
+
 def test_file_is_what_rosbag2_writes(live_run):
     from mcap.reader import make_reader
 

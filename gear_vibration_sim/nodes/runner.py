@@ -14,8 +14,8 @@ The executor is rclpy's ``EventsExecutor`` (``rclpy.experimental``, in Jazzy sin
 its wait set in Python on every wake, walking every entity of every node it spins. That cost
 grows with the entities, so with the nodes of a fleet in one process (``--gearboxes N``) it was
 the larger part of the process's CPU (README, "Fleet scale"). It does not pass message info to
-callbacks, which none of these nodes asks for (the recorder, which does, keeps rclpy's
-``SingleThreadedExecutor``).
+callbacks, which none of these nodes asks for (the recorder, which needs it, takes its messages
+itself: ``gear_monitor/nodes/recorder.py``).
 """
 
 from __future__ import annotations
