@@ -1,9 +1,12 @@
 """Benchmark: ``gear-sim simulate --out`` writing against simulating, whole process and in process.
 
-1. Whole process, best of ``--repeats``: ``gear-sim simulate --duration-s D --seed 1 --json``
-   without and with ``--out FILE.mcap`` (wall time of the process, start-up and imports
-   included, and its real-time factor D / wall), and from the ``--out`` run's report the time
-   spent simulating (``simulate_s``) and writing (``write_s``) and their ratio.
+1. Whole process, best of ``--repeats`` (and the slowest, for the spread): ``gear-sim simulate
+   --duration-s D --seed 1 --json`` without and with ``--out FILE.mcap`` (wall time of the
+   process, start-up and imports included, and its real-time factor D / wall), and from the
+   best ``--out`` run's report the time spent simulating (``simulate_s``), the writer process's
+   time writing (``write_s``, overlapping the simulating) and their ratio, and what writing
+   added to the simulating loop (``write_wait_s``: handing the blocks over, and waiting for
+   the writer to finish the file).
 2. In process, the same blocks written two ways, each timed on the thread's CPU clock and on
    the wall clock: the writer of today (``McapRunWriter``: blocks and level messages
    encoded in batches, ``BagWriter.write_batch``, chunks uncompressed) and the former path as the baseline
@@ -105,20 +108,27 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench_offline_writing_") as name:
         directory = Path(name)
         run_process(0.1, None)                           # numba cache warm
-        engine_only = min(run_process(duration, None) for _ in range(options.repeats))
-        with_out = min((run_process(duration, directory / "run.mcap")
-                        for _ in range(options.repeats)), key=lambda run: run[0])
+        engine_runs = sorted((run_process(duration, None) for _ in range(options.repeats)),
+                             key=lambda run: run[0])
+        out_runs = sorted((run_process(duration, directory / "run.mcap")
+                           for _ in range(options.repeats)), key=lambda run: run[0])
+        engine_only, with_out = engine_runs[0], out_runs[0]
         size_mb = (directory / "run.mcap").stat().st_size / 1e6
         rows = in_process(duration, directory)
         former_mb = (directory / "former.mcap").stat().st_size / 1e6
         today_mb = (directory / "today.mcap").stat().st_size / 1e6
-    print(f"gear-sim simulate --duration-s {duration:g}, whole process, best of {options.repeats}:")
-    print(f"  without --out: {engine_only[0]:6.2f} s wall, {duration / engine_only[0]:5.1f}x real time "
-          f"(simulating {engine_only[1]['wall_s']:.2f} s)")
+    print(f"gear-sim simulate --duration-s {duration:g}, whole process, best of {options.repeats} "
+          "(slowest in brackets):")
+    print(f"  without --out: {engine_only[0]:6.2f} s wall [{engine_runs[-1][0]:.2f}], "
+          f"{duration / engine_only[0]:5.1f}x real time (simulating {engine_only[1]['wall_s']:.2f} s)")
     report = with_out[1]
-    print(f"  with --out:    {with_out[0]:6.2f} s wall, {duration / with_out[0]:5.1f}x real time; "
-          f"simulating {report['simulate_s']:.2f} s, writing {report['write_s']:.2f} s, "
-          f"writing / simulating = {report['write_s'] / report['simulate_s']:.2f}; {size_mb:.1f} MB")
+    print(f"  with --out:    {with_out[0]:6.2f} s wall [{out_runs[-1][0]:.2f}], "
+          f"{duration / with_out[0]:5.1f}x real time; {size_mb:.1f} MB")
+    print(f"    simulating {report['simulate_s']:.2f} s, writing {report['write_s']:.2f} s (in the "
+          f"writer process, meanwhile): writing / simulating = "
+          f"{report['write_s'] / report['simulate_s']:.2f}; writing added "
+          f"{report['write_wait_s']:.2f} s to the loop, the process "
+          f"{with_out[0] - engine_only[0]:+.2f} s to the run without --out")
     print(f"in process, {duration:g} s of blocks (thread CPU s / wall s):")
     simulate_cpu = rows[0][1]
     for label, cpu, wall in rows:

@@ -99,3 +99,42 @@ def test_seed_is_random_unless_given_and_always_reported():
                                 str(first["parameters"]["seed"])).stdout)
     assert again["rms_pinion_y_acc_m_s2"] == first["rms_pinion_y_acc_m_s2"]
     assert again["parameters"]["seed"] == first["parameters"]["seed"]
+
+
+def _messages(path):
+    """Every message of ``path`` as the ``mcap`` package reads it: topic, log and publish time
+    and the CDR bytes, or for a ``DiagnosticArray`` the message rosbags decodes (rclpy leaves its
+    alignment padding uninitialised, so its bytes differ from run to run)."""
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    with open(path, "rb") as stream:
+        return [(channel.topic, message.log_time, message.publish_time,
+                 typestore.deserialize_cdr(message.data, schema.name)
+                 if schema.name == "diagnostic_msgs/msg/DiagnosticArray" else message.data)
+                for schema, channel, message in make_reader(stream).iter_messages(log_time_order=False)]
+
+
+def test_out_holds_what_the_run_writer_writes_block_by_block(tmp_path, paper_pair):
+    """The command line writes in another process while the engine simulates; the file holds
+    the messages of a :class:`McapRunWriter` called after each block in this process, in the
+    same order, at the same times, with the same bytes."""
+    from gear_vibration_sim.messages.run_writer import McapRunWriter
+    from gear_vibration_sim.model.crack import RootCrack
+    from gear_vibration_sim.numerics import simulate
+    from gear_vibration_sim.numerics.engine import StreamingEngine
+    from gear_vibration_sim.numerics.operating import OperatingProfile
+
+    out, reference = tmp_path / "run.mcap", tmp_path / "reference.mcap"
+    gear_sim("simulate", "--duration-s", "2.5", "--seed", "11", "--crack-depth-mm", "1.5",
+             "--speed-wander-fraction", "0.05", "--frame-id", "gb3", "--out", str(out))
+    engine = StreamingEngine(paper_pair, crack=RootCrack.from_mm_deg(1.5, 50.0, 0), seed=11,
+                             profile=OperatingProfile(speed_wander_fraction=0.05))
+    with McapRunWriter(reference, engine, frame_id="gb3") as writer:
+        simulate.run(engine, 2.5, on_block=writer.write_block)
+    written, expected = _messages(out), _messages(reference)
+    assert len(written) == len(expected) > 100
+    assert [m[0] for m in written] == [m[0] for m in expected]
+    for got, want in zip(written, expected):
+        assert got == want, got[:3]

@@ -10,7 +10,6 @@ into (usable band, fs / 2), which the monitor does not analyse.
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
 
 from gear_vibration_sim.errors import ParameterError
 
@@ -37,6 +36,9 @@ def anti_alias_taps(internal_rate: float, sample_rate: float) -> np.ndarray:
     """
     if internal_rate <= sample_rate:
         return np.ones(1)
+    # Imported here: scipy.signal takes long to import, and an engine's users that never build
+    # one (a writer of its blocks in another process) should not wait for it.
+    from scipy import signal
     pass_hz = PASS_FRACTION * sample_rate
     stop_hz = sample_rate - pass_hz
     pass_dev = 10.0 ** (PASS_RIPPLE_DB / 20.0) - 1.0
@@ -58,6 +60,7 @@ def anti_alias_taps(internal_rate: float, sample_rate: float) -> np.ndarray:
 
 def _meets_spec(taps: np.ndarray, internal_rate: float, pass_hz: float, stop_hz: float) -> bool:
     """Whether ``taps`` keep the pass-band ripple and the stop-band attenuation of the module."""
+    from scipy import signal
     f, h = signal.freqz(taps, worN=16384, fs=internal_rate)
     gain_db = 20.0 * np.log10(np.maximum(np.abs(h), 1e-300))
     return bool(np.all(np.abs(gain_db[f <= pass_hz]) <= PASS_RIPPLE_DB)
