@@ -4,6 +4,8 @@ and statistics that do not depend on the sub-sample phase of the rotation."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -44,6 +46,24 @@ def test_filter_is_flat_in_the_pass_band_and_rejects_everything_that_folds_into_
     # Every frequency that lands in [0, usable] after taking every D-th sample: |f - m fs| <= usable.
     folds = np.abs(f - sample_rate_hz * np.round(f / sample_rate_hz)) <= usable
     assert np.max(gain_db[folds & (f >= sample_rate_hz - usable)]) <= -STOP_ATTENUATION_DB + 0.01
+
+
+def test_the_default_engine_takes_the_stored_design_without_importing_scipy_signal(paper_pair):
+    from gear_vibration_sim.numerics import anti_alias_table
+    from gear_vibration_sim.numerics.anti_alias import design_taps
+
+    engine = StreamingEngine(paper_pair, seed=1)
+    assert anti_alias_table.DESIGN == (engine.internal_rate, engine.sample_rate, PASS_FRACTION,
+                                       PASS_RIPPLE_DB, STOP_ATTENUATION_DB)
+    designed = design_taps(engine.internal_rate, engine.sample_rate)
+    assert np.array(anti_alias_table.TAPS).tobytes() == designed.tobytes()
+    built = subprocess.run(
+        [sys.executable, "-c", "import sys\n"
+         "from gear_vibration_sim.model.params import load_gear_pair\n"
+         "from gear_vibration_sim.numerics.engine import StreamingEngine\n"
+         "StreamingEngine(load_gear_pair(), seed=1).advance(10)\n"
+         "print('scipy.signal' in sys.modules)"], capture_output=True, text=True, check=True)
+    assert built.stdout.strip() == "False"
 
 
 def test_usable_band_is_the_pass_band_edge(paper_pair):

@@ -29,6 +29,20 @@ def anti_alias_taps(internal_rate: float, sample_rate: float) -> np.ndarray:
     """Symmetric low-pass FIR of the decimation (see the module docstring); a single unit tap
     when the output rate is the internal rate (nothing to decimate).
 
+    The filter :func:`design_taps` designs. For the default rates it is taken from
+    :mod:`.anti_alias_table`, where that design is stored: importing ``scipy.signal`` takes
+    longer than the rest of a run's start-up.
+    """
+    from . import anti_alias_table as table
+
+    if (internal_rate, sample_rate, PASS_FRACTION, PASS_RIPPLE_DB, STOP_ATTENUATION_DB) == table.DESIGN:
+        return np.array(table.TAPS)
+    return design_taps(internal_rate, sample_rate)
+
+
+def design_taps(internal_rate: float, sample_rate: float) -> np.ndarray:
+    """The filter of :func:`anti_alias_taps`, designed with ``scipy.signal``.
+
     Equiripple (Parks-McClellan, ``scipy.signal.remez``) with the stop band weighted by the ratio
     of the allowed pass- and stop-band deviations; the shortest odd length that meets both
     limits on a dense frequency grid, starting from Kaiser's length estimate. Very long filters
@@ -65,3 +79,29 @@ def _meets_spec(taps: np.ndarray, internal_rate: float, pass_hz: float, stop_hz:
     gain_db = 20.0 * np.log10(np.maximum(np.abs(h), 1e-300))
     return bool(np.all(np.abs(gain_db[f <= pass_hz]) <= PASS_RIPPLE_DB)
                 and np.all(gain_db[f >= stop_hz] <= -STOP_ATTENUATION_DB))
+
+
+def table_source(internal_rate: float, sample_rate: float) -> str:
+    """The text of :mod:`.anti_alias_table` for these rates (the taps exact, as hexadecimal floats)."""
+    taps = design_taps(internal_rate, sample_rate)
+    design = (internal_rate, sample_rate, PASS_FRACTION, PASS_RIPPLE_DB, STOP_ATTENUATION_DB)
+    lines = ",\n".join(f"    float.fromhex({tap.hex()!r})" for tap in taps)
+    return (f'''"""The anti-aliasing filter of the default rates, as :func:`.anti_alias.design_taps` designs it.
+
+Generated, do not edit: ``python -m gear_vibration_sim.numerics.anti_alias {internal_rate!r}
+{sample_rate!r} > gear_vibration_sim/numerics/anti_alias_table.py`` (``tests/test_signal_chain.py``
+checks that it is the design, bit for bit, and that the default engine uses it).
+"""
+
+#: (internal rate Hz, output rate Hz, PASS_FRACTION, PASS_RIPPLE_DB, STOP_ATTENUATION_DB)
+DESIGN = {design!r}
+
+TAPS = (
+{lines},
+)
+''')
+
+
+if __name__ == "__main__":
+    import sys
+    print(table_source(float(sys.argv[1]), float(sys.argv[2])), end="")
