@@ -221,3 +221,5 @@ def _picklable(error: BaseException) -> BaseException:
 
 if __name__ == "__main__":
     _serve(Connection(int(sys.argv[1]), writable=False), Connection(int(sys.argv[2]), readable=False))
+    # The file is closed and the parent told: the interpreter's teardown would only delay it.
+    os._exit(0)
