@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -366,6 +367,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``gear-sim``; returns the exit status."""
+    # Before numpy is imported (the commands import it): numpy asks the kernel to back large
+    # arrays with huge pages, and under the kernel's default (defrag=madvise) the first touch of
+    # such an array stalls on memory compaction once the machine's memory is fragmented, which
+    # made filling a long run's samples cost a large part of simulating them. A user's own
+    # setting wins.
+    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
     return run_command_line(PROG, build_parser(), COMMANDS, argv)
 
 
