@@ -17,14 +17,14 @@ force again at every whole simulated second (logged then, ``header.stamp`` still
 from __future__ import annotations
 
 import os
-from typing import Callable, Mapping, NamedTuple
+from typing import TYPE_CHECKING, Callable, Mapping, NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from gear_vibration_sim.bag.format import CHUNK_COMPRESSION
 from gear_vibration_sim.bag.writer import BagWriter
-from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
+from gear_vibration_sim.numerics.simulation_block import SimulationBlock
 from gear_vibration_sim.units import NS_PER_S
 from gear_vibration_sim.validation import require_int
 
@@ -35,6 +35,9 @@ from .topics import (
     MessageBuilder,
     topic_layout,
 )
+
+if TYPE_CHECKING:
+    from gear_vibration_sim.numerics.engine import StreamingEngine
 
 
 def absolute_topic(namespace: str, name: str) -> str:

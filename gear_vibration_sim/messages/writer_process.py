@@ -3,8 +3,8 @@
 A :class:`~.run_writer.McapRunWriter` in a thread of the simulating process gains nothing: its
 encoding is Python work that holds the GIL, and each return of a compiled kernel then waits for
 it. In a process of its own the writer runs on another core. It is started before the engine is
-built, so that its imports (rclpy, the message types, the MCAP writer) overlap the engine's; it
-creates nothing until :meth:`ProcessRunWriter.open`. Each block goes through a pipe with the
+built, so that its imports (rclpy, the message types, the MCAP writer; not numba) overlap the
+engine's; it creates nothing until :meth:`ProcessRunWriter.open`. Each block goes through a pipe with the
 engine's operating point of that moment (:func:`~.diagnostics.operating_point`), so the file holds
 the messages the :class:`McapRunWriter` writes when called block by block, in the same order.
 """
@@ -28,7 +28,8 @@ from gear_vibration_sim.errors import GearSimError
 from .diagnostics import operating_point
 
 if TYPE_CHECKING:
-    from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
+    from gear_vibration_sim.numerics.engine import StreamingEngine
+    from gear_vibration_sim.numerics.simulation_block import SimulationBlock
 
 #: Bytes the pipe holds before the engine waits for the writer: a few blocks, so that the
 #: writer's chunk flushes do not stall the engine (Linux's unprivileged maximum).
@@ -163,7 +164,7 @@ def _serve(blocks: Connection, results: Connection) -> None:
     """The child: imports first, then writes what the pipe brings until ``None`` or its end."""
     # Ctrl-C reaches the whole process group: the parent decides, and close() ends the file.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from gear_vibration_sim.numerics.engine import SimulationBlock
+    from gear_vibration_sim.numerics.simulation_block import SimulationBlock
 
     from .run_writer import EngineInfo, McapRunWriter
 
