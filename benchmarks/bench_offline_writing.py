@@ -3,10 +3,8 @@
 1. Whole process, best of ``--repeats`` (and the slowest, for the spread): ``gear-sim simulate
    --duration-s D --seed 1 --json`` without and with ``--out FILE.mcap`` (wall time of the
    process, start-up and imports included, and its real-time factor D / wall), and from the
-   best ``--out`` run's report the time spent simulating (``simulate_s``), the writer process's
-   time writing (``write_s``, overlapping the simulating) and their ratio, and what writing
-   added to the simulating loop (``write_wait_s``: handing the blocks over, and waiting for
-   the writer to finish the file).
+   best ``--out`` run's report the time spent simulating (``simulate_s``) and writing
+   (``write_s``), in turn, and their ratio.
 2. In process, the same blocks written two ways, each timed on the thread's CPU clock and on
    the wall clock: the writer of today (``McapRunWriter``: blocks and level messages
    encoded in batches, ``BagWriter.write_batch``, chunks uncompressed) and the former path as the baseline
@@ -124,11 +122,9 @@ def main() -> int:
     report = with_out[1]
     print(f"  with --out:    {with_out[0]:6.2f} s wall [{out_runs[-1][0]:.2f}], "
           f"{duration / with_out[0]:5.1f}x real time; {size_mb:.1f} MB")
-    print(f"    simulating {report['simulate_s']:.2f} s, writing {report['write_s']:.2f} s (in the "
-          f"writer process, meanwhile): writing / simulating = "
-          f"{report['write_s'] / report['simulate_s']:.2f}; writing added "
-          f"{report['write_wait_s']:.2f} s to the loop, the process "
-          f"{with_out[0] - engine_only[0]:+.2f} s to the run without --out")
+    print(f"    simulating {report['simulate_s']:.2f} s, writing {report['write_s']:.2f} s: "
+          f"writing / simulating = {report['write_s'] / report['simulate_s']:.2f}; the process "
+          f"{with_out[0] - engine_only[0]:+.2f} s longer than without --out")
     print(f"in process, {duration:g} s of blocks (thread CPU s / wall s):")
     simulate_cpu = rows[0][1]
     for label, cpu, wall in rows:

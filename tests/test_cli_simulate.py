@@ -117,9 +117,9 @@ def _messages(path):
 
 
 def test_out_holds_what_the_run_writer_writes_block_by_block(tmp_path, paper_pair):
-    """The command line writes in another process while the engine simulates; the file holds
-    the messages of a :class:`McapRunWriter` called after each block in this process, in the
-    same order, at the same times, with the same bytes."""
+    """The file of ``--out`` holds the messages of a :class:`McapRunWriter` called after each
+    block of an engine built here with the same settings: in the same order, at the same times,
+    with the same bytes (read back with the ``mcap`` package, diagnostics decoded by rosbags)."""
     from gear_vibration_sim.messages.run_writer import McapRunWriter
     from gear_vibration_sim.model.crack import RootCrack
     from gear_vibration_sim.numerics import simulate

@@ -215,57 +215,55 @@ _PROFILE_FIELDS = {
 
 def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     """``gear-sim simulate``: offline run, summary, figure and MCAP file."""
+    from gear_vibration_sim.model.crack import RootCrack
+    from gear_vibration_sim.model.params import load_gear_pair
+    from gear_vibration_sim.numerics import simulate
+    from gear_vibration_sim.numerics.engine import StreamingEngine
+
     if args.out:
         check_output_path("--out", args.out, args.overwrite)
     if args.plot:
         check_output_path("--plot", args.plot)
     check_offline_duration_s(args.duration_s, check_sample_rate_hz(args.sample_rate_hz))
     check_speed_rpm(args.speed_rpm)
-    writer = None
+    pair = load_gear_pair(args.config)
+    crack = RootCrack.from_mm_deg(args.crack_depth_mm, args.crack_angle_deg, args.cracked_tooth)
+    if args.plot:
+        require_matplotlib()
+    profile = OperatingProfile(**{name: getattr(args, name) for name in _PROFILE_FIELDS})
+    seed = random_seed() if args.seed is None else args.seed
+    engine = StreamingEngine(pair, speed_rpm=args.speed_rpm, torque_Nm=args.torque_Nm, crack=crack,
+                             sample_rate_hz=args.sample_rate_hz, noise_std=args.noise_std, seed=seed,
+                             profile=profile)
+    long_run = args.duration_s * engine.internal_rate > 2e6
+    progress = ProgressBar("simulate", True if args.progress else (None if long_run else False))
     if args.out:
-        from gear_vibration_sim.messages.writer_process import ProcessRunWriter
-        # Started first: its imports overlap the engine's set-up, its writing the simulating.
-        writer = ProcessRunWriter()
-    try:
-        from gear_vibration_sim.model.crack import RootCrack
-        from gear_vibration_sim.model.params import load_gear_pair
-        from gear_vibration_sim.numerics import simulate
-        from gear_vibration_sim.numerics.engine import StreamingEngine
+        from gear_vibration_sim.messages.run_writer import McapRunWriter
+        block_write_s = 0.0        # in the writer during the loop; close_s after it
 
-        pair = load_gear_pair(args.config)
-        crack = RootCrack.from_mm_deg(args.crack_depth_mm, args.crack_angle_deg, args.cracked_tooth)
-        if args.plot:
-            require_matplotlib()
-        profile = OperatingProfile(**{name: getattr(args, name) for name in _PROFILE_FIELDS})
-        seed = random_seed() if args.seed is None else args.seed
-        engine = StreamingEngine(pair, speed_rpm=args.speed_rpm, torque_Nm=args.torque_Nm,
-                                 crack=crack, sample_rate_hz=args.sample_rate_hz,
-                                 noise_std=args.noise_std, seed=seed, profile=profile)
-        long_run = args.duration_s * engine.internal_rate > 2e6
-        progress = ProgressBar("simulate", True if args.progress else (None if long_run else False))
-        if writer is None:
-            result = simulate.run(engine, args.duration_s, progress=progress)
-        else:
-            with atomic_output("--out", args.out) as temporary:
-                writer.open(temporary, engine, frame_id=args.frame_id, overwrite=True,
-                            compression=COMPRESSION_CHOICES[args.compression])
-                try:
-                    result = simulate.run(engine, args.duration_s, on_block=writer.write_block,
-                                          progress=progress)
-                finally:
-                    start = time.perf_counter()
-                    writer.close()
-                    close_s = time.perf_counter() - start
-    finally:
-        if writer is not None:
-            writer.close()
+        def write_block(block) -> None:
+            nonlocal block_write_s
+            start = time.perf_counter()
+            writer.write_block(block)
+            block_write_s += time.perf_counter() - start
+
+        with atomic_output("--out", args.out) as temporary:
+            writer = McapRunWriter(temporary, engine, frame_id=args.frame_id, overwrite=True,
+                                   compression=COMPRESSION_CHOICES[args.compression])
+            try:
+                result = simulate.run(engine, args.duration_s, on_block=write_block,
+                                      progress=progress)
+            finally:
+                start = time.perf_counter()
+                writer.close()
+                close_s = time.perf_counter() - start
+    else:
+        result = simulate.run(engine, args.duration_s, progress=progress)
     report = result.as_dict()
-    if writer is not None:
-        # wall_s is the loop, the handing of the blocks to the writer included; the writer's
-        # time (write_s) overlaps it, and write_wait_s is what writing added to the loop.
-        report["simulate_s"] = report["wall_s"] - writer.send_s
-        report["write_s"] = writer.write_s
-        report["write_wait_s"] = writer.send_s + close_s
+    if args.out:
+        # wall_s is the whole loop, the writer's calls included.
+        report["simulate_s"] = report["wall_s"] - block_write_s
+        report["write_s"] = block_write_s + close_s
     report["parameters"] = {
         "config": str(args.config) if args.config else "paper_table2.yaml",
         "duration_s": args.duration_s, "crack_depth_mm": args.crack_depth_mm,

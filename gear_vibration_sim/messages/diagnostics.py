@@ -42,10 +42,11 @@ def operating_point(engine: StreamingEngine) -> dict[str, float | int]:
     }
 
 
-def true_state(point: Mapping[str, float | int], seed: int | None) -> dict[str, float | int]:
-    """What the simulator is doing, as the ``sim/truth`` topic states it, from the engine's
-    :func:`operating_point`: the crack (depth 0, angle 0 and tooth -1 when healthy), the speed and
-    torque set points, the noise level and the seed (-1 if the run has none)."""
+def true_state(engine: StreamingEngine, seed: int | None) -> dict[str, float | int]:
+    """What the simulator is doing, as the ``sim/truth`` topic states it: the crack (depth 0,
+    angle 0 and tooth -1 when healthy), the speed and torque set points, the noise level and the
+    seed (-1 if the run has none)."""
+    point = operating_point(engine)
     return {key: point[key] for key in ("crack_depth_mm", "crack_angle_deg", "cracked_tooth",
                                         "speed_rpm", "torque_Nm", "noise_std")} | {
         "seed": -1 if seed is None else int(seed)}
@@ -85,13 +86,7 @@ class TruthTracker:
         stamp_ns : int
             That sample's stamp, ns (the message's ``header.stamp``).
         """
-        return self.observe_point(operating_point(engine), sample_index, stamp_ns)
-
-    def observe_point(self, point: Mapping[str, float | int], sample_index: int,
-                      stamp_ns: int) -> DiagnosticArray | None:
-        """:meth:`observe` from the engine's :func:`operating_point` taken when it was at
-        ``sample_index`` (for a writer that runs behind the engine)."""
-        state = true_state(point, self._seed)
+        state = true_state(engine, self._seed)
         if state == self._state:
             return None
         self._state = state

@@ -17,14 +17,14 @@ force again at every whole simulated second (logged then, ``header.stamp`` still
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Callable, Mapping, NamedTuple
+from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from gear_vibration_sim.bag.format import CHUNK_COMPRESSION
 from gear_vibration_sim.bag.writer import BagWriter
+from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
-from gear_vibration_sim.numerics.simulation_block import SimulationBlock
 from gear_vibration_sim.units import NS_PER_S
 from gear_vibration_sim.validation import require_int
 
@@ -36,23 +36,12 @@ from .topics import (
     topic_layout,
 )
 
-if TYPE_CHECKING:
-    from gear_vibration_sim.numerics.engine import StreamingEngine
-
 
 def absolute_topic(namespace: str, name: str) -> str:
     """``name`` resolved in ``namespace`` as ROS does for a relative name (absolute names stay)."""
     if name.startswith("/"):
         return name
     return f"{namespace.rstrip('/')}/{name}"
-
-
-class EngineInfo(NamedTuple):
-    """What a :class:`McapRunWriter` reads of its engine when every block comes with the engine's
-    operating point (a writer in another process than the engine)."""
-
-    sample_rate: float
-    seed: int | None
 
 
 class McapRunWriter:
@@ -62,9 +51,8 @@ class McapRunWriter:
     ----------
     path : str or os.PathLike
         The ``.mcap`` file to create.
-    engine : StreamingEngine or EngineInfo
-        The engine the blocks come from (sample rate, seed, operating point); with an
-        :class:`EngineInfo`, every :meth:`write_block` is given the operating point.
+    engine : StreamingEngine
+        The engine the blocks come from (sample rate, operating point).
     frame_id : str
         Gearbox name (``header.frame_id``, diagnostics ``hardware_id``).
     namespace : str
@@ -99,16 +87,8 @@ class McapRunWriter:
         self._start_index: int | None = None
         self._next_status_s = 1
 
-    def write_block(self, block: SimulationBlock,
-                    point: Mapping[str, float | int] | None = None) -> None:
-        """Write the messages of the next block (blocks must be contiguous).
-
-        ``point`` is the engine's :func:`~.diagnostics.operating_point` just after it produced
-        ``block`` (``None``: taken now), for a writer that runs behind the engine
-        (:class:`~.writer_process.ProcessRunWriter`).
-        """
-        if point is None:
-            point = operating_point(self._engine)
+    def write_block(self, block: SimulationBlock) -> None:
+        """Write the messages of the next block (blocks must be contiguous)."""
         if not self._topics_added:
             # The block QoS depth depends on the block length, known from the first block.
             for spec in topic_layout(self._engine.sample_rate, max(1, len(block))):
@@ -117,7 +97,7 @@ class McapRunWriter:
             self._topics_added = True
             self._start_index = block.start_index
         stamp_ns = self._builder.sample_stamp_ns(block.start_index)
-        truth = self._truth.observe_point(point, block.start_index, stamp_ns)
+        truth = self._truth.observe(self._engine, block.start_index, stamp_ns)
         if truth is not None:
             self._bag.write(self._truth_topic, truth, stamp_ns)
         # A topic's messages of the block as one batch.
@@ -125,15 +105,15 @@ class McapRunWriter:
             self._bag.write_batch(self._topic_names[topic], datas, stamps)
         self._blocks += 1
         self._samples += len(block)
-        self._write_due_status(block.start_index + len(block), point)
+        self._write_due_status(block.start_index + len(block))
 
-    def _write_due_status(self, samples_done: int, point: Mapping[str, float | int]) -> None:
+    def _write_due_status(self, samples_done: int) -> None:
         """One status per whole simulated second reached, as the node's 1 Hz timer would."""
         rate = self._engine.sample_rate
         while samples_done - self._start_index >= self._next_status_s * rate:
             stamp_ns = self._builder.sample_stamp_ns(self._start_index) + self._next_status_s * NS_PER_S
             values = {"blocks_published": self._blocks, "samples_published": self._samples,
-                      **point}
+                      **operating_point(self._engine)}
             self._bag.write(DIAGNOSTICS_TOPIC,
                             diagnostics_message(stamp_ns, self._frame_id, DiagnosticStatus.OK,
                                                 "offline simulation", values), stamp_ns)

@@ -52,7 +52,6 @@ import math
 import struct
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import TYPE_CHECKING
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -62,16 +61,13 @@ from sensor_msgs.msg import PointCloud2, TimeReference
 
 from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
+from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import MAX_SPEED_RPM
 from gear_vibration_sim.numerics.revolution_levels import LEVEL_CHANNELS, RevolutionLevels
-from gear_vibration_sim.numerics.simulation_block import SimulationBlock
 from gear_vibration_sim.units import NS_PER_S
 
 from .block_cdr import BlockCdrEncoder
 from .cdr import CDR_LITTLE_ENDIAN_HEADER
-
-if TYPE_CHECKING:
-    from gear_vibration_sim.numerics.engine import StreamingEngine
 
 BLOCK_TOPIC = "vibration/block"
 LEVELS_NAMESPACE = "dashboard/levels"

@@ -50,8 +50,8 @@ def design_taps(internal_rate: float, sample_rate: float) -> np.ndarray:
     """
     if internal_rate <= sample_rate:
         return np.ones(1)
-    # Imported here: scipy.signal takes long to import, and an engine's users that never build
-    # one (a writer of its blocks in another process) should not wait for it.
+    # Imported here: scipy.signal takes long to import, and a run at the default rates, whose
+    # filter is stored, does not need it.
     from scipy import signal
     pass_hz = PASS_FRACTION * sample_rate
     stop_hz = sample_rate - pass_hz

@@ -31,6 +31,8 @@ the run is cut into blocks.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -59,7 +61,6 @@ from .limits import (
 from .mesh_tables import MeshTables
 from .operating import UPDATE_INTERVAL_S, OperatingProfile
 from .operating_process import OperatingProcess
-from .simulation_block import SimulationBlock
 
 _NOISY = len(MEASURED_CHANNELS)
 # Where output_stage.measure writes into the buffer behind a block (the channels, then the velocities):
@@ -68,6 +69,48 @@ _RECORD_COLUMNS = np.array([CHANNEL_INDEX[name] if name in CHANNEL_INDEX
                             else len(CHANNEL_NAMES) + VELOCITY_NAMES.index(name)
                             for name in MEASURED_CHANNELS]
                            + [CHANNEL_INDEX["mesh_stiffness_N_m"], CHANNEL_INDEX["pinion_angle_rad"]])
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationBlock:
+    """Samples ``start_index .. start_index + n - 1`` of a run.
+
+    Attributes
+    ----------
+    start_index : int
+        Index of the first sample since the start of the run.
+    sample_rate : float
+        Samples per second.
+    columns : ndarray, shape (n, len(CHANNELS))
+        The channels of ``channels.CHANNELS``, in that order.
+    velocities : ndarray, shape (n, 6)
+        Velocities in the order of ``VELOCITY_NAMES``.
+    """
+
+    start_index: int
+    sample_rate: float
+    columns: np.ndarray
+    velocities: np.ndarray = field(repr=False)
+
+    def __len__(self) -> int:
+        return self.columns.shape[0]
+
+    def column(self, name: str) -> np.ndarray:
+        """One channel by name (``channels.CHANNEL_NAMES`` or ``VELOCITY_NAMES``)."""
+        if name in CHANNEL_INDEX:
+            return self.columns[:, CHANNEL_INDEX[name]]
+        if name in VELOCITY_NAMES:
+            return self.velocities[:, VELOCITY_NAMES.index(name)]
+        raise KeyError(f"unknown channel {name!r}; known: {', '.join(CHANNEL_NAMES + VELOCITY_NAMES)}")
+
+    @staticmethod
+    def concatenate(parts: Sequence[SimulationBlock]) -> SimulationBlock:
+        """One block of consecutive parts."""
+        if len(parts) == 1:
+            return parts[0]
+        return SimulationBlock(parts[0].start_index, parts[0].sample_rate,
+                               np.concatenate([p.columns for p in parts]),
+                               np.concatenate([p.velocities for p in parts]))
 
 
 class StreamingEngine:
