@@ -366,10 +366,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``gear-sim``; returns the exit status."""
     # Before numpy is imported (the commands import it): numpy asks the kernel to back large
-    # arrays with huge pages, and under the kernel's default (defrag=madvise) the first touch of
-    # such an array stalls on memory compaction once the machine's memory is fragmented, which
-    # made filling a long run's samples cost a large part of simulating them. A user's own
-    # setting wins.
+    # arrays with transparent huge pages. On the shared machine the first touch of such pages
+    # was at times several times slower than of ordinary ones (filling a long run's samples
+    # then cost a large part of simulating them), and never much faster (README, "Offline
+    # writing"). A user's own setting wins.
     os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
     return run_command_line(PROG, build_parser(), COMMANDS, argv)
 
