@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -365,12 +364,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``gear-sim``; returns the exit status."""
-    # Before numpy is imported (the commands import it): numpy asks the kernel to back large
-    # arrays with transparent huge pages. On the shared machine the first touch of such pages
-    # was at times several times slower than of ordinary ones (filling a long run's samples
-    # then cost a large part of simulating them), and never much faster (README, "Offline
-    # writing"). A user's own setting wins.
-    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
     return run_command_line(PROG, build_parser(), COMMANDS, argv)
 
 
