@@ -56,7 +56,11 @@ def test_the_default_engine_takes_the_stored_design_without_importing_scipy_sign
     assert anti_alias_table.DESIGN == (engine.internal_rate, engine.sample_rate, PASS_FRACTION,
                                        PASS_RIPPLE_DB, STOP_ATTENUATION_DB)
     designed = design_taps(engine.internal_rate, engine.sample_rate)
-    assert np.array(anti_alias_table.TAPS).tobytes() == designed.tobytes()
+    stored = np.array(anti_alias_table.TAPS)
+    # The design of this scipy (bit for bit with the one it was generated with; a rounding-level
+    # tolerance so that a scipy release that moves the last bits does not call the table stale;
+    # regenerate it if this fails).
+    np.testing.assert_allclose(stored, designed, rtol=0.0, atol=1e-9 * np.max(np.abs(designed)))
     built = subprocess.run(
         [sys.executable, "-c", "import sys\n"
          "from gear_vibration_sim.model.params import load_gear_pair\n"
