@@ -8,7 +8,8 @@ clock:
   ``--crack-onset-s`` of stream time (a ``--params-file`` section per node), the even ones stay
   healthy;
 * **monitors**: one ``gear-monitor monitor`` process per gearbox, or with
-  ``--one-monitor-process`` one ``gear-monitor monitor --gearboxes N`` for all, each monitor
+  ``--monitor-processes P`` the gearboxes split into P processes of
+  ``gear-monitor monitor --gearboxes n --first-gearbox k`` (P = 1: one for all), each monitor
   learning its baseline live (``--baseline-revolutions``, finished before the onset);
 * **recorder**: one ``gear-monitor record`` of the whole fleet: every gearbox's
   ``vibration/block``, ``tach``, ``monitor/indicators``, ``monitor/alarm`` and ``/diagnostics``
@@ -30,9 +31,9 @@ whether every cracked gearbox alarmed (WARN or ERROR after the onset) and no hea
 ``--plot FILE.png`` draws CPU against N (needs matplotlib).
 
     python benchmarks/bench_fleet.py --gearboxes 1 2 4 8 16 --seconds 30 --plot fleet.png
-    python benchmarks/bench_fleet.py --one-monitor-process
+    python benchmarks/bench_fleet.py --monitor-processes 1
     python benchmarks/bench_fleet.py --gearboxes 16 --seconds 1800 --rss-every-s 60 \
-        --one-monitor-process --part-gb 4      # 30 minutes, memory every minute, 107 GB recorded
+        --monitor-processes 1 --part-gb 4      # 30 minutes, memory every minute, 107 GB recorded
 
 ``ROS_DOMAIN_ID`` is taken from ``--domain-id`` (default: the environment's, else 47); discovery
 stays on this machine. ``--transport UDPv4`` sets Fast DDS's ``FASTDDS_BUILTIN_TRANSPORTS`` for
@@ -99,7 +100,7 @@ def params_file(path: Path, gearboxes: int, onset_s: float) -> Path:
 
 
 def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_revolutions: int,
-                    one_monitor_process: bool, part_bytes: int | None = None) -> list[ProcessSpec]:
+                    monitor_processes: int | None, part_bytes: int | None = None) -> list[ProcessSpec]:
     python = sys.executable
     namespaces = [fleet_namespace(k) for k in range(1, gearboxes + 1)]
     topics = [DIAGNOSTICS_TOPIC] + [f"{ns}/{topic}" for ns in namespaces for topic in (
@@ -108,9 +109,15 @@ def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_re
     specs = [ProcessSpec("recorder", (python, "-m", "gear_monitor.cli.record", "--output",
                                       str(directory / "fleet.mcap"), *split, "--topics", *topics))]
     baseline = ("-p", f"baseline_revolutions:={baseline_revolutions}")
-    if one_monitor_process:
-        specs.append(ProcessSpec("monitor", (python, "-m", "gear_monitor.cli.main", "monitor",
-                                             "--gearboxes", str(gearboxes), "--ros-args", *baseline)))
+    if monitor_processes is not None:
+        # Contiguous groups as even as possible: gearboxes first .. first + size - 1 each.
+        first = 1
+        for k in range(monitor_processes):
+            size = gearboxes // monitor_processes + (k < gearboxes % monitor_processes)
+            specs.append(ProcessSpec(f"monitor{k + 1}", (
+                python, "-m", "gear_monitor.cli.main", "monitor", "--gearboxes", str(size),
+                "--first-gearbox", str(first), "--ros-args", *baseline)))
+            first += size
     else:
         for k, ns in enumerate(namespaces, start=1):
             specs.append(ProcessSpec(f"monitor{k}", (
@@ -252,12 +259,12 @@ def recording_parts(directory: Path) -> list[Path]:
 
 
 def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutions: int,
-              one_monitor_process: bool, env: dict[str, str], keep: Path | None,
+              monitor_processes: int | None, env: dict[str, str], keep: Path | None,
               rss_every_s: float = 60.0, part_bytes: int | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix=f"bench_fleet_{gearboxes}_") as name:
         directory = Path(name)
         group = ProcessGroup(fleet_processes(gearboxes, directory, onset_s, baseline_revolutions,
-                                             one_monitor_process, part_bytes))
+                                             monitor_processes, part_bytes))
         tally, size_mb = RecordingTally(gearboxes), 0.0
 
         def tally_parts(closed_only: bool) -> None:
@@ -389,7 +396,7 @@ def print_result(result: dict) -> None:
                   f"stream events {g['stream_events']}; alarm states {states or 'none'}")
 
 
-def plot(results: list[dict], path: Path, one_monitor_process: bool) -> None:
+def plot(results: list[dict], path: Path, monitor_processes: int | None) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -407,7 +414,9 @@ def plot(results: list[dict], path: Path, one_monitor_process: bool) -> None:
     axis.set_xticks(ns, [str(n) for n in ns])
     axis.set_xlabel("gearboxes")
     axis.set_ylabel("CPU, % of one core")
-    layout = "one monitor process" if one_monitor_process else "a monitor process per gearbox"
+    layout = ("a monitor process per gearbox" if monitor_processes is None
+              else "one monitor process" if monitor_processes == 1
+              else f"{monitor_processes} monitor processes")
     axis.set_title(f"bench_fleet.py: CPU of each role against the fleet size\n(simulators in one "
                    f"process, {layout}, one recorder, one dashboard)")
     axis.legend()
@@ -425,9 +434,9 @@ def main() -> int:
                         help="stream time of the crack (default: half of --seconds, at least 12)")
     parser.add_argument("--baseline-revolutions", type=int, default=400, metavar="R",
                         help="revolutions of the monitors' live baseline (default 400, 10 s)")
-    parser.add_argument("--one-monitor-process", action="store_true",
-                        help="all monitors in one process (gear-monitor monitor --gearboxes N) "
-                             "instead of one process per gearbox")
+    parser.add_argument("--monitor-processes", type=int, default=None, metavar="P",
+                        help="split the monitors into P processes (1: all in one; default: one "
+                             "per gearbox)")
     parser.add_argument("--domain-id", type=int, default=None)
     parser.add_argument("--transport", choices=("DEFAULT", "UDPv4", "SHM", "LARGE_DATA"),
                         default="DEFAULT", help="FASTDDS_BUILTIN_TRANSPORTS of every process")
@@ -441,6 +450,10 @@ def main() -> int:
                              "tally, then delete, each part once closed: runs longer than the "
                              "disk holds (the parts are read while the fleet runs)")
     options = parser.parse_args()
+    if options.monitor_processes is not None and not 1 <= options.monitor_processes <= min(
+            options.gearboxes):
+        parser.error(f"--monitor-processes must be 1 to the smallest --gearboxes, got "
+                     f"{options.monitor_processes}")
     if options.part_gb is not None and not options.part_gb > 0:
         parser.error(f"--part-gb must be > 0, got {options.part_gb}")
     if options.seconds < 16:
@@ -462,7 +475,7 @@ def main() -> int:
     results = []
     for n in options.gearboxes:
         result = run_fleet(n, options.seconds, onset, options.baseline_revolutions,
-                           options.one_monitor_process, env, options.keep_logs, options.rss_every_s,
+                           options.monitor_processes, env, options.keep_logs, options.rss_every_s,
                            None if options.part_gb is None else round(options.part_gb * 1e9))
         print_result(result)
         sys.stdout.flush()
@@ -471,7 +484,7 @@ def main() -> int:
         options.json.write_text(json.dumps(results, indent=2))
     if options.plot:
         try:
-            plot(results, options.plot, options.one_monitor_process)
+            plot(results, options.plot, options.monitor_processes)
             print(f"plot: {options.plot}")
         except ImportError:
             print("plot: matplotlib is not installed")

@@ -29,7 +29,8 @@ def gear_sim_run(*ros_args: str, timeout_s: float = 120.0) -> subprocess.Complet
 def test_help_prints_parameters_and_ros_args_without_starting_a_node():
     result = gear_sim_run("--help", timeout_s=60.0)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith("usage: gear-sim run [-h] [--gearboxes N] [--ros-args ...]")
+    assert result.stdout.startswith(
+        "usage: gear-sim run [-h] [--gearboxes N [--first-gearbox K]] [--ros-args ...]")
     assert "gear-sim run --ros-args -r __ns:=/gearbox1 -p speed_rpm:=3000.0" in result.stdout
     assert result.stderr == ""                 # no node logged its start
 
@@ -121,6 +122,20 @@ def test_one_process_hosts_a_fleet_each_gearbox_in_its_namespace_with_its_status
     signals = [by_start[common] for by_start in first_samples]
     assert not np.array_equal(signals[0], signals[1])
     assert not np.array_equal(signals[1], signals[2])
+
+
+@pytest.mark.parametrize("arguments, expected", [
+    (("--first-gearbox", "3"), "--first-gearbox 3 needs --gearboxes N"),
+    (("--gearboxes", "2", "--first-gearbox", "0"), "--first-gearbox"),
+    (("--gearboxes", "2", "--first-gearbox", "9999"), "--first-gearbox"),
+])
+def test_a_bad_first_gearbox_is_refused_with_one_line_naming_it(arguments, expected):
+    result = gear_sim_run(*arguments)
+    assert result.returncode == 2
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith("gear-sim run: error:") and expected in line
+    if "9999" in arguments:
+        assert "[1, 9998]" in line                 # the allowed range: K + N - 1 <= 9999
 
 
 def test_a_fleet_refuses_a_namespace_remap_with_one_line():

@@ -540,9 +540,10 @@ def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_f
 
 
 def test_one_process_monitors_a_fleet_each_gearbox_on_its_own(baseline_file, tmp_path):
-    """``gear-monitor monitor --gearboxes 2`` beside ``gear-sim run --gearboxes 2``: the cracked
-    /gearbox2 raises ERROR on its own alarm topic, the healthy /gearbox1's status stays OK, and each
-    monitor reports its own status (its gearbox's name and blocks received) on /diagnostics."""
+    """``gear-monitor monitor --gearboxes 2`` beside ``gear-sim run --gearboxes 3``, and
+    ``--gearboxes 1 --first-gearbox 3`` in a second process for the third: the cracked /gearbox2
+    raises ERROR on its own alarm topic, the healthy /gearbox1's status stays OK, and each monitor
+    reports its own status (its gearbox's name and blocks received) on /diagnostics."""
     params = tmp_path / "fleet.yaml"
     params.write_text(yaml.safe_dump({"/gearbox2/sim": {"ros__parameters": {
         "crack_schedule_times_s": [CRACK_ONSET_S], "crack_schedule_depths_mm": [1.5]}}}))
@@ -552,8 +553,12 @@ def test_one_process_monitors_a_fleet_each_gearbox_on_its_own(baseline_file, tmp
             "monitor", "--gearboxes", "2", "--baseline-file", str(baseline_file), "--ros-args",
             "-p", f"window_revolutions:={CONFIG.window_revolutions}",
             "-p", f"hop_revolutions:={CONFIG.hop_revolutions}"])
+        third = RosProcess.python_module("gear_monitor.cli.main", [
+            "monitor", "--gearboxes", "1", "--first-gearbox", "3", "--baseline-file",
+            str(baseline_file), "--ros-args", "-p", f"window_revolutions:={CONFIG.window_revolutions}",
+            "-p", f"hop_revolutions:={CONFIG.hop_revolutions}"])
         sims = RosProcess.python_module("gear_vibration_sim.cli.main", [
-            "run", "--gearboxes", "2", "--ros-args", "-p", "seed:=1", "--params-file", str(params)])
+            "run", "--gearboxes", "3", "--ros-args", "-p", "seed:=1", "--params-file", str(params)])
         try:
             recorder.wait_until(alarm, lambda r: any(
                 values_of(m.msg.status[0])["state"] == "error" for m in r), timeout_s=60.0)
@@ -561,15 +566,17 @@ def test_one_process_monitors_a_fleet_each_gearbox_on_its_own(baseline_file, tmp
         finally:
             sim_exit = sims.stop(signal.SIGINT)
             monitor_exit = monitors.stop(signal.SIGINT)
-            stderr = monitors.stderr
+            third_exit = third.stop(signal.SIGINT)
+            stderr = monitors.stderr + third.stderr
             sims.close()
             monitors.close()
+            third.close()
         diagnostics = recorder.messages("/diagnostics")
-    assert (sim_exit, monitor_exit) == (0, 0), stderr
+    assert (sim_exit, monitor_exit, third_exit) == (0, 0, 0), stderr
     healthy = [status for _, status in monitor_statuses(diagnostics, "gearbox1")]
     assert any("score" in values_of(status) for status in healthy)          # windows judged
     assert {status.level for status in healthy} <= {DiagnosticStatus.OK, DiagnosticStatus.STALE}
-    for k in (1, 2):
+    for k in (1, 2, 3):
         statuses = monitor_statuses(diagnostics, f"gearbox{k}")
         assert statuses and all(status.hardware_id == f"gearbox{k}" for _, status in statuses)
         assert int(values_of(statuses[-1][1])["blocks_received"]) > 0

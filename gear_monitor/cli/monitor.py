@@ -30,8 +30,9 @@ from gear_vibration_sim.bag.errors import BagTruncatedError
 from gear_vibration_sim.cli import commands
 from gear_vibration_sim.cli.commands import Command
 from gear_vibration_sim.cli.figures import require_matplotlib, save_figure
+from gear_vibration_sim.cli.fleet import add_fleet_arguments, fleet_numbers
 from gear_vibration_sim.cli.output_files import atomic_output, check_output_path
-from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, check_fleet_ros_args, check_ros_args
+from gear_vibration_sim.cli.ros_args import ROS_ARGS_USAGE, check_ros_args
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.numerics.limits import MAX_FLEET_GEARBOXES
@@ -66,19 +67,19 @@ MONITOR_EPILOG = f"""\
 examples:
   gear-monitor monitor --ros-args -r __ns:=/gearbox1 -p baseline_revolutions:=200
   gear-monitor monitor --baseline-file baseline.npz --ros-args -r __ns:=/gearbox1
-  gear-monitor monitor --gearboxes 4      # /gearbox1 .. /gearbox4, as gear-sim run --gearboxes 4"""
+  gear-monitor monitor --gearboxes 4      # /gearbox1 .. /gearbox4, as gear-sim run --gearboxes 4
+  gear-monitor monitor --gearboxes 8 --first-gearbox 9     # /gearbox9 .. /gearbox16"""
 
 
 def _add_monitor_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baseline-file", metavar="FILE.npz",
                         help="baseline to monitor against (parameter baseline_file; default: "
                              "learn one from the stream)")
-    parser.add_argument(
-        "--gearboxes", type=int, default=None, metavar="N",
-        help=f"monitor N gearboxes in this process, 1 to {MAX_FLEET_GEARBOXES}: one node per "
-             "gearbox in one executor, gearbox k in namespace /gearboxK (as gear-sim run "
-             "--gearboxes N); the ROS parameters and --baseline-file apply to all, a "
-             "--params-file section /gearboxK/monitor: to one (default: one node)")
+    add_fleet_arguments(
+        parser, f"monitor N gearboxes in this process, 1 to {MAX_FLEET_GEARBOXES}: one node per "
+                "gearbox in one executor, gearbox k in namespace /gearboxK (as gear-sim run "
+                "--gearboxes N); the ROS parameters and --baseline-file apply to all, a "
+                "--params-file section /gearboxK/monitor: to one (default: one node)")
 
 
 def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
@@ -88,10 +89,7 @@ def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
 
 
 def _run_monitor(options: argparse.Namespace, argv: Sequence[str]) -> int:
-    gearboxes = options.gearboxes
-    if gearboxes is not None:
-        require_int("--gearboxes", gearboxes, 1, MAX_FLEET_GEARBOXES)
-        check_fleet_ros_args(gearboxes, argv)
+    numbers = fleet_numbers(options, argv)
     check_ros_args(argv)
     with stop_on_signals() as stopped:
         from rclpy.parameter import Parameter
@@ -103,10 +101,10 @@ def _run_monitor(options: argparse.Namespace, argv: Sequence[str]) -> int:
         return 0
     overrides = ([] if options.baseline_file is None
                  else [Parameter("baseline_file", value=options.baseline_file)])
-    if gearboxes is None:
+    if numbers is None:
         return spin_node(lambda: MonitorNode(parameter_overrides=overrides), f"{PROG} monitor", argv)
     makers = [lambda k=k: MonitorNode(namespace=fleet_namespace(k), parameter_overrides=overrides)
-              for k in range(1, gearboxes + 1)]
+              for k in numbers]
     return spin_nodes(lambda: create_all(makers), f"{PROG} monitor", argv)
 
 

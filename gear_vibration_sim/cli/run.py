@@ -26,10 +26,10 @@ from gear_vibration_sim.numerics.limits import (
     MIN_SPEED_RPM,
 )
 from gear_vibration_sim.shutdown import stop_on_signals
-from gear_vibration_sim.validation import require_int
 
 from . import commands
-from .ros_args import ROS_ARGS_USAGE, check_fleet_ros_args, check_ros_args
+from .fleet import add_fleet_arguments, fleet_numbers
+from .ros_args import ROS_ARGS_USAGE, check_ros_args
 
 PROG = "gear-sim run"
 HELP = "start the ROS 2 simulator node, publishing the vibration in real time"
@@ -71,15 +71,15 @@ EPILOG = f"{PARAMETERS}\n\n{ROS_ARGS_USAGE}\n\n{EXAMPLES}"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """``gear-sim run``'s one option of its own, ``--gearboxes``; the rest are ROS arguments."""
-    parser.usage = "%(prog)s [-h] [--gearboxes N] [--ros-args ...]"
-    parser.add_argument(
-        "--gearboxes", type=int, default=None, metavar="N",
-        help=f"host N simulators in this process, 1 to {MAX_FLEET_GEARBOXES}: one node per gearbox "
-             "in one executor, gearbox k in namespace /gearboxK (its name gearboxK), with seed + k "
-             "when -p seed:= is given (each its own random seed otherwise); the ROS parameters "
-             "apply to all, a --params-file section /gearboxK/sim: to one (default: one node, "
-             "in the namespace of -r __ns:=)")
+    """``gear-sim run``'s options of its own, ``--gearboxes`` and ``--first-gearbox``; the rest
+    are ROS arguments."""
+    parser.usage = "%(prog)s [-h] [--gearboxes N [--first-gearbox K]] [--ros-args ...]"
+    add_fleet_arguments(
+        parser, f"host N simulators in this process, 1 to {MAX_FLEET_GEARBOXES}: one node per "
+                "gearbox in one executor, gearbox k in namespace /gearboxK (its name gearboxK), "
+                "with seed + k when -p seed:= is given (each its own random seed otherwise); the "
+                "ROS parameters apply to all, a --params-file section /gearboxK/sim: to one "
+                "(default: one node, in the namespace of -r __ns:=)")
 
 
 def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
@@ -91,10 +91,7 @@ def parse_node_command_line(prog: str, argv: Sequence[str]) -> None:
 def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
     """Spin the node (or ``--gearboxes`` nodes) until Ctrl-C or SIGTERM; ``argv`` goes to
     ``rclpy.init``."""
-    gearboxes = options.gearboxes
-    if gearboxes is not None:
-        require_int("--gearboxes", gearboxes, 1, MAX_FLEET_GEARBOXES)
-        check_fleet_ros_args(gearboxes, argv)
+    numbers = fleet_numbers(options, argv)
     check_ros_args(argv)
     with stop_on_signals() as stopped:
         from gear_vibration_sim.messages.topics import fleet_namespace
@@ -102,10 +99,9 @@ def run(options: argparse.Namespace, argv: Sequence[str]) -> int:
         from gear_vibration_sim.nodes.sim_node import SimNode
     if stopped:
         return 0
-    if gearboxes is None:
+    if numbers is None:
         return spin_node(SimNode, PROG, argv)
-    makers = [lambda k=k: SimNode(namespace=fleet_namespace(k), seed_offset=k)
-              for k in range(1, gearboxes + 1)]
+    makers = [lambda k=k: SimNode(namespace=fleet_namespace(k), seed_offset=k) for k in numbers]
     return spin_nodes(lambda: create_all(makers), PROG, argv)
 
 

@@ -43,6 +43,8 @@ MAX_TORQUE_NM = 1.0e4
 MAX_SEED = 2**63 - 1
 #: Most gearboxes one process hosts (``gear-sim run --gearboxes``) or the demo runs.
 MAX_FLEET_GEARBOXES = 16
+#: Highest gearbox number of a fleet (``/gearbox9999``; ``--first-gearbox``).
+MAX_GEARBOX_NUMBER = 9999
 #: Output sample rates, Hz: one range for the node and the command line.
 MIN_SAMPLE_RATE_HZ = 1_000.0
 MAX_SAMPLE_RATE_HZ = 100_000.0
