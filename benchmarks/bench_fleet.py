@@ -226,17 +226,15 @@ class RecordingTally:
                 number = round((block.column("sample_index")[-1] + 1) / block.n_samples)
                 gearbox.published = max(gearbox.published, number)
             for message in reader.messages(["/diagnostics", *self._alarms]):
+                if message.topic in self._alarms:
+                    self._alarm_message(message)
+                    continue
                 for status in message.message.status:
                     values = {pair.key: pair.value for pair in status.values}
                     name = status.hardware_id
                     if name not in result:
                         continue
-                    if message.topic in self._alarms:
-                        # Stream time: s since the simulator's sample 0 (its crack schedule's clock).
-                        result[name].alarm_states.append(
-                            (float(values.get("transition_time_s", "nan"))
-                             - self._start_s.get(name, 0.0), values.get("state", "")))
-                    elif status.name.startswith("gear_vibration_sim"):
+                    if status.name.startswith("gear_vibration_sim"):
                         result[name].published = max(result[name].published,
                                                       int(values.get("blocks_published", 0)))
                     elif "blocks_received" in values:
@@ -244,6 +242,36 @@ class RecordingTally:
                                                     int(values["blocks_received"]))
                         result[name].stream_events = max(result[name].stream_events,
                                                          int(values.get("stream_events", 0)))
+
+    def add_closed_part(self, path: Path) -> None:
+        """Tally a part that is not the last, cheaply, while the fleet runs: block counts from
+        its summary, the first block of a gearbox's stream, its alarm messages (found through
+        the chunk indexes). The statuses' counts only grow: the last part gives them."""
+        from gear_vibration_sim.bag.reader import BagReader
+        from gear_vibration_sim.messages.block_cdr import decode_block
+
+        with BagReader(path) as reader:
+            for topic, name in self._blocks.items():
+                gearbox = self.gearboxes[name]
+                count = reader.topics[topic].message_count if topic in reader.topics else 0
+                if count and not gearbox.recorded:
+                    first = next(iter(reader.messages([topic], deserialize=False)))
+                    block = decode_block(first.message)
+                    gearbox.first_recorded = round(block.column("sample_index")[0] / block.n_samples)
+                    self._start_s[name] = block.stamp_ns / 1e9 - float(block.column("time_s")[0])
+                gearbox.recorded += count
+            for message in reader.messages([t for t in self._alarms if t in reader.topics]):
+                self._alarm_message(message)
+
+    def _alarm_message(self, message) -> None:
+        for status in message.message.status:
+            name = status.hardware_id
+            if name in self.gearboxes:
+                values = {pair.key: pair.value for pair in status.values}
+                # Stream time: s since the simulator's sample 0 (its crack schedule's clock).
+                self.gearboxes[name].alarm_states.append(
+                    (float(values.get("transition_time_s", "nan")) - self._start_s.get(name, 0.0),
+                     values.get("state", "")))
 
     def result(self) -> dict[str, Gearbox]:
         for gearbox in self.gearboxes.values():
@@ -273,7 +301,10 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
             nonlocal size_mb
             parts = recording_parts(directory)
             for part in parts[:-1] if closed_only else parts:
-                tally.add(part)
+                if part == parts[-1]:
+                    tally.add(part)
+                else:
+                    tally.add_closed_part(part)
                 size_mb += part.stat().st_size / 1e6
                 part.unlink()
 
@@ -335,7 +366,7 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
         alarms_right.append(bool(raised) and min(raised) >= onset_s if cracked(k) else not raised)
     return {
         "gearboxes": gearboxes, "seconds": wall, "exit_codes": codes, "file_mb": size_mb,
-        "load_average_1min": load, "cpu_percent_others": others,
+        "load_average_1min": load, "cpu_percent_others": others, "cpu_percent_benchmark": own,
         "cpu_percent": {"simulators": cpu["simulators"],
                         "monitors": sum(cpu[m] for m in monitors), "recorder": cpu["recorder"],
                         "dashboard": cpu["dashboard"]},
@@ -371,7 +402,8 @@ def print_result(result: dict) -> None:
     print(f"        RSS MB: simulators {rss['simulators']:.0f}, monitors {rss['monitors']:.0f}, "
           f"recorder {rss['recorder']:.0f}, dashboard {rss['dashboard']:.0f}; worst simulator lag {result['worst_lag_s']:.3f} s; "
           f"file {result['file_mb']:.0f} MB; other processes of the machine {result['cpu_percent_others']:.0f} % "
-          f"of a core (load average {result['load_average_1min']:.1f})")
+          f"of a core, this benchmark {result['cpu_percent_benchmark']:.0f} % (load average "
+          f"{result['load_average_1min']:.1f})")
     series = result["rss_series_mb"]
     if len(series) > 2:
         roles = [role for role in series[0] if role != "t_s"]

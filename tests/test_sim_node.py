@@ -10,8 +10,10 @@ SIGINT.
 
 from __future__ import annotations
 
+import json
 import math
 import signal
+import sys
 import time
 
 import numpy as np
@@ -480,3 +482,71 @@ def test_operating_profile_parameters_make_the_speed_wander_within_its_band():
     engine = StreamingEngine(load_gear_pair(), sample_rate_hz=RATE, seed=SEED, profile=OperatingProfile(**profile))
     engine.advance(first)
     assert np.array_equal(engine.advance(len(samples)).columns, samples)
+
+
+SLOW_SUBSCRIBER = """
+import json, sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
+
+def rss_mb():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+
+rclpy.init()
+node = rclpy.create_node("slow_subscriber")
+times = []
+def on_block(msg):
+    times.append(time.monotonic())
+    time.sleep(0.25)                      # a consumer that takes four blocks a second
+node.create_subscription(PointCloud2, sys.argv[1], on_block,
+                         QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE))
+rss = []
+end = time.monotonic() + float(sys.argv[2])
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.1)
+    if times:
+        rss.append((time.monotonic() - times[0], rss_mb()))
+print(json.dumps({"received": len(times), "span_s": times[-1] - times[0] if times else 0.0,
+                  "rss": rss}))
+"""
+
+
+def _values(status) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def _rss_mb(pid: int) -> float:
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise AssertionError(f"no VmRSS for {pid}")
+
+
+def test_a_slow_reliable_subscriber_neither_slows_the_simulator_nor_grows_a_queue():
+    """A reliable subscriber that takes a quarter of the blocks it is sent: the simulator keeps
+    real time (its reported lag), neither process grows (keep-last histories drop what the
+    consumer cannot take), and the consumer gets the newest blocks, not a backlog."""
+    namespace = "/slow_consumer"
+    topic = f"{namespace}/vibration/block"
+    with TopicRecorder({"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}) as statuses, \
+            RosProcess.python_module(NODE_MODULE, ["--ros-args", "-r", f"__ns:={namespace}"]) as sim, \
+            RosProcess([sys.executable, "-c", SLOW_SUBSCRIBER, topic, "25"]) as slow:
+        statuses.wait_until("/diagnostics", lambda r: any(
+            s.hardware_id == "slow_consumer" and _values(s).get("blocks_published", "0") != "0"
+            for m in r for s in m.msg.status), timeout_s=60.0)
+        time.sleep(5.0)
+        sim_rss_early = _rss_mb(sim.pid)
+        assert slow.process.wait(60) == 0, slow.stderr
+        sim_rss_late = _rss_mb(sim.pid)
+        lags = [float(_values(s)["lag_s"]) for m in statuses.messages("/diagnostics")
+                for s in m.msg.status if s.hardware_id == "slow_consumer" and "lag_s" in _values(s)]
+    report = json.loads(slow.stdout)
+    # Slow indeed: about four blocks a second of the twenty sent.
+    assert 0 < report["received"] < 0.5 * 20 * report["span_s"]
+    assert sim_rss_late - sim_rss_early < 20.0
+    consumer_rss = [mb for t, mb in report["rss"] if t >= 5.0]
+    assert consumer_rss and max(consumer_rss) - consumer_rss[0] < 20.0
+    assert lags and np.median(lags) < 0.2
