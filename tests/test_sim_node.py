@@ -543,7 +543,7 @@ def test_a_slow_reliable_subscriber_neither_slows_the_simulator_nor_grows_a_queu
         sim_rss_late = _rss_mb(sim.pid)
         lags = [float(_values(s)["lag_s"]) for m in statuses.messages("/diagnostics")
                 for s in m.msg.status if s.hardware_id == "slow_consumer" and "lag_s" in _values(s)]
-    report = json.loads(slow.stdout)
+        report = json.loads(slow.stdout)
     # Slow indeed: about four blocks a second of the twenty sent.
     assert 0 < report["received"] < 0.5 * 20 * report["span_s"]
     assert sim_rss_late - sim_rss_early < 20.0
