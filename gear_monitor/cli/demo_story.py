@@ -217,20 +217,22 @@ def watch(story: Story, stop: threading.Event) -> None:
         context.try_shutdown()
 
 
-def recorded_counts(path: Path, gearboxes: Sequence[str]) -> dict[str, tuple[int, int, int]]:
-    """(blocks, samples, first sample_index) of each gearbox's block topic in a recording,
-    counted from the blocks."""
+def recorded_counts(path: Path, gearboxes: Sequence[str]) -> dict[str, tuple[int, int, int, int]]:
+    """(blocks, samples, first sample_index, last sample_index + 1) of each gearbox's block
+    topic in a recording, counted from the blocks."""
     from gear_vibration_sim.bag.reader import BagReader
     from gear_vibration_sim.messages.block_cdr import decode_block
     topics = {f"/{name}/vibration/block": name for name in gearboxes}
-    counts = dict.fromkeys(gearboxes, (0, 0, 0))
+    counts = dict.fromkeys(gearboxes, (0, 0, 0, 0))
     with BagReader(path) as reader:
         for message in reader.messages(topics, deserialize=False):
             block = decode_block(message.message)
-            blocks, samples, first = counts[topics[message.topic]]
+            blocks, samples, first, end = counts[topics[message.topic]]
+            index = block.column("sample_index")
             if not blocks:
-                first = int(block.column("sample_index")[0])
-            counts[topics[message.topic]] = (blocks + 1, samples + block.n_samples, first)
+                first = int(index[0])
+            counts[topics[message.topic]] = (blocks + 1, samples + block.n_samples, first,
+                                             max(end, int(index[-1]) + 1))
     return counts
 
 
@@ -243,12 +245,15 @@ def print_summary(story: Story, output: Path, log: Path | None, wall_s: float, i
         except Exception as error:  # a damaged file must not hide the rest of the summary
             print(f"  the recording could not be read back: {error}")
     for name, gearbox in story.gearboxes.items():
-        blocks, samples, first = recorded.get(name, (0, 0, 0))
-        lost = max(gearbox.samples - samples, 0)
-        share = f"{100 * lost / gearbox.samples:.1f} %" if gearbox.samples else "-"
+        blocks, samples, first, end = recorded.get(name, (0, 0, 0, 0))
+        # The recorder takes what reached it up to its stop, the launcher's own subscription
+        # may have stopped a block earlier: published is at least what was recorded.
+        published = max(gearbox.samples, end)
+        lost = max(published - samples, 0)
+        share = f"{100 * lost / published:.1f} %" if published else "-"
         alarms = (f"{gearbox.alarms} alarm transition(s), highest {STATE_LABELS[gearbox.highest]}, "
                   f"severity {gearbox.severity}" if gearbox.alarms else "no alarm")
-        print(f"  {name}: {gearbox.samples} samples published ({gearbox.last_time_s:.1f} s of stream), "
+        print(f"  {name}: {published} samples published ({gearbox.last_time_s:.1f} s of stream), "
               f"{samples} recorded in {blocks} blocks, lost {lost} ({share}); {alarms}")
         if first:
             print(f"    {name}: the first {first} samples were published before the recorder had "
