@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 from typing import Iterator
 
 
@@ -28,3 +29,14 @@ def stop_on_signals() -> Iterator[list[bool]]:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def exit_quietly_on_signals() -> None:
+    """From now on SIGINT and SIGTERM end the process at once with status 0 and no traceback.
+
+    For a program's first line, before its own imports: a Ctrl-C there would print a
+    ``KeyboardInterrupt`` traceback from whatever module was being imported. Once the program
+    runs, :func:`stop_on_signals` takes over (and restores this on exit).
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: sys.exit(0))

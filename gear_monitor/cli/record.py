@@ -5,6 +5,10 @@ Light: the node (:mod:`gear_monitor.nodes.recorder`, rclpy and mcap) is imported
 
 from __future__ import annotations
 
+if __name__ == "__main__":      # run as a program: a Ctrl-C during the imports below exits 0
+    from gear_vibration_sim.shutdown import exit_quietly_on_signals
+    exit_quietly_on_signals()
+
 import argparse
 import sys
 from typing import Sequence

@@ -19,6 +19,10 @@ thread of this process and reads what the callbacks store in a
 
 from __future__ import annotations
 
+if __name__ == "__main__":      # run as a program: a Ctrl-C during the imports below exits 0
+    from gear_vibration_sim.shutdown import exit_quietly_on_signals
+    exit_quietly_on_signals()
+
 import sys
 import time
 from typing import Any, Iterable, Sequence

@@ -17,6 +17,10 @@ going back), after which the detector starts new windows.
 
 from __future__ import annotations
 
+if __name__ == "__main__":      # run as a program: a Ctrl-C during the imports below exits 0
+    from gear_vibration_sim.shutdown import exit_quietly_on_signals
+    exit_quietly_on_signals()
+
 import math
 import sys
 import time

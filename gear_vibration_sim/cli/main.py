@@ -17,6 +17,10 @@ The parser is built from light modules only; each command imports what it needs 
 
 from __future__ import annotations
 
+if __name__ == "__main__":      # run as a program: a Ctrl-C during the imports below exits 0
+    from gear_vibration_sim.shutdown import exit_quietly_on_signals
+    exit_quietly_on_signals()
+
 import argparse
 import json
 import sys

@@ -8,6 +8,10 @@ The command line is the node's: no options of its own, ROS arguments after ``--r
 
 from __future__ import annotations
 
+if __name__ == "__main__":      # run as a program: a Ctrl-C during the imports below exits 0
+    from gear_vibration_sim.shutdown import exit_quietly_on_signals
+    exit_quietly_on_signals()
+
 import argparse
 import sys
 from typing import Sequence
