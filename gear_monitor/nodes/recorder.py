@@ -53,6 +53,7 @@ import argparse
 import bisect
 import datetime
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -222,7 +223,9 @@ class RecorderNode(Node):
         self._sim_clock = _ClockAtReception(self._intake, self._depth)
         self._skipped: set[str] = set()
         self._counts: dict[str, int] = {}
-        self._last_log_time = 0
+        #: Taken messages received after the last take began, written at the next one.
+        self._deferred: list[tuple[int, str, bytes, int]] = []
+        self._cutoff_ns = 0
         #: Set when writing failed (disk full...): the recording stops with a non-zero status.
         self.failure: str | None = None
         self.get_logger().info(
@@ -326,19 +329,20 @@ class RecorderNode(Node):
                     f"recorder's {qos.reliability.name.lower()}/{qos.durability.name.lower()} "
                     f"subscription does not match: their messages are not recorded")
 
-    def take_waiting(self) -> None:
+    def take_waiting(self, *, final: bool = False) -> None:
         """Take every message waiting on every subscription (at most ``queue_depth`` each) with
         rclpy's own take call, and write them in the order they were received; a write that
         fails stops the recording.
 
-        The log times are made non-decreasing in file order, as an executor's receive times
-        are: a message that arrives on a topic already taken from waits for the next take, and
-        may have been received before the last one written (by less than a take's duration).
+        Only the messages received before the take began are written (``final``: all): one
+        that arrives during the take, on a topic already taken from, waits for the next take,
+        so the file is in reception order across takes, as an executor's would be.
         """
         if self.failure is not None:
             return
         clock = self.get_clock()
-        taken: list[tuple[int, str, bytes, int]] = []
+        cutoff_ns = time.time_ns()      # the reception stamps' clock: system time
+        taken = self._deferred
         for topic, recording in self._topic_subscriptions.items():
             handle = recording.subscription.handle
             with handle:
@@ -350,23 +354,25 @@ class RecorderNode(Node):
                     taken.append((info.get("received_timestamp") or 0, topic, data,
                                   info.get("source_timestamp") or 0))
         taken.sort(key=lambda message: message[0])
+        due = len(taken) if final else bisect.bisect_right(taken, cutoff_ns,
+                                                           key=lambda message: message[0])
+        self._deferred = taken[due:]
         if clock.ros_time_is_active:
-            self._sim_clock.take()      # after the messages: every /clock received before them
+            # After the messages: every /clock received before them is taken.
+            self._sim_clock.take(keep_from_ns=self._cutoff_ns)
             on_clock = self._sim_clock.at
         else:
             on_clock = None
+        self._cutoff_ns = cutoff_ns
         now_ns = clock.now().nanoseconds
         counts = self._counts
-        for received, topic, data, publish_time in taken:
+        for received, topic, data, publish_time in taken[:due]:
             log_time = (on_clock(received) if on_clock else received) or now_ns
-            log_time = max(log_time, self._last_log_time)
-            publish_time = publish_time or log_time
             try:
-                self._writer.write(topic, data, log_time, publish_time)
+                self._writer.write(topic, data, log_time, publish_time or log_time)
             except (OSError, GearSimError) as error:
                 self.failure = f"cannot write {topic}: {error}"
                 return
-            self._last_log_time = log_time
             counts[topic] += 1
 
 
@@ -391,9 +397,12 @@ class _ClockAtReception:
         self._received_ns: list[int] = []
         self._clock_ns: list[int] = []
 
-    def take(self) -> None:
-        """Take the ``/clock`` messages received since the last take, keeping the last before."""
-        del self._received_ns[:-1], self._clock_ns[:-1]
+    def take(self, keep_from_ns: int) -> None:
+        """Take the ``/clock`` messages received since the last take, forgetting those that
+        were superseded before system time ``keep_from_ns`` (no message still to be logged was
+        received before it)."""
+        first = max(bisect.bisect_right(self._received_ns, keep_from_ns) - 1, 0)
+        del self._received_ns[:first], self._clock_ns[:first]
         handle = self._subscription.handle
         with handle:
             while (message := handle.take_message(Clock, True)) is not None:
@@ -449,7 +458,7 @@ def _record(options: argparse.Namespace, ros_args: Sequence[str], stop: list[boo
             spin_until(executor, lambda: not stop and node.failure is None)
         finally:
             executor.shutdown()
-        node.take_waiting()  # what arrived since the last take
+        node.take_waiting(final=True)  # what arrived since the last take
         if node.failure is not None:
             print(f"record: error: {node.failure}", file=sys.stderr)
             return 1
