@@ -220,8 +220,7 @@ class RecordingTally:
                 name = self._blocks[message.topic]
                 gearbox = result[name]
                 if not gearbox.recorded:
-                    gearbox.first_recorded = round(block.column("sample_index")[0] / block.n_samples)
-                    self._start_s[name] = block.stamp_ns / 1e9 - float(block.column("time_s")[0])
+                    self._stream_start(name, block)
                 gearbox.recorded += 1
                 number = round((block.column("sample_index")[-1] + 1) / block.n_samples)
                 gearbox.published = max(gearbox.published, number)
@@ -256,12 +255,16 @@ class RecordingTally:
                 count = reader.topics[topic].message_count if topic in reader.topics else 0
                 if count and not gearbox.recorded:
                     first = next(iter(reader.messages([topic], deserialize=False)))
-                    block = decode_block(first.message)
-                    gearbox.first_recorded = round(block.column("sample_index")[0] / block.n_samples)
-                    self._start_s[name] = block.stamp_ns / 1e9 - float(block.column("time_s")[0])
+                    self._stream_start(name, decode_block(first.message))
                 gearbox.recorded += count
             for message in reader.messages([t for t in self._alarms if t in reader.topics]):
                 self._alarm_message(message)
+
+    def _stream_start(self, name: str, block) -> None:
+        """From a gearbox's first recorded block: the blocks published before it, and the ROS
+        time of its simulator's sample 0."""
+        self.gearboxes[name].first_recorded = round(block.column("sample_index")[0] / block.n_samples)
+        self._start_s[name] = block.stamp_ns / 1e9 - float(block.column("time_s")[0])
 
     def _alarm_message(self, message) -> None:
         for status in message.message.status:

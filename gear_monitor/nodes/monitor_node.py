@@ -330,6 +330,9 @@ class MonitorNode(Node):
         """Log the events and publish every completed window, at once (no extra hop)."""
         for event in update.events:
             self._log_event(event)
+        # Numeric copies for plotting: built and published only while subscribed.
+        heard = {topic: publisher for topic, publisher in self._window_levels.items()
+                 if update.results and publisher.get_subscription_count()}
         for result in update.results:
             self.windows_published += 1
             status = self._status(self._level_of(result.level), self._window_message(result),
@@ -337,9 +340,6 @@ class MonitorNode(Node):
             stamp = time_msg(round(result.end_time_s * NS_PER_S))
             self._indicators.publish(DiagnosticArray(header=Header(stamp=stamp),
                                                      status=[status]))
-            # Numeric copies for plotting: built and published only while subscribed.
-            heard = {topic: publisher for topic, publisher in self._window_levels.items()
-                     if publisher.get_subscription_count()}
             if heard:
                 header = Header(stamp=stamp, frame_id=self.gearbox_name)
                 for topic, message in window_levels(result, status.level[0], header):
