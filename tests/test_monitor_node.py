@@ -507,15 +507,14 @@ def test_a_crack_raises_error_offline_in_the_same_stream_logic(baseline_file):
     assert 2.0 < transitions[0].time_s <= 2.0 + 2 * HOP_S + REVOLUTION_S
 
 
-@pytest.mark.parametrize("batch_samples", [0, round(2.0 * DEFAULT_SAMPLE_RATE_HZ)])   # block by block, 2 s
-def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_file,
-                                                                      batch_samples):
+@pytest.mark.parametrize("feeding", [{}, {"hold_until_verdict": True},      # block by block, as the node
+                                     {"batch_samples": round(2.0 * DEFAULT_SAMPLE_RATE_HZ)}])   # 2 s
+def test_after_a_restart_blocks_wait_for_the_new_runs_operating_point(baseline_file, feeding):
     """The restarted simulator runs at a torque outside the baseline's: its windows must be
-    judged under its own status (not applicable), never under the old run's (as the node feeds
-    blocks one by one, and as analyze feeds them in batches)."""
+    judged under its own status (not applicable), never under the old run's (blocks fed one by
+    one, held until they complete a window as the node does, and in batches as analyze does)."""
     from gear_monitor.detection.baseline import Baseline
-    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file),
-                            batch_samples=batch_samples)
+    monitor = StreamMonitor(CONFIG, Baseline.load(baseline_file), **feeding)
     first = StreamingEngine(_pair(), seed=9)
     _report(monitor, _status(first, "gb"))
     before = []

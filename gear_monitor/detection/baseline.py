@@ -32,7 +32,7 @@ from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 from gear_vibration_sim.validation import require_finite, require_int, require_range
 
-from .indicators import INDICATOR_NAMES, RegularComponents, indicator_array, normalised_residual
+from .indicators import INDICATOR_NAMES, RegularComponents, indicator_array, normalised_residual, regular_rms
 from .resampling import RevolutionBatch
 from .synchronous_average import window_ends, window_means
 
@@ -376,13 +376,13 @@ def build_baseline(revolutions: np.ndarray, operating_point: OperatingPoint, cha
                                        0.0, 1.0)
 
     window_averages = window_means(samples, window_ends(0, count, window, hop), window)
-    residual, regular_rms = normalised_residual(window_averages, components, top_order)
+    residual, window_rms = normalised_residual(window_averages, components, top_order)
     residual = np.nan_to_num(residual)
     # Floored so that signals made only of regular components still give a usable baseline.
     reference_variance = max(float(np.mean(np.var(residual, axis=-1))), np.finfo(float).tiny)
     values = indicator_array(residual, residual, reference_variance)
 
-    _, revolution_rms = normalised_residual(samples, components, top_order)
+    revolution_rms = regular_rms(samples, components, top_order)
     scatter = float(np.std(revolution_rms) / max(np.mean(revolution_rms), np.finfo(float).tiny))
     mean = np.nan_to_num(values.mean(axis=0))
     floor = np.array([floor_fraction ** 2 if name == "variance" else floor_fraction
@@ -395,7 +395,7 @@ def build_baseline(revolutions: np.ndarray, operating_point: OperatingPoint, cha
     spread = np.where(spread > 0.0, spread, np.finfo(float).tiny)
     return Baseline(average=samples.mean(axis=0), indicator_mean=mean, indicator_std=std,
                     indicator_spread=spread, na4_reference_variance=reference_variance,
-                    regular_rms=max(float(np.mean(regular_rms)), np.finfo(float).tiny),
+                    regular_rms=max(float(np.mean(window_rms)), np.finfo(float).tiny),
                     regular_rms_scatter=scatter,
                     operating_point=operating_point, channel=channel, revolution_count=count,
                     window_revolutions=window, hop_revolutions=hop, components=components,

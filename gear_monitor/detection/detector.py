@@ -32,7 +32,7 @@ from gear_vibration_sim.validation import require_int, require_range
 
 from .alarms import AlarmConfig, AlarmLevel, AlarmMonitor, AlarmTransition
 from .baseline import Baseline, BaselineBuilder, OperatingPoint, minimum_baseline_revolutions
-from .indicators import BAND_TAPER_FRACTION, Indicators, RegularComponents, normalised_residual
+from .indicators import BAND_TAPER_FRACTION, Indicators, RegularComponents, regular_rms
 from .interpolation import SINC_STOP
 from .resampling import DEFAULT_POINTS_PER_REVOLUTION, RevolutionBatch, RevolutionResampler
 from .stream_events import StreamEvent
@@ -240,6 +240,17 @@ def check_baseline(baseline: Baseline, config: DetectorConfig) -> None:
             raise BaselineMismatchError(name, baseline_value, expected)
 
 
+def bad_samples(time_s: np.ndarray, angle_rad: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Mask of the samples the detector cannot use: non-finite or beyond
+    :data:`SAMPLE_MAGNITUDE_LIMIT` in the time, the shaft angle or the channel."""
+    with np.errstate(invalid="ignore"):
+        bad = ~(np.isfinite(values) & np.isfinite(angle_rad) & np.isfinite(time_s))
+        bad |= np.abs(values) > SAMPLE_MAGNITUDE_LIMIT
+        bad |= np.abs(angle_rad) > SAMPLE_MAGNITUDE_LIMIT
+        bad |= np.abs(time_s) > SAMPLE_MAGNITUDE_LIMIT
+    return bad
+
+
 class CrackDetector:
     """Stream crack detector: learns or takes a baseline, then judges sliding windows.
 
@@ -319,6 +330,23 @@ class CrackDetector:
         """Current alarm level (``None`` while learning)."""
         return None if self._alarm is None else self._alarm.level
 
+    def revolutions_before_output(self) -> int:
+        """Fewest revolutions still to be completed before :meth:`feed` can return a window's
+        verdict or the learned baseline (while learning, at most a hop: its progress is news).
+
+        Samples that complete fewer can be held and fed later with the ones that follow without
+        delaying any verdict (the live monitor does so, :class:`~gear_monitor.detection.pipeline.
+        StreamMonitor`); feeding earlier is always allowed.
+        """
+        settling = max(self._config.settle_revolutions - self._resampler.revolutions_in_segment,
+                       0)
+        if self._baseline is None:
+            # Learning reports no verdict, but its progress is reported every hop.
+            collected = 0 if self._builder is None else self._builder.collected
+            return settling + min(max(self._config.baseline_revolutions - collected, 1),
+                                  self._config.hop_revolutions)
+        return settling + self._windows.revolutions_to_next_window(self._resampler.segment)
+
     def reset_stream(self) -> None:
         """Forget the partial revolution and window (e.g. after re-subscribing); keeps the
         baseline, the learning progress and the alarm level."""
@@ -371,15 +399,15 @@ class CrackDetector:
             return DetectorOutput(results, events)
         indicator_values, z_scores = self._baseline.evaluate(windows.averages)
         speeds_rpm = windows.speed_rpm
-        _, regular_rms = normalised_residual(windows.averages, self._baseline.components,
-                                             self._baseline.top_order)
+        window_rms = regular_rms(windows.averages, self._baseline.components,
+                                 self._baseline.top_order)
         index, revolution_speed, revolution_rms = self._revolution_stats
         window = self._config.window_revolutions
         for i in range(len(windows)):
             last = windows.last_revolution_index[i]
             mine = (index > last - window) & (index <= last)
             reason = self._config.alarm.window_inapplicability(
-                revolution_speed[mine], revolution_rms[mine], float(regular_rms[i]),
+                revolution_speed[mine], revolution_rms[mine], float(window_rms[i]),
                 self._baseline.regular_rms, self._baseline.regular_rms_scatter)
             if reason is None and windows.start_time_s[i] <= self._declared_since_s:
                 reason = (f"operating point changed at t = {self._declared_since_s:.3f} s, "
@@ -406,11 +434,7 @@ class CrackDetector:
         angle = np.asarray(angle_rad, dtype=np.float64)
         if time_s.shape != values.shape or angle.shape != values.shape:
             return time_s, values  # the resampler reports the shapes
-        with np.errstate(invalid="ignore"):
-            huge = np.abs(values) > SAMPLE_MAGNITUDE_LIMIT
-            bad = huge | ~(np.isfinite(values) & np.isfinite(angle) & np.isfinite(time_s))
-            bad |= np.abs(angle) > SAMPLE_MAGNITUDE_LIMIT
-            bad |= np.abs(time_s) > SAMPLE_MAGNITUDE_LIMIT
+        bad = bad_samples(time_s, angle, values)
         good_times = time_s[~bad]
         count = int(np.count_nonzero(bad))
         if count:
@@ -437,8 +461,8 @@ class CrackDetector:
         """Keep speed and regular RMS of the last revolutions, for the steadiness check."""
         if not len(revolutions):
             return
-        _, rms = normalised_residual(revolutions.samples, self._baseline.components,
-                                     self._baseline.top_order)
+        rms = regular_rms(revolutions.samples, self._baseline.components,
+                          self._baseline.top_order)
         speed = 60.0 / (revolutions.end_time_s - revolutions.start_time_s)
         stats = np.concatenate((self._revolution_stats,
                                 np.stack((revolutions.index.astype(np.float64), speed, rms))),

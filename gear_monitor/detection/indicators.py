@@ -38,6 +38,7 @@ in one vectorised call.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import astuple, dataclass, fields
 
 import numpy as np
@@ -122,14 +123,41 @@ def band_weights(points_per_revolution: int, top_order: float | None) -> np.ndar
     return 0.5 - 0.5 * np.cos(np.pi * inside)
 
 
-def _split(tsa: np.ndarray, components: RegularComponents,
-           top_order: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """(difference signal, regular part) of TSA(s), both limited to the analysis band."""
+def _split_orders(tsa: np.ndarray, components: RegularComponents, top_order: float | None
+                  ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Real-FFT orders of TSA(s) in the analysis band, as (difference part, regular part, P)."""
+    tsa = np.asarray(tsa, dtype=np.float64)
     points = tsa.shape[-1]
-    spectrum = np.fft.rfft(tsa, axis=-1) * band_weights(points, top_order)
+    kept, removed = _order_weights(points, None if top_order is None else float(top_order),
+                                   components)
+    spectrum = np.fft.rfft(tsa, axis=-1)
+    return spectrum * kept, spectrum * removed, points
+
+
+@functools.lru_cache(maxsize=64)
+def _order_weights(points: int, top_order: float | None, components: RegularComponents
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Band weights of the difference orders and of the regular ones, read-only; a monitor asks
+    for the same ones every block."""
+    weights = band_weights(points, top_order)
     removed = components.removed_orders(points)
-    return (np.fft.irfft(np.where(removed, 0.0, spectrum), n=points, axis=-1),
-            np.fft.irfft(np.where(removed, spectrum, 0.0), n=points, axis=-1))
+    kept, regular = np.where(removed, 0.0, weights), np.where(removed, weights, 0.0)
+    kept.flags.writeable = regular.flags.writeable = False
+    return kept, regular
+
+
+def _rms_without_mean(spectrum: np.ndarray, points: int) -> np.ndarray:
+    """RMS (mean removed) of the real ``points``-point signal(s) of real-FFT ``spectrum``.
+
+    Parseval's theorem, without going back to angle: ``var = (2 sum |G_k|^2 - [P even]
+    |G_{P/2}|^2) / P^2`` over the orders ``k >= 1`` (order 0 is the mean).
+    """
+    power = spectrum.real ** 2 + spectrum.imag ** 2
+    # Every order k >= 1 stands for itself and its mirror -k, except the Nyquist order.
+    total = 2.0 * power[..., 1:].sum(axis=-1)
+    if points % 2 == 0:
+        total -= power[..., -1]
+    return np.sqrt(total) / points
 
 
 @dataclass(frozen=True)
@@ -197,7 +225,8 @@ def difference_signal(tsa: np.ndarray, components: RegularComponents,
     -------
     ndarray, shape (..., P)
     """
-    return _split(tsa, components, top_order)[0]
+    difference, _, points = _split_orders(tsa, components, top_order)
+    return np.fft.irfft(difference, n=points, axis=-1)
 
 
 def normalised_residual(tsa: np.ndarray, components: RegularComponents,
@@ -223,10 +252,30 @@ def normalised_residual(tsa: np.ndarray, components: RegularComponents,
     regular_rms : ndarray, shape (...)
         RMS of the regular part (mean removed), in the signal's unit.
     """
-    difference, regular = _split(tsa, components, top_order)
-    regular_rms = np.std(regular, axis=-1)
+    difference, regular, points = _split_orders(tsa, components, top_order)
+    rms = _rms_without_mean(regular, points)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return difference / regular_rms[..., None], regular_rms
+        return np.fft.irfft(difference, n=points, axis=-1) / rms[..., None], rms
+
+
+def regular_rms(tsa: np.ndarray, components: RegularComponents,
+                top_order: float | None = None) -> np.ndarray:
+    """RMS of the regular part of TSA(s), mean removed: the second result of
+    :func:`normalised_residual`, without the residual.
+
+    Parameters
+    ----------
+    tsa : ndarray, shape (..., P)
+        Synchronous average(s) of one revolution, or single revolutions.
+    components, top_order
+        As in :func:`normalised_residual`.
+
+    Returns
+    -------
+    ndarray, shape (...)
+    """
+    _, regular, points = _split_orders(tsa, components, top_order)
+    return _rms_without_mean(regular, points)
 
 
 def _central_moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

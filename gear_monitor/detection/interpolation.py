@@ -1,8 +1,10 @@
-"""Band-limited interpolation of a uniformly sampled signal at fractional sample positions.
+"""Band-limited interpolation of a uniformly sampled signal at given values of a monotone abscissa.
 
-A Kaiser-windowed sinc kernel of ``2 SINC_HALF_WIDTH`` taps, tabulated at ``SINC_PHASES``
+The sample position of each target is found by linear interpolation of the abscissa (the unwrapped
+shaft angle, exact at constant speed between two samples), and the signal is evaluated there with
+a Kaiser-windowed sinc kernel of ``2 SINC_HALF_WIDTH`` taps, tabulated at ``SINC_PHASES``
 fractional positions (see :mod:`gear_monitor.detection.resampling` for why not linear
-interpolation).
+interpolation of the signal).
 """
 
 
@@ -44,15 +46,34 @@ SINC_STOP = 0.55
 #: sample, -64 dB at 0.4 fs; a table of 0.5 MB still fits the cache (4096 phases are 2x slower).
 SINC_PHASES = 2048
 _SINC_TABLE = _interpolation_table(SINC_HALF_WIDTH, SINC_PHASES, SINC_KAISER_BETA, SINC_CUTOFF)
-#: Grid points interpolated per vectorised step: 2 x 1 MB of temporaries stay in the cache.
+#: Targets interpolated per vectorised step: 2 x 1 MB of temporaries stay in the cache.
 _INTERPOLATION_CHUNK = 4096
 
 
-def band_limited_interpolation(values: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """``values`` (uniformly sampled) at fractional sample ``positions``, windowed-sinc kernel.
+def band_limited_interpolation(abscissa: np.ndarray, values: np.ndarray,
+                               targets: np.ndarray) -> np.ndarray:
+    """``values`` at the ``targets`` of the monotone ``abscissa``, by the windowed-sinc kernel.
 
-    Every position needs ``SINC_HALF_WIDTH`` samples on each side (checked by the caller).
+    The fractional sample position ``u`` of a target is ``np.interp(target, abscissa,
+    arange(n))``; the value is the kernel's ``2 SINC_HALF_WIDTH``-tap weighted sum of the samples
+    ``floor(u) - SINC_HALF_WIDTH + 1 .. floor(u) + SINC_HALF_WIDTH``, the row of the fraction
+    ``u - floor(u)`` rounded to ``1 / SINC_PHASES``.
+
+    Parameters
+    ----------
+    abscissa : ndarray, shape (n,)
+        Strictly increasing abscissa of the samples (e.g. the unwrapped angle, rad).
+    values : ndarray, shape (n,)
+        The samples.
+    targets : ndarray, shape (m,)
+        Abscissae to evaluate at. Every target needs ``SINC_HALF_WIDTH`` samples on each side of
+        its position (checked by the caller).
+
+    Returns
+    -------
+    ndarray, shape (m,)
     """
+    positions = np.interp(targets, abscissa, np.arange(abscissa.size, dtype=np.float64))
     # Rows of a sliding-window view are gathered as whole rows, faster than element indexing.
     neighbourhoods = np.lib.stride_tricks.sliding_window_view(values, 2 * SINC_HALF_WIDTH)
     result = np.empty(positions.size)

@@ -13,6 +13,7 @@ going back), after which the detector starts new windows.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,7 +23,8 @@ from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlo
 from gear_vibration_sim.units import NS_PER_S
 
 from .baseline import Baseline, OperatingPoint
-from .detector import CrackDetector, DetectorConfig, Event, WindowResult
+from .detector import CrackDetector, DetectorConfig, Event, WindowResult, bad_samples
+from .interpolation import SINC_HALF_WIDTH
 from .stream_events import StreamEvent, StreamEventKind
 
 #: Longest stretch of samples held while no operating point is known, s; older blocks are dropped.
@@ -63,6 +65,35 @@ class _Columns:
                     and other.time_s[0] > self.time_s[-1]))
 
 
+class _RevolutionCounter:
+    """Counts the revolutions the resampler can complete from the samples seen so far.
+
+    A revolution ends at a wrap of the shaft angle and is complete once ``SINC_HALF_WIDTH``
+    samples follow the wrap's sample (:class:`~gear_monitor.detection.resampling.
+    RevolutionResampler`). The count may run ahead of the resampler (a stream's first wrap starts
+    a revolution, a discontinuity discards one), never behind it, so holding samples while it is
+    below what the detector needs delays no verdict.
+    """
+
+    def __init__(self) -> None:
+        self._last_angle = math.nan
+        # Samples from each wrap not yet complete to the newest sample, that sample included.
+        self._waiting: list[int] = []
+        self.completed = 0
+
+    def add(self, angle_rad: np.ndarray) -> None:
+        """Count the wraps of one block's shaft angle."""
+        n = angle_rad.size
+        if not n:
+            return
+        steps = np.diff(angle_rad, prepend=self._last_angle)
+        self._last_angle = float(angle_rad[-1])
+        ages = [age + n for age in self._waiting] + list(n - np.flatnonzero(steps < 0.0))
+        complete = [age > SINC_HALF_WIDTH for age in ages]
+        self.completed += sum(complete)
+        self._waiting = [age for age, done in zip(ages, complete) if not done]
+
+
 class StreamMonitor:
     """Decoded blocks and reported operating points in, crack-detector verdicts out.
 
@@ -82,6 +113,11 @@ class StreamMonitor:
     batch_samples : int
         Feed the detector once at least this many samples are collected (offline, where one call
         per ten blocks costs half as much as one per block); 0 feeds every block at once.
+    hold_until_verdict : bool
+        Hold blocks while they cannot complete a window (or the baseline) and feed them with the
+        block that can: the detector is called once per window instead of once per block, and
+        every verdict comes with the same block as without holding (live). A block with bad
+        samples or a discontinuity is fed at once, so that it is reported at once.
 
     Raises
     ------
@@ -90,13 +126,15 @@ class StreamMonitor:
     """
 
     def __init__(self, config: DetectorConfig, baseline: Baseline | None = None, *,
-                 operating_point: OperatingPoint | None = None, batch_samples: int = 0):
+                 operating_point: OperatingPoint | None = None, batch_samples: int = 0,
+                 hold_until_verdict: bool = False):
         self._detector = CrackDetector(config, baseline)
         self._fixed = operating_point
         self._reported: OperatingPoint | None = None
         self._held: list[_Columns] = []
         self._batch: list[_Columns] = []
         self._batch_samples = batch_samples
+        self._revolutions = _RevolutionCounter() if hold_until_verdict else None
         #: The last block fed, to find discontinuities before they share a batch.
         self._previous: _Columns | None = None
         self.blocks_dropped = 0
@@ -110,6 +148,12 @@ class StreamMonitor:
     def operating_point(self) -> OperatingPoint | None:
         """The operating point blocks are judged under now (``None``: blocks are held)."""
         return self._fixed if self._fixed is not None else self._reported
+
+    @property
+    def blocks_batched(self) -> int:
+        """Blocks collected for the detector's next call (``batch_samples``,
+        ``hold_until_verdict``)."""
+        return len(self._batch)
 
     @property
     def blocks_held(self) -> int:
@@ -162,11 +206,15 @@ class StreamMonitor:
             # A discontinuity is fed on its own, as live: after a restart the blocks that
             # follow wait for the new run's status instead of sharing a batch with it.
             update = self._flush()
-            self._batch.append(columns)
+            self._add_to_batch(columns)
             update.extend(self._flush())
             return update
-        self._batch.append(columns)
-        if sum(c.time_s.size for c in self._batch) < self._batch_samples:
+        self._add_to_batch(columns)
+        if self._revolutions is not None:
+            if (self._revolutions.completed < self._detector.revolutions_before_output()
+                    and not bad_samples(columns.time_s, columns.angle_rad, columns.values).any()):
+                return MonitorUpdate()
+        elif sum(c.time_s.size for c in self._batch) < self._batch_samples:
             return MonitorUpdate()
         return self._flush()
 
@@ -184,6 +232,11 @@ class StreamMonitor:
         start_s = block.stamp_ns / NS_PER_S
         return _Columns(index, start_s + (times - times[0]) if times.size else times, angle, values)
 
+    def _add_to_batch(self, columns: _Columns) -> None:
+        self._batch.append(columns)
+        if self._revolutions is not None:
+            self._revolutions.add(columns.angle_rad)
+
     def _hold(self, columns: _Columns) -> None:
         self._held.append(columns)
         while sum(c.duration_s for c in self._held) > MAX_HELD_S:
@@ -194,7 +247,7 @@ class StreamMonitor:
         """Judge the held blocks once an operating point is known."""
         update = MonitorUpdate()
         while self._held and self.operating_point is not None:
-            self._batch.append(self._held.pop(0))
+            self._add_to_batch(self._held.pop(0))
             update.extend(self._flush())
         return update
 
@@ -203,6 +256,8 @@ class StreamMonitor:
             return MonitorUpdate()
         parts, self._batch = self._batch, []
         self._previous = parts[-1]
+        if self._revolutions is not None:
+            self._revolutions.completed = 0
         if len(parts) == 1:
             columns = parts[0]
         else:

@@ -189,6 +189,11 @@ class RevolutionResampler:
         """Number of the current contiguous segment."""
         return self._segment
 
+    @property
+    def revolutions_in_segment(self) -> int:
+        """Revolutions completed since the current segment began."""
+        return self._revolutions_in_segment
+
     def reset(self) -> None:
         """Forget the unfinished revolution; the next sample starts a new segment (no event)."""
         if self._buffer is not None or math.isfinite(self._last_time_s):
@@ -361,9 +366,7 @@ class RevolutionResampler:
             next_boundary = first_boundary + count
         if count:
             turns_grid = (first_boundary + np.arange(count)[:, None]) + self._angle_fractions
-            positions = np.interp(TWO_PI * turns_grid.ravel(), unwrapped,
-                                  np.arange(unwrapped.size, dtype=np.float64))
-            samples = band_limited_interpolation(values, positions)
+            samples = band_limited_interpolation(unwrapped, values, TWO_PI * turns_grid.ravel())
             boundaries = np.interp(TWO_PI * (first_boundary + np.arange(count + 1.0)),
                                    unwrapped, time_s)
             in_segment = self._revolutions_in_segment + np.arange(count, dtype=np.int64)

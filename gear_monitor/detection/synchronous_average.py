@@ -92,6 +92,12 @@ class SlidingSynchronousAverage:
         self._tail_segment: int | None = None
         self._count = 0
 
+    def revolutions_to_next_window(self, segment: int) -> int:
+        """Revolutions of ``segment`` still to be pushed before the next window ends."""
+        count = self._count if self._tail_segment == segment else 0
+        return int(window_ends(count, count + self._window + self._hop, self._window,
+                               self._hop)[0]) - count
+
     def push(self, revolutions: RevolutionBatch) -> WindowBatch:
         """Add revolutions (in stream order); return the windows they complete."""
         if len(revolutions) == 0:

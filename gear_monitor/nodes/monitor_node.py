@@ -109,7 +109,8 @@ class MonitorNode(Node):
         config = self._detector_config({})
         baseline = self._load_baseline(config)
         self._monitor = StreamMonitor(config, baseline,
-                                      operating_point=self._parameter_operating_point({}))
+                                      operating_point=self._parameter_operating_point({}),
+                                      hold_until_verdict=True)
         self._stale_timeout_s = self._value("stale_timeout_s")
 
         depth = self._value("queue_depth")
