@@ -56,8 +56,8 @@ setup(
     },
     entry_points={
         "console_scripts": [
-            "gear-sim = gear_vibration_sim.cli.main:main",
-            "gear-monitor = gear_monitor.cli.main:main",
+            "gear-sim = gear_vibration_sim.cli.console:main",
+            "gear-monitor = gear_monitor.cli.console:main",
         ],
     },
     # The dashboard's page and its vendored chart library are served from the installed package.

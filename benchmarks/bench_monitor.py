@@ -12,6 +12,13 @@ dashboards and tach included, as the node publishes them) is written once with
   the monitor's indexed reader), and the indexed reader with its decoder alone (the floor of
   ``analyze`` without the detector).
 
+Feeding, the detector's share of the live node's work: the recording's blocks decoded once, then
+judged by :class:`gear_monitor.detection.pipeline.StreamMonitor` (operating point given, baseline
+learned first) in three ways, thread CPU per block, best of ``--repeats``: each block fed at once
+(the node until this round: the baseline of the ratios), blocks held until one can complete a
+window (``hold_until_verdict``, the node now: every verdict with the same block) and the offline
+batches of ``analyze``.
+
 Live. A ``sim`` process and a ``monitor`` process (defaults, so the default stream) run for
 ``--node-seconds`` after a warm-up long enough for the monitor to learn its baseline; their CPU
 time (``/proc/<pid>/stat``) over that interval is given as a share of one core, with, in the same
@@ -21,7 +28,7 @@ limited to this machine.
 
     python benchmarks/bench_monitor.py                  # 2 minutes recorded, 20 s live
     python benchmarks/bench_monitor.py --minutes 5 --node-seconds 60
-    python benchmarks/bench_monitor.py --skip-live      # offline part only
+    python benchmarks/bench_monitor.py --skip-live      # offline and feeding parts only
 """
 
 from __future__ import annotations
@@ -37,8 +44,13 @@ import time
 from pathlib import Path
 
 from bench_dashboard import cpu_seconds
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message
 
-from gear_monitor.offline.analysis import analyze_recording
+from gear_monitor.detection.detector import DetectorConfig
+from gear_monitor.detection.pipeline import StreamMonitor
+from gear_monitor.messages.status import reported_operating_point
+from gear_monitor.offline.analysis import BATCH_SAMPLES, analyze_recording
 from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.messages.block_cdr import decode_block
@@ -124,6 +136,40 @@ def offline(path: Path, minutes: float, repeats: int) -> dict:
     return results
 
 
+def feeding(path: Path, repeats: int) -> dict:
+    """Detector CPU per block, three ways of feeding it (see the module docstring)."""
+    blocks, point = [], None
+    for topic, payload in recorded_messages(path, [BLOCKS, "/diagnostics"]):
+        if topic == BLOCKS:
+            blocks.append(decode_block(payload))
+        elif point is None:
+            point = reported_operating_point(deserialize_message(payload, DiagnosticArray),
+                                             blocks[0].frame_id if blocks else "gearbox")
+    learner = StreamMonitor(DetectorConfig(), operating_point=point)
+    learned = 0
+    while learner.detector.baseline is None:
+        learner.on_block(blocks[learned])
+        learned += 1
+    judged = blocks[learned:]
+    ways = {"each block at once": {}, "held until a window": {"hold_until_verdict": True},
+            "offline batches": {"batch_samples": BATCH_SAMPLES}}
+    results = {}
+    for name, options in ways.items():
+        best = float("inf")
+        for _ in range(repeats):
+            monitor = StreamMonitor(DetectorConfig(), learner.detector.baseline,
+                                    operating_point=point, **options)
+            started = time.thread_time()
+            windows = sum(len(monitor.on_block(block).results) for block in judged)
+            windows += len(monitor.finish().results)
+            best = min(best, time.thread_time() - started)
+        results[name] = {"us_per_block": 1e6 * best / len(judged), "windows": windows}
+    first = results["each block at once"]["us_per_block"]
+    for result in results.values():
+        result["ratio"] = result["us_per_block"] / first
+    return {"blocks": len(judged), "ways": results}
+
+
 def live(seconds: float) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", "44"),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
@@ -171,9 +217,10 @@ def main() -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
     args.workdir.mkdir(parents=True, exist_ok=True)
+    path = recording(args.workdir, args.minutes)
     report = {"minutes": args.minutes,
-              "offline": offline(recording(args.workdir, args.minutes), args.minutes,
-                                 args.repeats)}
+              "offline": offline(path, args.minutes, args.repeats),
+              "feeding": feeding(path, args.repeats)}
     if not args.skip_live:
         report["live"] = live(args.node_seconds)
     if args.json:
@@ -184,6 +231,12 @@ def main() -> int:
     for name, result in report["offline"].items():
         print(f"  {name:<28} {result['wall_s_per_hour']:6.1f} s wall  "
               f"{result['cpu_s_per_hour']:6.1f} s CPU")
+    feeding_report = report["feeding"]
+    print(f"feeding the detector, {feeding_report['blocks']} blocks after the baseline, thread "
+          f"CPU per block (best of {args.repeats}), ratio to each block at once:")
+    for name, result in feeding_report["ways"].items():
+        print(f"  {name:<28} {result['us_per_block']:6.0f} us  {result['ratio']:5.2f}  "
+              f"({result['windows']} windows)")
     if "live" in report:
         result = report["live"]
         print(f"live, default stream ({RATE / 1000:g} kHz, 50 ms blocks), {result['seconds']:.0f} s after "

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from ros_harness import ros_environment
@@ -134,13 +135,25 @@ def test_every_saved_figure_is_named(recordings, tmp_path, capsys):
     assert f"figure written: {figure}" in captured.err and figure.stat().st_size > 0
 
 
+BIN = Path(sys.executable).parent
+REPOSITORY = Path(__file__).resolve().parents[1]
+
+
 @pytest.mark.ros
-@pytest.mark.parametrize("command", [["gear_vibration_sim.cli.run"],
-                                     ["gear_monitor.cli.main", "monitor"]])
+@pytest.mark.parametrize("command", [
+    [sys.executable, "-m", "gear_vibration_sim.cli.run"],
+    [sys.executable, "-m", "gear_monitor.cli.main", "monitor"],
+    [str(BIN / "gear-sim"), "run"],                        # the console scripts
+    [str(BIN / "gear-monitor"), "monitor"],
+    [sys.executable, str(REPOSITORY / "ros2_executables/gear_monitor/monitor")],   # ros2 run's
+], ids=["python -m sim", "python -m monitor", "gear-sim run", "gear-monitor monitor",
+        "ros2 run gear_monitor monitor"])
 def test_ctrl_c_during_start_up_exits_0_without_traceback(command):
+    if not Path(command[0]).exists():
+        pytest.skip("console scripts not installed next to this interpreter")
     # From the first imports to a spinning node: the start-up takes seconds (rclpy, numba).
     for delay_s in (0.3, 1.0, 2.0, 3.0):
-        process = subprocess.Popen([sys.executable, "-m", *command], stdout=subprocess.PIPE,
+        process = subprocess.Popen(command, stdout=subprocess.PIPE,
                                    stderr=subprocess.PIPE, text=True, env=ros_environment())
         try:
             time.sleep(delay_s)

@@ -4,8 +4,6 @@ as when each block is fed at once, at speeds, block lengths and stream faults of
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
