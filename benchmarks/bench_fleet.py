@@ -86,21 +86,28 @@ def cracked(gearbox: int) -> bool:
     return gearbox % 2 == 1
 
 
-def params_file(path: Path, gearboxes: int, onset_s: float) -> Path:
-    """A ``--params-file`` with the crack schedule of each cracked gearbox's node."""
+def params_file(path: Path, gearboxes: int, onset_s: float, block_depth: int | None) -> Path:
+    """A ``--params-file`` with the crack schedule of each cracked gearbox's node, and the depth
+    of every block publisher's history if given (its documented QoS override)."""
     lines = []
     for k in range(1, gearboxes + 1):
+        settings = []
         if cracked(k):
-            lines += [f"{fleet_namespace(k)}/sim:", "  ros__parameters:",
-                      f"    crack_schedule_times_s: [{onset_s!r}]",
-                      f"    crack_schedule_depths_mm: [{CRACK_DEPTH_MM!r}]",
-                      f"    crack_schedule_angles_deg: [{CRACK_ANGLE_DEG!r}]"]
+            settings += [f"    crack_schedule_times_s: [{onset_s!r}]",
+                         f"    crack_schedule_depths_mm: [{CRACK_DEPTH_MM!r}]",
+                         f"    crack_schedule_angles_deg: [{CRACK_ANGLE_DEG!r}]"]
+        if block_depth is not None:
+            settings.append(f"    qos_overrides.{fleet_namespace(k)}/{BLOCK_TOPIC}.publisher.depth: "
+                            f"{block_depth}")
+        if settings:
+            lines += [f"{fleet_namespace(k)}/sim:", "  ros__parameters:", *settings]
     path.write_text("\n".join(lines) + "\n" if lines else "{}\n")
     return path
 
 
 def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_revolutions: int,
-                    monitor_processes: int | None, part_bytes: int | None = None) -> list[ProcessSpec]:
+                    monitor_processes: int | None, part_bytes: int | None = None,
+                    block_depth: int | None = None) -> list[ProcessSpec]:
     python = sys.executable
     namespaces = [fleet_namespace(k) for k in range(1, gearboxes + 1)]
     topics = [DIAGNOSTICS_TOPIC] + [f"{ns}/{topic}" for ns in namespaces for topic in (
@@ -129,7 +136,7 @@ def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_re
     specs.append(ProcessSpec("simulators", (
         python, "-m", "gear_vibration_sim.cli.main", "run", "--gearboxes", str(gearboxes),
         "--ros-args", "-p", "seed:=0", "--params-file",
-        str(params_file(directory / "fleet.yaml", gearboxes, onset_s)))))
+        str(params_file(directory / "fleet.yaml", gearboxes, onset_s, block_depth)))))
     return specs
 
 
@@ -291,11 +298,12 @@ def recording_parts(directory: Path) -> list[Path]:
 
 def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutions: int,
               monitor_processes: int | None, env: dict[str, str], keep: Path | None,
-              rss_every_s: float = 60.0, part_bytes: int | None = None) -> dict:
+              rss_every_s: float = 60.0, part_bytes: int | None = None,
+              block_depth: int | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix=f"bench_fleet_{gearboxes}_") as name:
         directory = Path(name)
         group = ProcessGroup(fleet_processes(gearboxes, directory, onset_s, baseline_revolutions,
-                                             monitor_processes, part_bytes))
+                                             monitor_processes, part_bytes, block_depth))
         tally, size_mb = RecordingTally(gearboxes), 0.0
 
         def tally_parts(closed_only: bool) -> None:
@@ -484,11 +492,16 @@ def main() -> int:
                         help="split the recording into parts of GB (recorder --max-bytes) and "
                              "tally, then delete, each part once closed: runs longer than the "
                              "disk holds (the parts are read while the fleet runs)")
+    parser.add_argument("--block-depth", type=int, metavar="D",
+                        help="history depth of every simulator's block publisher (default: the "
+                             "simulator's, a second of blocks): how far a reader may fall behind")
     options = parser.parse_args()
     if options.monitor_processes is not None and not 1 <= options.monitor_processes <= min(
             options.gearboxes):
         parser.error(f"--monitor-processes must be 1 to the smallest --gearboxes, got "
                      f"{options.monitor_processes}")
+    if options.block_depth is not None and not 1 <= options.block_depth <= 10000:
+        parser.error(f"--block-depth must be 1 to 10000, got {options.block_depth}")
     if options.part_gb is not None and not options.part_gb > 0:
         parser.error(f"--part-gb must be > 0, got {options.part_gb}")
     if options.seconds < 16:
@@ -505,13 +518,15 @@ def main() -> int:
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
     print(f"bench_fleet: {options.seconds:g} s per fleet, crack {CRACK_DEPTH_MM:g} mm on the odd "
           f"gearboxes at {onset:g} s, {os.cpu_count()} cores, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
-          f"transport {options.transport}",
+          f"transport {options.transport}, block history "
+          f"{options.block_depth or 'the simulator default'}",
           flush=True)
     results = []
     for n in options.gearboxes:
         result = run_fleet(n, options.seconds, onset, options.baseline_revolutions,
                            options.monitor_processes, env, options.keep_logs, options.rss_every_s,
-                           None if options.part_gb is None else round(options.part_gb * 1e9))
+                           None if options.part_gb is None else round(options.part_gb * 1e9),
+                           options.block_depth)
         print_result(result)
         sys.stdout.flush()
         results.append(result)
