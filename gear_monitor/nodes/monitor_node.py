@@ -53,7 +53,7 @@ from gear_monitor.detection.stream_events import StreamEvent
 from gear_monitor.messages.status import reported_operating_point, status_name
 from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC, WINDOW_LEVEL_TOPICS, window_levels
 from gear_vibration_sim.errors import ParameterError
-from gear_vibration_sim.messages.block_msg import msg_to_block
+from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.diagnostics import LEVELS, diagnostic_name, key_values
 from gear_vibration_sim.messages.stamps import time_msg
 from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
@@ -126,8 +126,9 @@ class MonitorNode(Node):
         self._alarm = self.create_publisher(
             DiagnosticArray, ALARM_TOPIC,
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, **reliable))
+        # Raw: a block is decoded from its CDR bytes without building an rclpy message first.
         self._block_subscription = self.create_subscription(
-            PointCloud2, BLOCK_TOPIC, self._on_block, volatile)
+            PointCloud2, BLOCK_TOPIC, self._on_block, volatile, raw=True)
         # Raw: every status of the fleet arrives here, for every monitor of a process; only the
         # messages that hold this gearbox's simulator status (its name, NUL-terminated in the
         # CDR) are deserialized.
@@ -315,10 +316,10 @@ class MonitorNode(Node):
         if operating_point is not None:
             self._publish_update(self._monitor.on_reported_operating_point(operating_point))
 
-    def _on_block(self, msg: PointCloud2) -> None:
+    def _on_block(self, data: bytes) -> None:
         self.blocks_received += 1
         try:
-            update = self._monitor.on_block(msg_to_block(msg))
+            update = self._monitor.on_block(decode_block(data))
         except BlockFormatError as error:
             if not self._bad_block_reported:
                 self.get_logger().error(f"ignoring blocks: {error}")
