@@ -17,7 +17,7 @@ and highest over the seeds: how well 400 revolutions estimate the spread); then 
 (runs of consecutive windows with a score ``>= k_warn``), those at least ``raise_windows`` long
 (a WARN), and the false WARNs per gearbox-hour of judged stream.
 
-    python benchmarks/healthy_tail.py --seeds 6 --duration-s 1430    # the fleet's WARN at 1422.65 s
+    python benchmarks/healthy_tail.py --seeds 6 --duration-s 1430    # gearbox6 of bench_fleet.py
     python benchmarks/healthy_tail.py --seeds $(seq 1 24) --duration-s 1800
 """
 
