@@ -40,7 +40,6 @@ from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import (
     DEFAULT_BLOCK_DURATION_S,
-    DEFAULT_SAMPLE_RATE_HZ,
     DEFAULT_SPEED_RPM,
     DEFAULT_TORQUE_NM,
 )

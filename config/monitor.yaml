@@ -27,7 +27,7 @@
     k_error: 10.0
     k_immediate: 50.0
     clear_ratio: 0.75
-    raise_windows: 3
+    raise_windows: 5
     clear_windows: 5
     speed_tolerance_fraction: 0.03
     torque_tolerance_fraction: 0.1

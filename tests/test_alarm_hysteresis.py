@@ -8,7 +8,7 @@ from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.detection.indicators import INDICATOR_NAMES
 
 POINT = OperatingPoint(speed_rpm=2400.0, torque_Nm=0.68)
-CONFIG = AlarmConfig()                    # k_warn 5, k_error 10, clear ratio 0.75, M 3, N 5
+CONFIG = AlarmConfig(raise_windows=3)     # k_warn 5, k_error 10, clear ratio 0.75, M 3, N 5
 
 
 def transitions(scores):

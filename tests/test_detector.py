@@ -6,7 +6,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from gear_monitor.detection.alarms import AlarmLevel, AlarmTransition
+from gear_monitor.detection.alarms import AlarmConfig, AlarmLevel, AlarmTransition
 from gear_monitor.detection.baseline import Baseline, OperatingPoint, build_baseline
 from gear_monitor.detection.detector import CrackDetector, DetectorConfig, DetectorEvent, DetectorEventKind
 from gear_monitor.detection.indicators import difference_signal, normalised_residual
@@ -20,8 +20,9 @@ SHAFT_HZ = 40.0  # 2400 rpm
 TEETH = 25
 NOISE = 0.3  # per-sample noise standard deviation, in signal units
 POINT = OperatingPoint(speed_rpm=2400.0, torque_Nm=50.0)
+# Windows of 10 revolutions: 3 consecutive ones share none from first to last (3 x 5 > 10).
 CONFIG = DetectorConfig(baseline_revolutions=100, settle_revolutions=2, window_revolutions=10,
-                        hop_revolutions=5)
+                        hop_revolutions=5, alarm=AlarmConfig(raise_windows=3))
 BLOCK = 1000
 
 

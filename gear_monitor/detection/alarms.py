@@ -102,12 +102,11 @@ class AlarmConfig:
     Parameters
     ----------
     k_warn : float
-        WARN threshold in baseline standard deviations (> 0). Default 5: on synthetic signals
-        (K = 400, N = 20, H = 10, M = 3), 24 healthy runs of 10 min, each with its own learned
-        baseline, raised no false alarm at 5 (nor at 4.5), while 4 gave one false WARN every
-        30 min (about one every 15 min with H = 5); on the simulator's mesh deflection, with
-        the speed wandering and the load stepping, no false alarm in 10 minutes
-        (``benchmarks/bench_detection_conditions.py``, docs/monitor.md).
+        WARN threshold in baseline standard deviations (> 0). Default 5. The healthy tails of
+        the fourth-moment indicators (kurtosis, FM4, NA4) are far heavier than a Gaussian's, so
+        single healthy windows pass 5 now and then; persistence (``raise_windows``) is what keeps
+        them from raising WARN (docs/monitor.md, "False alarms";
+        ``benchmarks/healthy_tail.py``, ``benchmarks/bench_detection_conditions.py``).
     k_error : float
         ERROR threshold (> ``k_warn``). Default 10, twice the WARN threshold.
     k_immediate : float
@@ -117,8 +116,11 @@ class AlarmConfig:
         Clear thresholds as a fraction of the raise thresholds, in (0, 1). Default 0.75 (ERROR
         steps down only below ``k_warn`` as well, see the module docstring).
     raise_windows : int
-        Consecutive windows over a threshold needed to raise its level (M >= 1). Default 3:
-        with the detector's hop of 5 revolutions they span 30 revolutions, 1.5 windows.
+        Consecutive windows over a threshold needed to raise its level (M >= 1). Default 5:
+        with the detector's windows of 20 revolutions and hop of 5, the first and the last of
+        them share no revolution (``raise_windows * hop_revolutions > window_revolutions``), so
+        one outlying stretch of revolutions, which enters 4 consecutive windows, cannot raise a
+        level on its own.
     clear_windows : int
         Consecutive windows under a clear threshold needed to lower the level (N >= 1).
         Default 5, longer than M so that a flickering indicator keeps the alarm raised.
@@ -161,7 +163,7 @@ class AlarmConfig:
     k_error: float = 10.0
     k_immediate: float = 50.0
     clear_ratio: float = 0.75
-    raise_windows: int = 3
+    raise_windows: int = 5
     clear_windows: int = 5
     severity_z_edges: tuple[float, float, float, float] = (5.0, 1e3, 5e4, 2e6)
     speed_tolerance_fraction: float = 0.03
