@@ -73,6 +73,8 @@ HEARTBEAT_PERIOD_S = 1.0
 _CHECK_PERIOD_S = 0.25
 
 #: Parameters of :class:`AlarmConfig` exposed by the node; changeable at run time.
+#: States in which windows are judged (the alarm levels' names, see ``monitor_state``).
+_JUDGED_STATES = frozenset(level.value for level in AlarmLevel)
 _ALARM_PARAMETERS = ("k_warn", "k_error", "k_immediate", "clear_ratio", "raise_windows",
                      "clear_windows", "speed_tolerance_fraction", "torque_tolerance_fraction",
                      "indicators")
@@ -142,6 +144,8 @@ class MonitorNode(Node):
         self.blocks_received = 0
         self._last_block_s: float | None = None
         self._last_status_s = -math.inf
+        # The last window's level, message and values: what a heartbeat repeats while judging.
+        self._last_window: tuple[bytes, str, dict[str, Any]] | None = None
         self._status_level: bytes | None = None
         self._state = ""
         self._alarm_state = ""
@@ -295,6 +299,7 @@ class MonitorNode(Node):
         if "speed_rpm" in changes or "torque_Nm" in changes:
             self._publish_update(self._monitor.set_operating_point(operating_point))
         if any(name in changes for name in _ALARM_PARAMETERS):
+            self._last_window = None            # the windows start again
             if self._monitor.reconfigure(config):
                 self.get_logger().warning("alarm settings changed: baseline learning restarts")
             self.get_logger().info("alarm settings changed: windows and alarm level start again")
@@ -332,13 +337,17 @@ class MonitorNode(Node):
         """Log the events and publish every completed window, at once (no extra hop)."""
         for event in update.events:
             self._log_event(event)
+            if isinstance(event, StreamEvent):
+                self._last_window = None        # the windows start again
         # Numeric copies for plotting: built and published only while subscribed.
         heard = {topic: publisher for topic, publisher in self._window_levels.items()
                  if update.results and publisher.get_subscription_count()}
         for result in update.results:
             self.windows_published += 1
-            status = self._status(self._level_of(result.level), self._window_message(result),
-                                  {**window_values(result), **self._common_values()})
+            self._last_window = (self._level_of(result.level), self._window_message(result),
+                                 window_values(result))
+            level, message, values = self._last_window
+            status = self._status(level, message, {**values, **self._common_values()})
             stamp = time_msg(round(result.end_time_s * NS_PER_S))
             self._indicators.publish(DiagnosticArray(header=Header(stamp=stamp),
                                                      status=[status]))
@@ -387,8 +396,12 @@ class MonitorNode(Node):
         if not became_stale and now - self._last_status_s < HEARTBEAT_PERIOD_S:
             return
         level, message = self._heartbeat(state, now)
-        self._publish_status(self._status(level, message, {"state": state,
-                                                           **self._common_values()}))
+        values = {"state": state, **self._common_values()}
+        if self._last_window is not None and state in _JUDGED_STATES:
+            # Judging: the heartbeat repeats the last window's verdict and evidence.
+            level, message, window = self._last_window
+            values = {**window, **values}
+        self._publish_status(self._status(level, message, values))
         if became_stale and self._last_block_s is not None:
             self.get_logger().warning(message)
 
