@@ -12,8 +12,8 @@ it before anything heavy is imported.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
-import sys
 from typing import Iterator
 
 
@@ -35,8 +35,10 @@ def exit_quietly_on_signals() -> None:
     """From now on SIGINT and SIGTERM end the process at once with status 0 and no traceback.
 
     For a program's first line, before its own imports: a Ctrl-C there would print a
-    ``KeyboardInterrupt`` traceback from whatever module was being imported. Once the program
-    runs, :func:`stop_on_signals` takes over (and restores this on exit).
+    ``KeyboardInterrupt`` traceback from whatever module was being imported. The process ends
+    with ``os._exit``, not an exception: one raised while a compiled module initialises (numpy's,
+    rclpy's) comes out as an ``ImportError`` with a traceback. Nothing is open yet to be closed.
+    Once the program runs, :func:`stop_on_signals` takes over (and restores this on exit).
     """
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: sys.exit(0))
+        signal.signal(sig, lambda *_: os._exit(0))

@@ -326,8 +326,8 @@ def test_another_gear_pair_is_monitored_with_its_own_mesh_order(tmp_path):
     gear_config = tmp_path / "pair_30_45.yaml"
     gear_config.write_text(yaml.safe_dump(table))
     namespace, gearbox = "/gb_pair", "gb_pair"
-    alarm = f"{namespace}/monitor/alarm"
-    recorder = TopicRecorder({"/diagnostics": ARRAY, alarm: ARRAY})
+    alarm, indicators = f"{namespace}/monitor/alarm", f"{namespace}/monitor/indicators"
+    recorder = TopicRecorder({"/diagnostics": ARRAY, alarm: ARRAY, indicators: ARRAY})
     monitor = RosProcess.python_module(MONITOR, [
         "--ros-args", "-r", f"__ns:={namespace}", "-p", f"gear_config:={gear_config}",
         "-p", "window_revolutions:=10", "-p", "hop_revolutions:=5",
@@ -340,18 +340,17 @@ def test_another_gear_pair_is_monitored_with_its_own_mesh_order(tmp_path):
         states = [values_of(m.msg.status[0])["state"] for m in recorder.messages(alarm)]
         statuses = [status for _, status in
                     monitor_statuses(recorder.messages("/diagnostics"), gearbox)]
+        windows = [m.msg.status[0].level for m in recorder.messages(indicators)]
     finally:
         sim.close()
         monitor.close()
         recorder.close()
     assert statuses and all(values_of(status)["mesh_order"] == "30" for status in statuses)
     # Once the baseline is learned: healthy windows judged OK, then the crack; no alarm before
-    # it. From the monitor's statuses on /diagnostics (the latched alarm topic keeps only the
-    # newest state, which a subscriber that matched late may not see).
-    progress = [float(values_of(status)["learning_progress"]) for status in statuses]
-    judged = [status.level for status, learned in zip(statuses, progress) if learned == 1.0]
-    first_alarm = next(i for i, level in enumerate(judged) if level != DiagnosticStatus.OK)
-    assert first_alarm >= 3 and judged[first_alarm] == DiagnosticStatus.ERROR   # OK windows first
+    # it. From every window on monitor/indicators (the latched alarm topic keeps only the newest
+    # state, which a subscriber that matched late may not see).
+    first_alarm = next(i for i, level in enumerate(windows) if level != DiagnosticStatus.OK)
+    assert first_alarm >= 3 and windows[first_alarm] == DiagnosticStatus.ERROR   # OK windows first
     assert states[-1] == "error"
 
 
