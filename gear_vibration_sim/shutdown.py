@@ -12,6 +12,7 @@ it before anything heavy is imported.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import os
 import signal
 from typing import Iterator
@@ -42,3 +43,14 @@ def exit_quietly_on_signals() -> None:
     """
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: os._exit(0))
+
+
+def start_quietly(module: str) -> int:
+    """Run ``module``'s ``main()`` after :func:`exit_quietly_on_signals`, importing it only then.
+
+    For console scripts and ``ros2 run`` executables: their entry point is imported before it is
+    called, and the program's own imports (numpy, numba, rclpy) take seconds, so they are made
+    here, after the guard.
+    """
+    exit_quietly_on_signals()
+    return importlib.import_module(module).main()
