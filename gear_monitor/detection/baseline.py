@@ -194,6 +194,11 @@ class Baseline:
             raise SignalShapeError(f"window_averages must have shape (W, "
                                    f"{self.points_per_revolution}), got {window_averages.shape}")
         residual, _ = normalised_residual(window_averages, self.components, self.top_order)
+        return self.evaluate_residual(residual)
+
+    def evaluate_residual(self, residual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`evaluate` of window residuals already computed with this baseline's
+        components and band (:func:`~gear_monitor.indicators.normalised_residual`)."""
         values = indicator_array(residual, residual, self.na4_reference_variance)
         return values, (values - self.indicator_mean) / self.indicator_spread
 

@@ -32,7 +32,7 @@ from gear_vibration_sim.validation import require_int, require_range
 
 from .alarms import AlarmConfig, AlarmLevel, AlarmMonitor, AlarmTransition
 from .baseline import Baseline, BaselineBuilder, OperatingPoint, minimum_baseline_revolutions
-from .indicators import BAND_TAPER_FRACTION, Indicators, RegularComponents, regular_rms
+from .indicators import BAND_TAPER_FRACTION, Indicators, RegularComponents, normalised_residual, regular_rms
 from .interpolation import SINC_STOP
 from .resampling import DEFAULT_POINTS_PER_REVOLUTION, RevolutionBatch, RevolutionResampler
 from .stream_events import StreamEvent
@@ -397,10 +397,11 @@ class CrackDetector:
         self._remember(revolutions)
         if not len(windows):
             return DetectorOutput(results, events)
-        indicator_values, z_scores = self._baseline.evaluate(windows.averages)
+        # One spectrum per window gives both the residual judged and its regular RMS.
+        residual, window_rms = normalised_residual(windows.averages, self._baseline.components,
+                                                   self._baseline.top_order)
+        indicator_values, z_scores = self._baseline.evaluate_residual(residual)
         speeds_rpm = windows.speed_rpm
-        window_rms = regular_rms(windows.averages, self._baseline.components,
-                                 self._baseline.top_order)
         index, revolution_speed, revolution_rms = self._revolution_stats
         window = self._config.window_revolutions
         for i in range(len(windows)):
