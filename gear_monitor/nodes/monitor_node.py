@@ -72,9 +72,9 @@ HEARTBEAT_PERIOD_S = 1.0
 #: How often the staleness of the stream is checked, s.
 _CHECK_PERIOD_S = 0.25
 
-#: Parameters of :class:`AlarmConfig` exposed by the node; changeable at run time.
 #: States in which windows are judged (the alarm levels' names, see ``monitor_state``).
 _JUDGED_STATES = frozenset(level.value for level in AlarmLevel)
+#: Parameters of :class:`AlarmConfig` exposed by the node; changeable at run time.
 _ALARM_PARAMETERS = ("k_warn", "k_error", "k_immediate", "clear_ratio", "raise_windows",
                      "clear_windows", "speed_tolerance_fraction", "torque_tolerance_fraction",
                      "indicators")
