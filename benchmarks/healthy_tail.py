@@ -2,8 +2,9 @@
 
 For each seed of ``--seeds``, a healthy gearbox at the defaults, as ``gear-sim run`` simulates
 gearbox ``k`` of a fleet with ``-p seed:=0`` (seed ``k``, 5 % noise, 2400 rpm, 0.62 N m, no
-crack), is simulated for ``--duration-s`` and fed block by block (the node's 50 ms blocks, encoded
-and decoded as on the wire) through the monitor's own pipeline
+crack), is simulated for ``--duration-s`` and fed as the node feeds it (its 50 ms blocks,
+encoded and decoded as on the wire, held until one can complete a window) through the
+monitor's own pipeline
 (:class:`gear_monitor.detection.pipeline.StreamMonitor`, which learns its baseline from the first
 revolutions of the stream, as ``gear-monitor monitor`` does). No recording is written.
 
@@ -74,7 +75,7 @@ def run_seed(pair, seed: int, duration_s: float, start_stamp_ns: int, config: De
     """
     engine = StreamingEngine(pair, seed=seed)  # the node's defaults: speed, torque, noise
     builder = MessageBuilder.for_engine(engine, f"gearbox{seed}", start_stamp_ns)
-    monitor = StreamMonitor(config, operating_point=OPERATING_POINT)
+    monitor = StreamMonitor(config, operating_point=OPERATING_POINT, hold_until_verdict=True)
     block_samples = round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate)
     total = round(duration_s * engine.sample_rate)
     directions = np.array(INDICATOR_DIRECTIONS, dtype=float)
