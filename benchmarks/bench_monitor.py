@@ -15,8 +15,8 @@ dashboards and tach included, as the node publishes them) is written once with
 Feeding, the detector's share of the live node's work: the recording's blocks decoded once, then
 judged by :class:`gear_monitor.detection.pipeline.StreamMonitor` (operating point given, baseline
 learned first) in three ways, thread CPU per block, best of ``--repeats``: each block fed at once
-(the node until this round: the baseline of the ratios), blocks held until one can complete a
-window (``hold_until_verdict``, the node now: every verdict with the same block) and the offline
+(the baseline of the ratios), blocks held until one can complete a window
+(``hold_until_verdict``, the node's way: every verdict with the same block) and the offline
 batches of ``analyze``.
 
 Live. A ``sim`` process and a ``monitor`` process (defaults, so the default stream) run for
