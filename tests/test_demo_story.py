@@ -129,10 +129,12 @@ def report_origin_s(json_text):
 
 @pytest.mark.ros
 def test_demo_story_end_to_end(tmp_path):
-    quick = ["--baseline-revolutions", "120", "--crack-onset-s", "6", "--crack-step-s", "2",
+    # 6 s of learning (240 revolutions), so that the monitor's 1 Hz statuses tell its progress
+    # even on a busy machine, and the crack 3.75 s after it.
+    quick = ["--baseline-revolutions", "240", "--crack-onset-s", "10", "--crack-step-s", "2",
              "--dashboard-port", "0"]                      # a free port (see test_demo.QUICK)
     result = subprocess.run([sys.executable, "-m", "gear_monitor.cli.main", "demo", *quick,
-                             "--duration-s", "14"], capture_output=True, text=True,
+                             "--duration-s", "18"], capture_output=True, text=True,
                             env=ros_environment(), cwd=tmp_path, timeout=240)
     out = result.stdout
     assert result.returncode == 0, result.stderr
@@ -150,9 +152,9 @@ def test_demo_story_end_to_end(tmp_path):
     assert f"ROS_DOMAIN_ID={ros_environment()['ROS_DOMAIN_ID']}, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in out
     events = re.findall(r"^\[\s*([\d.]+) s\] (\S+): (.*)$", out, re.M)
     assert len(events) == len(set(events)), "an event told twice"
-    assert "learning the baseline" in out          # 3 s of learning: 1 Hz statuses
+    assert "learning the baseline" in out          # 1 Hz statuses
     # Crack steps at their scheduled stream times; alarm lines in the recording's time base.
-    for at_s, depth in ((6, 0.5), (8, 1), (10, 1.5), (12, 2)):
+    for at_s, depth in ((10, 0.5), (12, 1), (14, 1.5), (16, 2)):
         assert f"[{at_s:7.2f} s] gearbox1: crack " in out and f"{depth:g} mm at 50 deg" in out
     alarms = [float(t) for t, _, text in events if text.startswith(("ERROR", "WARN"))]
     samples, blocks, first_index, recorded_alarms, origin_s = recorded(mcap)
@@ -160,7 +162,7 @@ def test_demo_story_end_to_end(tmp_path):
     # missed the first blocks: first_index > 0), the time base analyze reports.
     assert alarms and alarms == pytest.approx(recorded_alarms, abs=0.01), (alarms, recorded_alarms)
     analysis = subprocess.run([sys.executable, "-m", "gear_monitor.cli.main", "analyze", str(mcap),
-                               "--baseline-revolutions", "120", "--json"], capture_output=True,
+                               "--baseline-revolutions", "240", "--json"], capture_output=True,
                               text=True, timeout=120)
     assert report_origin_s(analysis.stdout) == pytest.approx(origin_s, abs=1e-6), first_index
     # The summary's counts are the recording's.
