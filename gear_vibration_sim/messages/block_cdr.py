@@ -7,18 +7,17 @@ the result is the :class:`~gear_vibration_sim.numerics.sample_block.SampleBlock`
 
 from __future__ import annotations
 
-import array
 import struct
 from typing import NamedTuple
 
 import numpy as np
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import PointCloud2
 
 from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlock
 
 from .block_msg import _stamp_from_ns, block_to_msg, msg_to_block
-from .cdr import CDR_LITTLE_ENDIAN, INT32, UINT32, CdrReader
+from .cdr import CDR_LITTLE_ENDIAN, INT32, UINT32, CdrReader, CdrWriter
 
 
 class _Stamp(NamedTuple):
@@ -83,16 +82,36 @@ def decode_block(payload: bytes) -> SampleBlock:
                                      row_step, data, is_dense))
 
 
+def _prefix(message: PointCloud2) -> bytes:
+    """``message`` serialized up to its ``data`` (header, fields, sizes), zero-padded."""
+    writer = CdrWriter()
+    writer.uint32(message.header.stamp.sec, INT32)
+    writer.uint32(message.header.stamp.nanosec)
+    writer.string(message.header.frame_id)
+    writer.uint32(message.height)
+    writer.uint32(message.width)
+    writer.uint32(len(message.fields))
+    for field in message.fields:
+        writer.string(field.name)
+        writer.uint32(field.offset)
+        writer.uint8(field.datatype)
+        writer.uint32(field.count)
+    writer.uint8(message.is_bigendian)
+    writer.uint32(message.point_step)
+    writer.uint32(message.row_step)
+    return writer.getvalue()
+
+
 class BlockCdrEncoder:
     """Serialize sample tables as ``PointCloud2`` CDR without building rclpy messages.
 
     ``serialize_message(block_to_msg(...))`` copies a block's samples three times (into the
     message's ``array``, into rclpy's C message, into the bytes) and builds a ``PointField`` per
-    channel each time. Here the part before the samples (header, fields, sizes: everything
-    rclpy writes for the same message with empty ``data``) is serialized by rclpy once per block
-    length and kept; a block is that prefix with its stamp patched in, the data length, the
-    samples and ``is_dense``. Decoded by rclpy, the result is the message
-    :func:`~.block_msg.block_to_msg` builds (``tests/test_block_cdr.py``).
+    channel each time. Here the part before the samples (header, fields, sizes) is written once
+    per block length and kept; a block is that prefix with its stamp patched in, the data length,
+    the samples and ``is_dense``. The bytes are those of an independent serializer (rosbags) for
+    the message :func:`~.block_msg.block_to_msg` builds, padding zeroed where rclpy leaves it
+    uninitialised (``tests/test_block_msg.py``).
 
     Parameters
     ----------
@@ -116,14 +135,9 @@ class BlockCdrEncoder:
         n_samples = table.shape[0]
         prefix = self._prefixes.get(n_samples)
         if prefix is None:
-            empty = block_to_msg(np.zeros((n_samples, len(self._names))), 0, self._frame_id,
-                                 channel_names=self._names)   # checks shape and names
-            empty.data = array.array("B")
-            serialized = serialize_message(empty)
-            # Empty data ends the message as: uint32 length 0, uint8 is_dense.
-            if serialized[-5:] != b"\x00\x00\x00\x00\x01":
-                raise BlockFormatError("unexpected PointCloud2 serialization from rclpy")
-            prefix = self._prefixes[n_samples] = serialized[:-5]
+            prefix = self._prefixes[n_samples] = _prefix(block_to_msg(
+                np.zeros((n_samples, len(self._names))), 0, self._frame_id,
+                channel_names=self._names))                          # checks shape and names
         if table.ndim != 2 or table.shape[1] != len(self._names):
             raise BlockFormatError(f"sample table has shape {table.shape}, expected "
                                    f"(n_samples, {len(self._names)})")

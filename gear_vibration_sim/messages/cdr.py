@@ -1,7 +1,9 @@
-"""Reading the little-endian plain CDR (XCDR1) that rclpy serializes messages to.
+"""Reading and writing the little-endian plain CDR (XCDR1) that rclpy serializes messages to.
 
-For the decoders that read a message straight from its bytes instead of having rclpy build a
-Python object per field (:mod:`.block_cdr`, :mod:`.diagnostics_cdr`).
+For the codecs that read or write a message straight as bytes instead of having rclpy build a
+Python object per field (:mod:`.block_cdr`, :mod:`.diagnostics_cdr`). The writer zeroes the
+alignment padding, which rclpy leaves uninitialised, so a message has one byte string: offline
+recordings of the same run are identical byte for byte.
 """
 
 from __future__ import annotations
@@ -56,3 +58,28 @@ class CdrReader:
         data = self._buffer[self.position:end]
         self.position = end
         return data
+
+
+class CdrWriter:
+    """Little-endian CDR (XCDR1) writer of one payload, opened by :data:`CDR_LITTLE_ENDIAN_HEADER`;
+    alignment counts from the end of that header and pads with zeros."""
+
+    def __init__(self):
+        self._buffer = bytearray(CDR_LITTLE_ENDIAN_HEADER)
+
+    def uint8(self, value: int) -> None:
+        self._buffer.append(value)
+
+    def uint32(self, value: int, layout: struct.Struct = UINT32) -> None:
+        self._buffer += bytes(-(len(self._buffer) - len(CDR_LITTLE_ENDIAN_HEADER)) % 4)
+        self._buffer += layout.pack(value)
+
+    def string(self, text: str) -> None:
+        encoded = text.encode("utf-8")
+        self.uint32(len(encoded) + 1)                                # includes the NUL
+        self._buffer += encoded
+        self._buffer.append(0)
+
+    def getvalue(self) -> bytes:
+        """The payload written so far."""
+        return bytes(self._buffer)
