@@ -8,6 +8,7 @@ import timeit
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from rosbags_cdr import rosbags_cdr
 from sensor_msgs.msg import PointCloud2, PointField
 
 from gear_vibration_sim.errors import GearSimError
@@ -169,27 +170,6 @@ def test_encoding_a_block_takes_the_fast_fill_path(table):
     assert seconds < 2e-3
 
 
-def _rosbags_cdr(message: PointCloud2) -> bytes:
-    """``message`` serialized by rosbags (an independent serializer that zeroes padding)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    types = typestore.types
-    header = types["std_msgs/msg/Header"](
-        stamp=types["builtin_interfaces/msg/Time"](sec=message.header.stamp.sec,
-                                                   nanosec=message.header.stamp.nanosec),
-        frame_id=message.header.frame_id)
-    fields = [types["sensor_msgs/msg/PointField"](name=field.name, offset=field.offset,
-                                                  datatype=field.datatype, count=field.count)
-              for field in message.fields]
-    cloud = types["sensor_msgs/msg/PointCloud2"](
-        header=header, height=message.height, width=message.width, fields=fields,
-        is_bigendian=message.is_bigendian, point_step=message.point_step,
-        row_step=message.row_step, data=np.frombuffer(message.data, np.uint8),
-        is_dense=message.is_dense)
-    return bytes(typestore.serialize_cdr(cloud, "sensor_msgs/msg/PointCloud2"))
-
-
 @pytest.mark.parametrize("n_samples, frame_id", [(1000, "gearbox_1"), (1, "g"), (0, "gb"),
                                                  (1280, "a_frame_id_of_odd_length")])
 def test_cdr_encoder_gives_the_message_block_to_msg_builds(n_samples, frame_id):
@@ -204,7 +184,7 @@ def test_cdr_encoder_gives_the_message_block_to_msg_builds(n_samples, frame_id):
         reference = serialize_message(message)
         assert len(encoded) == len(reference)
         assert deserialize_message(encoded, PointCloud2) == deserialize_message(reference, PointCloud2)
-        assert encoded == _rosbags_cdr(message)
+        assert encoded == rosbags_cdr(message)
         decoded = decode_block(encoded)
         assert np.array_equal(decoded.samples, table)
         assert (decoded.stamp_ns, decoded.frame_id) == (stamp_ns, frame_id)

@@ -70,12 +70,9 @@ def test_out_compresses_its_chunks_on_request(tmp_path, compression):
             assert {i.compression for i in make_reader(stream).get_summary().chunk_indexes} == {expected}
     contents = []
     for path in (plain, packed):
-        # Every message at its time; the blocks' samples byte for byte (rclpy leaves the CDR
-        # alignment padding uninitialised, so whole messages differ from run to run).
+        # Every message at its time, byte for byte (read by rosbags).
         with AnyReader([path]) as reader:
-            contents.append([(c.topic, t, reader.deserialize(raw, c.msgtype).data.tobytes()
-                              if c.topic.endswith("block") else None)
-                             for c, t, raw in reader.messages()])
+            contents.append([(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()])
     assert contents[0] == contents[1]
 
 
@@ -103,23 +100,18 @@ def test_seed_is_random_unless_given_and_always_reported():
 
 def _messages(path):
     """Every message of ``path`` as the ``mcap`` package reads it: topic, log and publish time
-    and the CDR bytes, or for a ``DiagnosticArray`` the message rosbags decodes (rclpy leaves its
-    alignment padding uninitialised, so its bytes differ from run to run)."""
+    and the CDR bytes."""
     from mcap.reader import make_reader
-    from rosbags.typesys import Stores, get_typestore
 
-    typestore = get_typestore(Stores.ROS2_JAZZY)
     with open(path, "rb") as stream:
-        return [(channel.topic, message.log_time, message.publish_time,
-                 typestore.deserialize_cdr(message.data, schema.name)
-                 if schema.name == "diagnostic_msgs/msg/DiagnosticArray" else message.data)
-                for schema, channel, message in make_reader(stream).iter_messages(log_time_order=False)]
+        return [(channel.topic, message.log_time, message.publish_time, message.data)
+                for _, channel, message in make_reader(stream).iter_messages(log_time_order=False)]
 
 
 def test_out_holds_what_the_run_writer_writes_block_by_block(tmp_path, paper_pair):
     """The file of ``--out`` holds the messages of a :class:`McapRunWriter` called after each
     block of an engine built here with the same settings: in the same order, at the same times,
-    with the same bytes (read back with the ``mcap`` package, diagnostics decoded by rosbags)."""
+    with the same bytes (read back with the ``mcap`` package)."""
     from gear_vibration_sim.messages.run_writer import McapRunWriter
     from gear_vibration_sim.model.crack import RootCrack
     from gear_vibration_sim.numerics import simulate
@@ -138,3 +130,13 @@ def test_out_holds_what_the_run_writer_writes_block_by_block(tmp_path, paper_pai
     assert [m[0] for m in written] == [m[0] for m in expected]
     for got, want in zip(written, expected):
         assert got == want, got[:3]
+
+
+def test_out_of_the_same_run_is_the_same_file_byte_for_byte(tmp_path):
+    """Every message is encoded with its CDR padding zeroed (rclpy leaves it uninitialised, and
+    numpy's ``full`` leaves the gaps of a structured dtype so), so a run is one file."""
+    paths = [tmp_path / f"run{k}.mcap" for k in range(2)]
+    for path in paths:
+        gear_sim("simulate", "--duration-s", "1.2", "--seed", "5", "--crack-depth-mm", "1.0",
+                 "--speed-rpm", "1700", "--out", str(path))
+    assert paths[0].read_bytes() == paths[1].read_bytes()

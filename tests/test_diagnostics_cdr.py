@@ -1,14 +1,20 @@
-"""DiagnosticArray statuses read straight from CDR: what rclpy's deserializer gives, bad input."""
+"""DiagnosticArray statuses read straight from CDR: what rclpy's deserializer gives, bad input;
+messages written straight to CDR: the bytes of an independent serializer (rosbags)."""
 
 from __future__ import annotations
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.serialization import deserialize_message, serialize_message
+from rosbags_cdr import rosbags_cdr
 from std_msgs.msg import Header
 
 from gear_vibration_sim.messages.diagnostics import diagnostics_message
-from gear_vibration_sim.messages.diagnostics_cdr import DiagnosticsFormatError, decode_statuses
+from gear_vibration_sim.messages.diagnostics_cdr import (
+    DiagnosticsFormatError,
+    decode_statuses,
+    encode_diagnostic_array,
+)
 from gear_vibration_sim.messages.stamps import time_msg
 
 
@@ -37,12 +43,16 @@ def mixed_array() -> DiagnosticArray:
                            status=statuses)
 
 
-@pytest.mark.parametrize("msg", [
+MESSAGES = [
     diagnostics_message(5_000_000_007, "gb1", DiagnosticStatus.ERROR, "crack 1.5 mm",
                         {"speed_rpm": 2400.0, "cracked_tooth": 3, "lag_s": 0.0125}),
     mixed_array(),
     DiagnosticArray(),
-], ids=["simulator status", "mixed", "empty"])
+]
+MESSAGE_IDS = ["simulator status", "mixed", "empty"]
+
+
+@pytest.mark.parametrize("msg", MESSAGES, ids=MESSAGE_IDS)
 def test_decoded_statuses_are_rclpys(msg):
     payload = serialize_message(msg)
     stamp_ns, statuses = decode_statuses(payload)
@@ -55,3 +65,11 @@ def test_a_truncated_or_foreign_payload_is_refused_in_one_line():
     for broken in (payload[:40], payload[:-9], payload[:4] + b"\xff" * 40):
         with pytest.raises(DiagnosticsFormatError, match="not valid CDR"):
             decode_statuses(broken)
+
+
+@pytest.mark.parametrize("msg", MESSAGES, ids=MESSAGE_IDS)
+def test_encoded_array_is_rosbags_bytes_and_decodes_to_the_message(msg):
+    payload = encode_diagnostic_array(msg)
+    assert payload == rosbags_cdr(msg)
+    assert deserialize_message(payload, DiagnosticArray) == msg
+    assert len(payload) == len(serialize_message(msg))

@@ -10,8 +10,9 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
+from rosbags_cdr import rosbags_cdr
 from sensor_msgs.msg import PointCloud2, TimeReference
 
 from gear_vibration_sim.bag.errors import BagExistsError
@@ -283,7 +284,7 @@ def test_tach_serialization_equals_rclpys(frame_id):
         expected.header.stamp.sec, expected.header.stamp.nanosec = divmod(stamp_ns, 10**9)
         expected.time_ref.sec, expected.time_ref.nanosec = divmod(instant_ns, 10**9)
         assert deserialize_message(data, TimeReference) == expected
-        assert len(data) == len(serialize_message(expected))
+        assert data == rosbags_cdr(expected)
 
 
 @pytest.mark.parametrize("frame_id", ["gearbox", "gb", "plant/gearbox_12", "", "Zahnrad-ü"])
@@ -296,7 +297,7 @@ def test_level_serialization_equals_rclpys(frame_id):
         expected.header.stamp.sec, expected.header.stamp.nanosec = divmod(stamp, 10**9)
         expected.vector.x, expected.vector.y, expected.vector.z = row
         assert deserialize_message(data, Vector3Stamped) == expected
-        assert len(data) == len(serialize_message(expected))   # same layout, same padding
+        assert data == rosbags_cdr(expected)             # same layout, padding zeroed
 
 
 def test_blocks_must_be_contiguous_and_of_the_builders_rate(engine_blocks):

@@ -18,11 +18,11 @@ message is stamped with the end of the window's last revolution.
 
 from __future__ import annotations
 
-from geometry_msgs.msg import Vector3, Vector3Stamped
-from std_msgs.msg import Header
+import numpy as np
 
 from gear_monitor.detection.detector import WindowResult
 from gear_monitor.detection.indicators import INDICATOR_NAMES
+from gear_vibration_sim.messages.topics import Vector3StampedCdr
 
 INDICATORS_TOPIC = "monitor/indicators"
 ALARM_TOPIC = "monitor/alarm"
@@ -43,9 +43,10 @@ WINDOW_LEVEL_TOPICS: tuple[str, ...] = (SCORE_TOPIC, *INDICATOR_TOPICS)
 MONITOR_TOPICS: tuple[str, ...] = (INDICATORS_TOPIC, ALARM_TOPIC, *WINDOW_LEVEL_TOPICS)
 
 
-def window_levels(result: WindowResult, level: int, header: Header) -> list[tuple[str, Vector3Stamped]]:
-    """The numeric messages of one window: ``(topic, message)`` for ``monitor/score`` and each
-    ``monitor/levels/<indicator>``.
+def window_levels(result: WindowResult, level: int, encoder: Vector3StampedCdr,
+                  stamp_ns: int) -> list[tuple[str, bytes]]:
+    """The numeric messages of one window: ``(topic, serialized Vector3Stamped)`` for
+    ``monitor/score`` and each ``monitor/levels/<indicator>``, in :data:`WINDOW_LEVEL_TOPICS` order.
 
     Parameters
     ----------
@@ -53,14 +54,14 @@ def window_levels(result: WindowResult, level: int, header: Header) -> list[tupl
         The window.
     level : int
         Its ``DiagnosticStatus.level`` (as the window's status on ``monitor/indicators``).
-    header : Header
-        Of every message: the window's end and the gearbox name.
+    encoder : Vector3StampedCdr
+        Of the gearbox's ``frame_id``.
+    stamp_ns : int
+        Of every message: the end of the window's last revolution, ns.
     """
     fired = set(result.fired)
-    messages = [(SCORE_TOPIC, Vector3Stamped(header=header, vector=Vector3(
-        x=float(result.score), y=float(result.severity), z=float(level))))]
     values, z_scores = result.indicators.as_dict(), result.z_scores.as_dict()
-    for name, topic in zip(INDICATOR_NAMES, INDICATOR_TOPICS):
-        messages.append((topic, Vector3Stamped(header=header, vector=Vector3(
-            x=float(values[name]), y=float(z_scores[name]), z=1.0 if name in fired else 0.0))))
-    return messages
+    rows = [(result.score, result.severity, level)]
+    rows += [(values[name], z_scores[name], 1.0 if name in fired else 0.0) for name in INDICATOR_NAMES]
+    messages = encoder.encode([stamp_ns] * len(rows), np.array(rows, dtype=float))
+    return list(zip(WINDOW_LEVEL_TOPICS, messages))

@@ -55,8 +55,9 @@ from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC, WINDOW_L
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.diagnostics import LEVELS, diagnostic_name, key_values
+from gear_vibration_sim.messages.diagnostics_cdr import encode_diagnostic_array
 from gear_vibration_sim.messages.stamps import time_msg
-from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
+from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, Vector3StampedCdr
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
 from gear_vibration_sim.nodes.runner import default_gearbox_name, spin_node
@@ -124,6 +125,7 @@ class MonitorNode(Node):
         self._indicators = self.create_publisher(DiagnosticArray, INDICATORS_TOPIC, volatile)
         self._window_levels = {topic: self.create_publisher(Vector3Stamped, topic, volatile)
                                for topic in WINDOW_LEVEL_TOPICS}
+        self._level_cdr = Vector3StampedCdr(self.gearbox_name)
         # Latched: a dashboard that starts later gets the current alarm state at once.
         self._alarm = self.create_publisher(
             DiagnosticArray, ALARM_TOPIC,
@@ -348,12 +350,11 @@ class MonitorNode(Node):
                                  window_values(result))
             level, message, values = self._last_window
             status = self._status(level, message, {**values, **self._common_values()})
-            stamp = time_msg(round(result.end_time_s * NS_PER_S))
-            self._indicators.publish(DiagnosticArray(header=Header(stamp=stamp),
-                                                     status=[status]))
+            stamp_ns = round(result.end_time_s * NS_PER_S)
+            self._indicators.publish(encode_diagnostic_array(
+                DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)), status=[status])))
             if heard:
-                header = Header(stamp=stamp, frame_id=self.gearbox_name)
-                for topic, message in window_levels(result, status.level[0], header):
+                for topic, message in window_levels(result, status.level[0], self._level_cdr, stamp_ns):
                     if topic in heard:
                         heard[topic].publish(message)
             # /diagnostics at the rate of diagnostic_updater, and at once when the level moves:
@@ -476,7 +477,8 @@ class MonitorNode(Node):
     def _publish_status(self, status: DiagnosticStatus) -> None:
         self._last_status_s, self._status_level = time.monotonic(), status.level
         stamp = time_msg(self.get_clock().now().nanoseconds)
-        self._diagnostics.publish(DiagnosticArray(header=Header(stamp=stamp), status=[status]))
+        self._diagnostics.publish(encode_diagnostic_array(
+            DiagnosticArray(header=Header(stamp=stamp), status=[status])))
 
     def _publish_alarm_state(self, cause: AlarmTransition | str) -> None:
         """Publish the alarm state on the latched topic when it changed (or at the start)."""
@@ -498,8 +500,8 @@ class MonitorNode(Node):
         self._alarm_state = state
         level = self._bad_data_level() if state == "bad_data" else self._level_of(detector.level)
         status = self._status(level, f"{state}: {message}", values)
-        self._alarm.publish(DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)),
-                                            status=[status]))
+        self._alarm.publish(encode_diagnostic_array(
+            DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)), status=[status])))
 
 
 def run(args: Sequence[str] | None = None, overrides: Iterable[Parameter] = ()) -> int:

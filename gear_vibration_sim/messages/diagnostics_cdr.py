@@ -1,10 +1,15 @@
-"""``diagnostic_msgs/msg/DiagnosticArray`` statuses decoded straight from their CDR bytes.
+"""``diagnostic_msgs/msg/DiagnosticArray`` statuses decoded straight from their CDR bytes, and
+messages encoded to CDR with zeroed padding.
 
 rclpy's deserializer builds a ``KeyValue`` object per value, each through type-checking setters,
 and a subscriber then copies them into a dict; the simulator's and the monitor's statuses carry
 dozens of values, several times a second per gearbox. Here the strings go straight into one dict
 per status. A payload that is not little-endian plain CDR is deserialized by rclpy. The result
 holds what rclpy's message holds (``tests/test_diagnostics_cdr.py``).
+
+rclpy's serializer leaves the alignment padding after each string uninitialised, so the same
+message gives other bytes from run to run; :func:`encode_diagnostic_array` writes zeros there
+(the bytes rosbags' serializer writes), so that recordings of the same run are identical.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from rclpy.serialization import deserialize_message
 from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.units import NS_PER_S
 
-from .cdr import CDR_LITTLE_ENDIAN, INT32, CdrReader
+from .cdr import CDR_LITTLE_ENDIAN, INT32, CdrReader, CdrWriter
 
 
 class DiagnosticsFormatError(GearSimError, ValueError):
@@ -64,3 +69,23 @@ def decode_statuses(payload: bytes) -> tuple[int, list[Status]]:
         raise DiagnosticsFormatError(
             f"DiagnosticArray message is not valid CDR: {error}") from None
     return stamp_ns, statuses
+
+
+def encode_diagnostic_array(message: DiagnosticArray) -> bytes:
+    """``message`` as little-endian plain CDR, padding zeroed (what ``Publisher.publish`` and
+    :meth:`~gear_vibration_sim.bag.writer.BagWriter.write` take as it is)."""
+    writer = CdrWriter()
+    writer.uint32(message.header.stamp.sec, INT32)
+    writer.uint32(message.header.stamp.nanosec)
+    writer.string(message.header.frame_id)
+    writer.uint32(len(message.status))
+    for status in message.status:
+        writer.uint8(status.level[0])
+        writer.string(status.name)
+        writer.string(status.message)
+        writer.string(status.hardware_id)
+        writer.uint32(len(status.values))
+        for key_value in status.values:
+            writer.string(key_value.key)
+            writer.string(key_value.value)
+    return writer.getvalue()

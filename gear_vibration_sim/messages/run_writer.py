@@ -29,6 +29,7 @@ from gear_vibration_sim.units import NS_PER_S
 from gear_vibration_sim.validation import require_int
 
 from .diagnostics import TruthTracker, diagnostics_message, operating_point
+from .diagnostics_cdr import encode_diagnostic_array
 from .topics import (
     DIAGNOSTICS_TOPIC,
     TRUTH_TOPIC,
@@ -99,7 +100,7 @@ class McapRunWriter:
         stamp_ns = self._builder.sample_stamp_ns(block.start_index)
         truth = self._truth.observe(self._engine, block.start_index, stamp_ns)
         if truth is not None:
-            self._bag.write(self._truth_topic, truth, stamp_ns)
+            self._bag.write(self._truth_topic, encode_diagnostic_array(truth), stamp_ns)
         # A topic's messages of the block as one batch.
         for topic, datas, stamps in self._builder.build_batches(block):
             self._bag.write_batch(self._topic_names[topic], datas, stamps)
@@ -114,10 +115,10 @@ class McapRunWriter:
             stamp_ns = self._builder.sample_stamp_ns(self._start_index) + self._next_status_s * NS_PER_S
             values = {"blocks_published": self._blocks, "samples_published": self._samples,
                       **operating_point(self._engine)}
-            self._bag.write(DIAGNOSTICS_TOPIC,
-                            diagnostics_message(stamp_ns, self._frame_id, DiagnosticStatus.OK,
-                                                "offline simulation", values), stamp_ns)
-            self._bag.write(self._truth_topic, self._truth.latest, stamp_ns)
+            status = diagnostics_message(stamp_ns, self._frame_id, DiagnosticStatus.OK,
+                                         "offline simulation", values)
+            self._bag.write(DIAGNOSTICS_TOPIC, encode_diagnostic_array(status), stamp_ns)
+            self._bag.write(self._truth_topic, encode_diagnostic_array(self._truth.latest), stamp_ns)
             self._next_status_s += 1
 
     def close(self) -> None:

@@ -165,14 +165,16 @@ class Vector3StampedCdr:
             "formats": ["V4", "<i4", "<u4", "<u4", f"V{len(frame)}", ("<f8", (self._VALUES,))],
             "offsets": [0, 4, 8, 12, 16, values_offset],
             "itemsize": values_offset + 8 * self._VALUES})
-        self._template = np.zeros((), self._dtype)
-        self._template["encapsulation"] = CDR_LITTLE_ENDIAN_HEADER
-        self._template["frame_length"] = len(frame)
-        self._template["frame"] = frame
+        template = np.zeros((), self._dtype)
+        template["encapsulation"] = CDR_LITTLE_ENDIAN_HEADER
+        template["frame_length"] = len(frame)
+        template["frame"] = frame
+        self._template = template.tobytes()
 
     def encode(self, stamps_ns: list[int], values: np.ndarray) -> list[bytes]:
         """One serialized message per stamp (ns) and row of ``values``."""
-        records = np.full(len(stamps_ns), self._template, self._dtype)
+        # Copies of the template's bytes: np.full would leave the padding uninitialised.
+        records = np.frombuffer(bytearray(self._template * len(stamps_ns)), self._dtype)
         records["sec"], records["nanosec"] = np.divmod(np.array(stamps_ns, dtype=np.int64), NS_PER_S)
         records["values"] = values
         data = records.tobytes()

@@ -37,6 +37,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.messages.diagnostics import TruthTracker, diagnostics_message, operating_point
+from gear_vibration_sim.messages.diagnostics_cdr import encode_diagnostic_array
 from gear_vibration_sim.messages.topics import (
     BLOCK_TOPIC,
     BURST_S,
@@ -368,7 +369,7 @@ class SimNode(Node):
             block = self._next_block()
             # The state first: a subscriber knows what a block shows when the block arrives.
             for truth in self._due_truth:
-                self._topic_publishers[TRUTH_TOPIC].publish(truth)
+                self._topic_publishers[TRUTH_TOPIC].publish(encode_diagnostic_array(truth))
             self._due_truth.clear()
             for topic, msg, _ in self._builder.build(block, levels=len(unheard) < len(LEVEL_TOPICS)):
                 if topic not in unheard:
@@ -407,7 +408,7 @@ class SimNode(Node):
         values = {"lag_s": lag_s, "overruns": self.overruns, "blocks_published": self.blocks_published,
                   "samples_published": self.samples_published, **operating_point(self._engine),
                   "cpu_percent": cpu_percent, "seed": self.seed}
-        self._topic_publishers[DIAGNOSTICS_TOPIC].publish(
-            diagnostics_message(now_ns, self.gearbox_name, level, message, values))
+        self._topic_publishers[DIAGNOSTICS_TOPIC].publish(encode_diagnostic_array(
+            diagnostics_message(now_ns, self.gearbox_name, level, message, values)))
         if self._truth.latest is not None:
-            self._topic_publishers[TRUTH_TOPIC].publish(self._truth.latest)
+            self._topic_publishers[TRUTH_TOPIC].publish(encode_diagnostic_array(self._truth.latest))
