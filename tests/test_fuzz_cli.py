@@ -223,7 +223,8 @@ def _limit_memory():
     ("gear_vibration_sim.cli.main", ["simulate", "--speed-rpm", "1"], "speed_rpm"),
     ("gear_vibration_sim.cli.main", ["simulate", "--speed-rpm", "1e-9"], "speed_rpm"),
     ("gear_vibration_sim.cli.main", ["simulate", "--sample-rate-hz", "0.001"], "sample_rate_hz"),
-    ("gear_vibration_sim.cli.main", ["simulate", "--duration-s", "3600"], "duration_s"),
+    ("gear_vibration_sim.cli.main", ["simulate", "--duration-s", "3600", "--plot", "p.png"],
+     "duration_s"),
     ("gear_vibration_sim.cli.main", ["tvms", "--config", "/dev/zero"], "/dev/zero"),
 ])
 def test_memory_exhausting_inputs_in_a_limited_process(module, argv, needle, tmp_path):

@@ -152,11 +152,28 @@ def _umask() -> int:
     (["--speed-rpm", "1e-9"], "speed_rpm = 1e-09"),
     (["--sample-rate-hz", "0.001"], "sample_rate_hz = 0.001"),
     (["--sample-rate-hz", "200000"], "sample_rate_hz = 200000.0"),
-    (["--duration-s", "3600"], "duration_s = 3600.0"),
+    (["--duration-s", "3601"], "duration_s = 3601.0"),
+    (["--duration-s", "200", "--plot", "never_written.png"], "duration_s = 200.0"),
 ])
-def test_simulate_refuses_sizes_that_exhaust_memory(capsys, args, needle):
+def test_simulate_refuses_sizes_that_exhaust_memory(capsys, tmp_path, monkeypatch, args, needle):
+    """A plot keeps every sample, so its runs are bounded by the samples held (4e6: 156 s at
+    the default rate); a run without keeps none and is bounded by its duration alone."""
+    monkeypatch.chdir(tmp_path)
     assert sim_main(["simulate", *args]) == 2
     one_error_line(capsys, needle, "allowed")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_run_that_keeps_no_samples_holds_no_memory_per_sample():
+    """Four simulated minutes without a plot (past the 156 s a run that keeps its samples may
+    have): the process stays far below the 1.2 GB their samples take (maximum resident set size,
+    read by the process itself)."""
+    code = ("import resource, sys; from gear_vibration_sim.cli.main import main;"
+            "assert main(['simulate', '--duration-s', '240']) == 0;"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert int(result.stdout.split()[-1]) < 400          # MB
 
 
 def test_the_slowest_allowed_speed_starts_within_bounded_memory():

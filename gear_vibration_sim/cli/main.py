@@ -227,7 +227,10 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
         check_output_path("--out", args.out, args.overwrite)
     if args.plot:
         check_output_path("--plot", args.plot)
-    check_offline_duration_s(args.duration_s, check_sample_rate_hz(args.sample_rate_hz))
+    # Only a figure needs the samples; the report's figures are accumulated block by block.
+    keep_samples = bool(args.plot)
+    check_offline_duration_s(args.duration_s, check_sample_rate_hz(args.sample_rate_hz),
+                             keep_samples=keep_samples)
     check_speed_rpm(args.speed_rpm)
     pair = load_gear_pair(args.config)
     crack = RootCrack.from_mm_deg(args.crack_depth_mm, args.crack_angle_deg, args.cracked_tooth)
@@ -255,13 +258,13 @@ def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
                                    compression=COMPRESSION_CHOICES[args.compression])
             try:
                 result = simulate.run(engine, args.duration_s, on_block=write_block,
-                                      progress=progress)
+                                      progress=progress, keep_samples=keep_samples)
             finally:
                 start = time.perf_counter()
                 writer.close()
                 close_s = time.perf_counter() - start
     else:
-        result = simulate.run(engine, args.duration_s, progress=progress)
+        result = simulate.run(engine, args.duration_s, progress=progress, keep_samples=keep_samples)
     report = result.as_dict()
     if args.out:
         # wall_s is the whole loop, the writer's calls included.

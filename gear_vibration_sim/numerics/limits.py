@@ -48,10 +48,11 @@ MAX_GEARBOX_NUMBER = 9999
 #: Output sample rates, Hz: one range for the node and the command line.
 MIN_SAMPLE_RATE_HZ = 1_000.0
 MAX_SAMPLE_RATE_HZ = 100_000.0
-#: Most output samples an offline run (``gear-sim simulate``, ``simulate.run``) holds: it keeps
-#: every channel of every sample in memory (24 float64 columns) for its summary and figure, about
-#: 300 bytes a sample with the summary's autocorrelation, so this caps it near 1.2 GB. Longer
-#: runs stream: the simulator node with the recorder (``gear-sim run``, ``gear-monitor record``).
+#: Most output samples an offline run that keeps its samples (``gear-sim simulate --plot``,
+#: ``simulate.run(keep_samples=True)``) holds: every channel of every sample in memory (24
+#: float64 columns), about 200 bytes a sample, so this caps it near 0.8 GB. A run that does not
+#: keep them (``--out`` or the figures alone) needs no memory per sample and runs up to
+#: :data:`MAX_OFFLINE_DURATION_S`.
 MAX_OFFLINE_SAMPLES = 4_000_000
 MAX_OFFLINE_DURATION_S = 3600.0
 
@@ -76,15 +77,19 @@ def check_sample_rate_hz(value: float) -> float:
     return require_range("sample_rate_hz", value, MIN_SAMPLE_RATE_HZ, MAX_SAMPLE_RATE_HZ, unit="Hz")
 
 
-def check_offline_duration_s(duration_s: float, sample_rate_hz: float) -> float:
+def check_offline_duration_s(duration_s: float, sample_rate_hz: float, *,
+                             keep_samples: bool = True) -> float:
     """Validate the duration of an offline run at ``sample_rate_hz`` (> 0, validated by the
-    caller): at most :data:`MAX_OFFLINE_SAMPLES` samples, at most :data:`MAX_OFFLINE_DURATION_S`."""
+    caller): at most :data:`MAX_OFFLINE_DURATION_S`, and at most :data:`MAX_OFFLINE_SAMPLES`
+    samples if the run keeps them."""
     rate = float(sample_rate_hz)
-    longest = min(MAX_OFFLINE_DURATION_S, MAX_OFFLINE_SAMPLES / rate)
-    return require_range("duration_s", duration_s, 0.0, longest, low_open=True,
-                         unit=f"s at {rate:g} Hz (an offline run holds at most "
-                              f"{MAX_OFFLINE_SAMPLES} samples in memory; stream longer runs "
-                              f"with gear-sim run and gear-monitor record)")
+    if not keep_samples:
+        return require_range("duration_s", duration_s, 0.0, MAX_OFFLINE_DURATION_S,
+                             low_open=True, unit="s")
+    return require_range("duration_s", duration_s, 0.0,
+                         min(MAX_OFFLINE_DURATION_S, MAX_OFFLINE_SAMPLES / rate), low_open=True,
+                         unit=f"s at {rate:g} Hz (a run that keeps its samples, as for a plot, "
+                              f"holds at most {MAX_OFFLINE_SAMPLES} in memory)")
 
 
 def random_seed() -> int:

@@ -1,7 +1,8 @@
 """Offline simulation: run the streaming engine for a duration and summarise the response.
 
-The result object carries the samples and the figures ``gear-sim simulate --json`` reports, and
-draws the time-domain response as the paper's Figs. 10-12.
+The result object carries the figures ``gear-sim simulate --json`` reports
+(:mod:`.run_summary`), the samples unless the run was told not to keep them, and draws the
+time-domain response as the paper's Figs. 10-12.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from gear_vibration_sim.model.crack import RootCrack
 from .channels import CHANNEL_INDEX, CHANNEL_NAMES
 from .engine import VELOCITY_NAMES, SimulationBlock, StreamingEngine
 from .limits import DEFAULT_BLOCK_DURATION_S, check_offline_duration_s
+from .run_summary import RunSummary
 
 #: Start-up transient excluded from the peak figures (the run starts at static equilibrium and
 #: the mesh modes decay within about a millisecond at xi = 0.07).
@@ -26,12 +28,19 @@ DEFAULT_TRANSIENT_S = 0.01
 
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
-    """Samples of an offline run and its settings.
+    """Figures of an offline run, its settings and, when kept, its samples.
 
     Attributes
     ----------
     columns : ndarray, shape (n, len(CHANNELS))
+        The samples; no rows when the run did not keep them.
     velocities : ndarray, shape (n, 6)
+        Likewise.
+    figures : dict
+        :meth:`RunSummary.as_dict <gear_vibration_sim.numerics.run_summary.RunSummary.as_dict>`
+        of the run.
+    samples : int
+        Samples simulated.
     sample_rate : float
     crack : RootCrack or None
     speed_rpm, torque_Nm, noise_std : float
@@ -41,11 +50,13 @@ class SimulationResult:
     wall_s : float
         Wall-clock time of the integration.
     transient_s : float
-        Leading time left out of the peak figures.
+        Leading time left out of the figures.
     """
 
     columns: np.ndarray
     velocities: np.ndarray = field(repr=False)
+    figures: dict
+    samples: int
     sample_rate: float
     crack: RootCrack | None
     speed_rpm: float
@@ -66,54 +77,19 @@ class SimulationResult:
 
     @property
     def duration_s(self) -> float:
-        return self.columns.shape[0] / self.sample_rate
-
-    def _settled(self) -> slice:
-        return slice(min(int(round(self.transient_s * self.sample_rate)), self.columns.shape[0] - 1), None)
-
-    def mesh_residual(self, name: str = "mesh_deflection_m") -> np.ndarray:
-        """The channel minus its mesh-synchronous average (the regular meshing vibration),
-        leaving what does not repeat every tooth: the crack's once-per-revolution impacts."""
-        values = self.column(name)
-        period = 2.0 * math.pi / self.pinion_teeth
-        bins = 64
-        phase_bin = np.minimum((np.mod(self.column("pinion_angle_rad"), period) / period * bins).astype(int), bins - 1)
-        settled = self._settled()
-        counts = np.bincount(phase_bin[settled], minlength=bins)
-        means = np.bincount(phase_bin[settled], weights=values[settled], minlength=bins) / np.maximum(counts, 1)
-        return values - means[phase_bin]
+        return self.samples / self.sample_rate
 
     def impact_period_s(self) -> float:
-        """Dominant repetition period of the crack impacts (s), 0 for a healthy pinion.
-
-        The autocorrelation of the mesh residual (:meth:`mesh_residual`), searched from two mesh
-        periods to half the run.
-        """
-        if self.crack is None:
-            return 0.0
-        residual = self.mesh_residual()[self._settled()]
-        residual = residual - residual.mean()
-        n = residual.size
-        spectrum = np.fft.rfft(residual, 2 * n)
-        autocorr = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
-        mesh_period_s = 60.0 / (self.speed_rpm * self.pinion_teeth)
-        low = int(math.ceil(2 * mesh_period_s * self.sample_rate))
-        high = n // 2
-        if high <= low:
-            return 0.0
-        lag = low + int(np.argmax(autocorr[low:high]))
-        return lag / self.sample_rate
+        """Dominant repetition period of the crack impacts (s), 0 for a healthy pinion (see
+        :mod:`~gear_vibration_sim.numerics.run_summary`)."""
+        return self.figures["impact_period_s"]
 
     def as_dict(self) -> dict:
         """Figures of ``gear-sim simulate --json`` (SI; after the transient)."""
-        settled = self._settled()
         return {
-            "max_mesh_displacement_m": float(self.column("mesh_deflection_m")[settled].max()),
-            "max_abs_pinion_y_m": float(np.abs(self.column("pinion_y_m")[settled]).max()),
-            "rms_pinion_y_acc_m_s2": float(np.sqrt(np.mean(self.column("pinion_y_acc_m_s2")[settled] ** 2))),
-            "impact_period_s": self.impact_period_s(),
+            **self.figures,
             "pinion_revolution_s": 60.0 / self.speed_rpm,
-            "samples": int(self.columns.shape[0]),
+            "samples": self.samples,
             "steps": int(self.steps),
             "wall_s": self.wall_s,
             "realtime_factor": self.duration_s / self.wall_s if self.wall_s > 0 else math.inf,
@@ -130,9 +106,11 @@ class SimulationResult:
         """
         import matplotlib.pyplot as plt  # optional dependency, only for plotting
 
+        if len(self.columns) == 0:
+            raise ValueError("plot: the run kept no samples (simulate.run(..., keep_samples=True))")
         if ax is None:
             _, ax = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
-        start = self._settled().start
+        start = min(int(round(self.transient_s * self.sample_rate)), len(self.columns) - 1)
         stop = start + int(round(revolutions * 60.0 / self.speed_rpm * self.sample_rate))
         t = self.time[start:stop]
         ax[0].plot(t, self.column("mesh_deflection_m")[start:stop], lw=0.8, label=label)
@@ -148,14 +126,16 @@ class SimulationResult:
 def run(engine: StreamingEngine, duration_s: float, *, block_samples: int | None = None,
         transient_s: float = DEFAULT_TRANSIENT_S,
         on_block: Callable[[SimulationBlock], None] | None = None,
-        progress: Callable[[float], None] | None = None) -> SimulationResult:
-    """Advance ``engine`` by ``duration_s`` in blocks and collect the samples.
+        progress: Callable[[float], None] | None = None,
+        keep_samples: bool = True) -> SimulationResult:
+    """Advance ``engine`` by ``duration_s`` in blocks, summarise them and collect the samples.
 
     Parameters
     ----------
     engine : StreamingEngine
     duration_s : float
-        Simulated duration, (0, 3600] s and at most ``limits.MAX_OFFLINE_SAMPLES`` samples.
+        Simulated duration, (0, 3600] s; at most ``limits.MAX_OFFLINE_SAMPLES`` samples if they
+        are kept.
     block_samples : int or None
         Samples per engine call (the result does not depend on it); ``None``: the node's block,
         ``DEFAULT_BLOCK_DURATION_S`` of samples.
@@ -165,21 +145,30 @@ def run(engine: StreamingEngine, duration_s: float, *, block_samples: int | None
         Called with every block (e.g. to write it to MCAP).
     progress : callable, optional
         Called with the fraction done after every block.
+    keep_samples : bool
+        Whether the result holds every sample (for :meth:`SimulationResult.plot` and analysis);
+        without them a run needs no memory per sample (the figures are accumulated per block).
     """
-    duration_s = check_offline_duration_s(duration_s, engine.sample_rate)
+    duration_s = check_offline_duration_s(duration_s, engine.sample_rate, keep_samples=keep_samples)
     total = max(1, int(round(duration_s * engine.sample_rate)))
     if block_samples is None:
         block_samples = max(1, round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
+    kept = total if keep_samples else 0
     # Filled in place: collecting blocks and concatenating them would hold every sample twice.
-    columns = np.empty((total, len(CHANNEL_NAMES)))
-    velocities = np.empty((total, len(VELOCITY_NAMES)))
+    columns = np.empty((kept, len(CHANNEL_NAMES)))
+    velocities = np.empty((kept, len(VELOCITY_NAMES)))
+    summary = RunSummary(sample_rate=engine.sample_rate, speed_rpm=engine.speed_rpm,
+                         pinion_teeth=engine.dynamics.pinion_teeth, cracked=engine.crack is not None,
+                         transient_s=transient_s)
     steps_before = engine.internal_steps
     start = time.perf_counter()
     done = 0
     while done < total:
         block = engine.advance(min(block_samples, total - done))
-        columns[done:done + len(block)] = block.columns
-        velocities[done:done + len(block)] = block.velocities
+        if keep_samples:
+            columns[done:done + len(block)] = block.columns
+            velocities[done:done + len(block)] = block.velocities
+        summary.add(block.columns)
         done += len(block)
         if on_block is not None:
             on_block(block)
@@ -187,7 +176,7 @@ def run(engine: StreamingEngine, duration_s: float, *, block_samples: int | None
             progress(done / total)
     wall = time.perf_counter() - start
     return SimulationResult(
-        columns=columns, velocities=velocities,
+        columns=columns, velocities=velocities, figures=summary.as_dict(), samples=total,
         sample_rate=engine.sample_rate, crack=engine.crack, speed_rpm=engine.speed_rpm,
         torque_Nm=engine.torque_Nm, noise_std=engine.noise_std,
         pinion_teeth=engine.dynamics.pinion_teeth, steps=engine.internal_steps - steps_before,
