@@ -1,8 +1,9 @@
 """Benchmark: ``gear-sim simulate --out`` writing against simulating, whole process and in process.
 
 1. Whole process, best of ``--repeats`` (and the slowest, for the spread): ``gear-sim simulate
-   --duration-s D --seed 1 --json`` without and with ``--out FILE.mcap`` (wall time of the
-   process, start-up and imports included, and its real-time factor D / wall), and from the
+   --duration-s D --seed 1 --json [--crack-depth-mm MM]`` without and with ``--out FILE.mcap``
+   (wall time of the process, start-up and imports included, its real-time factor D / wall
+   and its peak resident memory), and from the
    best ``--out`` run's report the time spent simulating (``simulate_s``) and writing
    (``write_s``), in turn, and their ratio.
 2. In process, the same blocks written two ways, each timed on the thread's CPU clock and on
@@ -11,13 +12,14 @@
    (each message built by rclpy, ``serialize_message``, and added one by one to the reference
    ``mcap.writer.Writer`` with zstd), against advancing the engine for those blocks.
 
-    python benchmarks/bench_offline_writing.py [--duration-s 60] [--repeats 3]
+    python benchmarks/bench_offline_writing.py [--duration-s 60] [--repeats 3] [--crack-depth-mm 0]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -27,14 +29,26 @@ from pathlib import Path
 SIM = ("-m", "gear_vibration_sim.cli.main", "simulate")
 
 
-def run_process(duration_s: float, out: Path | None) -> tuple[float, dict]:
-    """Wall time and JSON report of one ``gear-sim simulate`` process."""
-    arguments = [sys.executable, *SIM, "--duration-s", str(duration_s), "--seed", "1", "--json"]
+def run_process(duration_s: float, out: Path | None, crack_depth_mm: float = 0.0,
+                ) -> tuple[float, dict, float]:
+    """Wall time, JSON report and peak resident memory (MB) of one ``gear-sim simulate`` process."""
+    arguments = [sys.executable, *SIM, "--duration-s", str(duration_s), "--seed", "1", "--json",
+                 "--crack-depth-mm", str(crack_depth_mm)]
     if out is not None:
         arguments += ["--out", str(out), "--overwrite"]
-    start = time.perf_counter()
-    done = subprocess.run(arguments, check=True, capture_output=True, text=True)
-    return time.perf_counter() - start, json.loads(done.stdout)
+    with tempfile.TemporaryFile() as errors:
+        start = time.perf_counter()
+        process = subprocess.Popen(arguments, stdout=subprocess.PIPE, stderr=errors)
+        stdout = process.stdout.read()
+        # wait4, not Popen.wait: it gives the child's own resource usage.
+        _, status, usage = os.wait4(process.pid, 0)
+        wall = time.perf_counter() - start
+        process.stdout.close()
+        process.returncode = os.waitstatus_to_exitcode(status)
+        if process.returncode != 0:
+            errors.seek(0)
+            raise RuntimeError(f"{' '.join(arguments)}: {errors.read().decode()}")
+    return wall, json.loads(stdout), usage.ru_maxrss / 1024
 
 
 def former_writer(path: Path, engine, blocks) -> None:
@@ -101,27 +115,31 @@ def main() -> int:
                         help="simulated seconds (default 60)")
     parser.add_argument("--repeats", type=int, default=3, metavar="N",
                         help="whole-process runs per case, the best kept (default 3)")
+    parser.add_argument("--crack-depth-mm", type=float, default=0.0, metavar="MM",
+                        help="crack of the whole-process runs (default 0: healthy)")
     options = parser.parse_args()
-    duration = options.duration_s
+    duration, crack = options.duration_s, options.crack_depth_mm
     with tempfile.TemporaryDirectory(prefix="bench_offline_writing_") as name:
         directory = Path(name)
         run_process(0.1, None)                           # numba cache warm
-        engine_runs = sorted((run_process(duration, None) for _ in range(options.repeats)),
+        engine_runs = sorted((run_process(duration, None, crack) for _ in range(options.repeats)),
                              key=lambda run: run[0])
-        out_runs = sorted((run_process(duration, directory / "run.mcap")
+        out_runs = sorted((run_process(duration, directory / "run.mcap", crack)
                            for _ in range(options.repeats)), key=lambda run: run[0])
         engine_only, with_out = engine_runs[0], out_runs[0]
         size_mb = (directory / "run.mcap").stat().st_size / 1e6
         rows = in_process(duration, directory)
         former_mb = (directory / "former.mcap").stat().st_size / 1e6
         today_mb = (directory / "today.mcap").stat().st_size / 1e6
-    print(f"gear-sim simulate --duration-s {duration:g}, whole process, best of {options.repeats} "
-          "(slowest in brackets):")
+    print(f"gear-sim simulate --duration-s {duration:g} --crack-depth-mm {crack:g}, whole process, "
+          f"best of {options.repeats} (slowest in brackets; peak resident memory of the process):")
     print(f"  without --out: {engine_only[0]:6.2f} s wall [{engine_runs[-1][0]:.2f}], "
-          f"{duration / engine_only[0]:5.1f}x real time (simulating {engine_only[1]['wall_s']:.2f} s)")
+          f"{duration / engine_only[0]:5.1f}x real time (simulating {engine_only[1]['wall_s']:.2f} s); "
+          f"{max(run[2] for run in engine_runs):.0f} MB")
     report = with_out[1]
     print(f"  with --out:    {with_out[0]:6.2f} s wall [{out_runs[-1][0]:.2f}], "
-          f"{duration / with_out[0]:5.1f}x real time; {size_mb:.1f} MB")
+          f"{duration / with_out[0]:5.1f}x real time; {max(run[2] for run in out_runs):.0f} MB; "
+          f"file {size_mb:.1f} MB")
     print(f"    simulating {report['simulate_s']:.2f} s, writing {report['write_s']:.2f} s: "
           f"writing / simulating = {report['write_s'] / report['simulate_s']:.2f}; the process "
           f"{with_out[0] - engine_only[0]:+.2f} s longer than without --out")
