@@ -85,9 +85,7 @@ def decode_block(payload: bytes) -> SampleBlock:
 def _prefix(message: PointCloud2) -> bytes:
     """``message`` serialized up to its ``data`` (header, fields, sizes), zero-padded."""
     writer = CdrWriter()
-    writer.uint32(message.header.stamp.sec, INT32)
-    writer.uint32(message.header.stamp.nanosec)
-    writer.string(message.header.frame_id)
+    writer.header(message.header)
     writer.uint32(message.height)
     writer.uint32(message.width)
     writer.uint32(len(message.fields))

@@ -80,6 +80,12 @@ class CdrWriter:
         self._buffer += encoded
         self._buffer.append(0)
 
+    def header(self, header) -> None:
+        """A ``std_msgs/Header``: ``stamp`` (``int32 sec``, ``uint32 nanosec``), ``frame_id``."""
+        self.uint32(header.stamp.sec, INT32)
+        self.uint32(header.stamp.nanosec)
+        self.string(header.frame_id)
+
     def getvalue(self) -> bytes:
         """The payload written so far."""
         return bytes(self._buffer)

@@ -75,9 +75,7 @@ def encode_diagnostic_array(message: DiagnosticArray) -> bytes:
     """``message`` as little-endian plain CDR, padding zeroed (what ``Publisher.publish`` and
     :meth:`~gear_vibration_sim.bag.writer.BagWriter.write` take as it is)."""
     writer = CdrWriter()
-    writer.uint32(message.header.stamp.sec, INT32)
-    writer.uint32(message.header.stamp.nanosec)
-    writer.string(message.header.frame_id)
+    writer.header(message.header)
     writer.uint32(len(message.status))
     for status in message.status:
         writer.uint8(status.level[0])
