@@ -3,7 +3,8 @@
 Each command runs as a fresh process (``python -m <module> ARGS``, what the console scripts
 ``gear-sim`` and ``gear-monitor`` run), best of ``--repeats`` runs, so the figure includes the
 interpreter's start-up and every import. ``python -c pass``, measured in the same run, is the
-floor; the ratio to it is what the commands add. ``gear-monitor info`` reads a recording written
+floor; the ratio to it is what the commands add. Importing numpy and numba alone is the part of
+the simulator's start-up that is not the project's. ``gear-monitor info`` reads a recording written
 by ``gear-sim simulate --out`` at the start of the run (not timed).
 
     python benchmarks/bench_startup.py [--repeats 5]
@@ -26,6 +27,7 @@ def commands(recording: Path) -> list[tuple[str, tuple[str, ...]]]:
     """(label, interpreter arguments) of each timed command, the floor first."""
     return [
         ("python -c pass", ("-c", "pass")),
+        ("python -c 'import numpy, numba'", ("-c", "import numpy, numba")),
         ("gear-sim --help", (*SIM, "--help")),
         ("gear-sim run --help", (*SIM, "run", "--help")),
         ("gear-monitor --help", (*MONITOR, "--help")),
