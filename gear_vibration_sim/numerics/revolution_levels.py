@@ -57,10 +57,13 @@ def overall_levels(samples: np.ndarray) -> np.ndarray:
 class RevolutionLevels:
     """Levels of :data:`LEVEL_CHANNELS` per revolution, from consecutive sample blocks.
 
-    It holds the samples of the revolution in progress across blocks; a revolution that started
-    before the first pulse seen (a run that does not start at angle 0) is never reported.
-    The levels of a revolution do not depend on how the run is cut into blocks: they are
-    computed once, on all its samples together.
+    It carries the sums of the revolution in progress across blocks (sum of squares, peak,
+    count), not its samples; a revolution that started before the first pulse seen (a run that
+    does not start at angle 0) is never reported. The levels of a revolution do not depend on
+    how the run is cut into blocks, bit for bit, and are those :func:`overall_levels` gives for
+    all its samples together: numpy sums a C-ordered table down its rows one row after the
+    other, so a sum carried in as the first row of the next block's part continues the same
+    additions in the same order.
 
     Parameters
     ----------
@@ -71,8 +74,8 @@ class RevolutionLevels:
     def __init__(self, channels: Sequence[str] = LEVEL_CHANNELS):
         self.channels = tuple(channels)
         self._columns = np.array([CHANNEL_INDEX[name] for name in self.channels])
-        self._pending: list[np.ndarray] = []
         self._started = False
+        self._forget_revolution()
 
     def add(self, columns: np.ndarray, pulse_positions: Sequence[int]) -> np.ndarray:
         """Take one block and return the levels of the revolutions it completes.
@@ -92,18 +95,19 @@ class RevolutionLevels:
             revolution ``k`` ends at pulse ``k + 1`` (one less row when the block holds the
             first pulse ever seen).
         """
-        # C order whatever the block's layout: the sums of a revolution then run in the same
-        # order however its samples were cut into blocks.
+        # C order whatever the block's layout (the summation order above relies on it).
         rows = np.ascontiguousarray(columns[:, self._columns])
+        squares, magnitudes = rows * rows, np.abs(rows)
         levels = []
         start = 0
         for position in pulse_positions:
             if self._started:
-                self._pending.append(rows[start:position])
-                levels.append(overall_levels(np.concatenate(self._pending)))
-            self._pending, self._started, start = [], True, position
-        if self._started and start < len(rows):
-            self._pending.append(rows[start:])
+                self._accumulate(squares[start:position], magnitudes[start:position])
+                levels.append(self._levels())
+            self._forget_revolution()
+            self._started, start = True, position
+        if self._started:
+            self._accumulate(squares[start:], magnitudes[start:])
         if not levels:
             return np.empty((0, len(self.channels), len(LEVEL_NAMES)))
         return np.stack(levels)
@@ -111,4 +115,27 @@ class RevolutionLevels:
     def reset(self) -> None:
         """Forget the revolution in progress: after blocks that were not added, the next
         revolution reported is the first that starts at a pulse seen after this."""
-        self._pending, self._started = [], False
+        self._forget_revolution()
+        self._started = False
+
+    def _forget_revolution(self) -> None:
+        self._sum_squares: np.ndarray | None = None
+        self._peak: np.ndarray | None = None
+        self._count = 0
+
+    def _accumulate(self, squares: np.ndarray, magnitudes: np.ndarray) -> None:
+        if len(squares) == 0:
+            return
+        self._count += len(squares)
+        if self._sum_squares is not None:
+            squares = np.vstack([self._sum_squares, squares])
+            magnitudes = np.vstack([self._peak, magnitudes])
+        self._sum_squares = np.add.reduce(squares, axis=0)
+        self._peak = np.maximum.reduce(magnitudes, axis=0)
+
+    def _levels(self) -> np.ndarray:
+        """Those of :func:`overall_levels`, from the sums (same operations, same order)."""
+        rms = np.sqrt(self._sum_squares / self._count)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            crest = np.where(rms > 0.0, self._peak / rms, np.nan)
+        return np.stack([rms, self._peak, crest], axis=1)

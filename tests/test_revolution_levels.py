@@ -1,0 +1,44 @@
+"""Levels per revolution carried across blocks as sums (numerics/revolution_levels.py): bit for
+bit those of all a revolution's samples together, however the run is cut."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
+from gear_vibration_sim.numerics.revolution_levels import (
+    LEVEL_CHANNELS,
+    RevolutionLevels,
+    overall_levels,
+)
+
+
+def test_carried_sums_give_the_levels_of_the_whole_revolution_bit_for_bit():
+    rng = np.random.default_rng(5)
+    lengths = [5000, 3, 12000, 641, 1, 70000]        # long ones, where a pairwise sum would differ
+    total = sum(lengths) + 100                        # and a revolution left in progress
+    columns = rng.standard_normal((total, len(CHANNEL_NAMES))) * rng.uniform(0.1, 1e3, len(CHANNEL_NAMES))
+    starts = np.cumsum([0, *lengths])
+    picked = [CHANNEL_INDEX[name] for name in LEVEL_CHANNELS]
+    expected = np.stack([overall_levels(np.ascontiguousarray(columns[a:b][:, picked]))
+                         for a, b in zip(starts[:-1], starts[1:])])
+    for _ in range(10):
+        cuts = np.sort(rng.choice(np.arange(1, total), size=rng.integers(1, 60), replace=False))
+        bounds = [0, *cuts, total]
+        levels = RevolutionLevels()
+        # Strided blocks, as the engine's views are.
+        got = np.concatenate([levels.add(np.asfortranarray(columns[a:b]),
+                                         [s - a for s in starts if a <= s < b])
+                              for a, b in zip(bounds[:-1], bounds[1:])])
+        assert np.array_equal(got, expected)
+
+
+def test_reset_forgets_the_revolution_in_progress():
+    columns = np.random.default_rng(2).standard_normal((300, len(CHANNEL_NAMES)))
+    levels = RevolutionLevels()
+    assert levels.add(columns[:100], [10]).shape == (0, len(LEVEL_CHANNELS), 3)
+    levels.reset()
+    assert levels.add(columns[100:200], [50]).shape[0] == 0     # the first pulse after the reset
+    (only,) = levels.add(columns[200:300], [20])
+    picked = [CHANNEL_INDEX[name] for name in LEVEL_CHANNELS]
+    assert np.array_equal(only, overall_levels(np.ascontiguousarray(columns[150:220][:, picked])))
