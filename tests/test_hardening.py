@@ -166,14 +166,19 @@ def test_simulate_refuses_sizes_that_exhaust_memory(capsys, tmp_path, monkeypatc
 
 def test_a_run_that_keeps_no_samples_holds_no_memory_per_sample():
     """Four simulated minutes without a plot (past the 156 s a run that keeps its samples may
-    have): the process stays far below the 1.2 GB their samples take (maximum resident set size,
-    read by the process itself)."""
-    code = ("import resource, sys; from gear_vibration_sim.cli.main import main;"
-            "assert main(['simulate', '--duration-s', '240']) == 0;"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stderr
-    assert int(result.stdout.split()[-1]) < 400          # MB
+    have) take about the memory of twenty seconds: keeping the samples of the other 220 s would
+    add 1.1 GB (maximum resident set size, read by each process itself; compared with a short
+    run, as the start-up's share varies with the machine's page handling)."""
+    def peak_mb(duration_s: float) -> int:
+        code = ("import resource; from gear_vibration_sim.cli.main import main;"
+                f"assert main(['simulate', '--duration-s', '{duration_s}']) == 0;"
+                "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)")
+        result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                timeout=600)
+        assert result.returncode == 0, result.stderr
+        return int(result.stdout.split()[-1])
+
+    assert peak_mb(240.0) - peak_mb(20.0) < 500
 
 
 def test_the_slowest_allowed_speed_starts_within_bounded_memory():
