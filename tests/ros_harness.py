@@ -155,8 +155,10 @@ class TopicRecorder:
     ----------
     topics : mapping of str to str
         Absolute topic name -> ``pkg/msg/Type``.
-    qos : {"reliable", "sensor_data"}
-        Reliable keep-last 1000, or rclpy's ``qos_profile_sensor_data`` (best effort, depth 5).
+    qos : {"reliable", "latched", "sensor_data"}
+        Reliable keep-last 1000; the same, transient local (it gets a latched topic's last
+        message however late it matches the publisher, but matches only transient-local
+        publishers); or rclpy's ``qos_profile_sensor_data`` (best effort, depth 5).
     env : mapping, optional
         Environment of the recorder process (default :func:`ros_environment`).
     """
@@ -316,10 +318,12 @@ def _record(path: str, qos_name: str, topic_specs: Sequence[str]) -> int:
     """Subscribe to ``name=pkg/msg/Type`` topics and append every message to ``path``."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+    from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
     from rclpy.signals import SignalHandlerOptions
 
-    qos = qos_profile_sensor_data if qos_name == "sensor_data" else QoSProfile(depth=1000)
+    qos = {"sensor_data": qos_profile_sensor_data,
+           "latched": QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+           }.get(qos_name, QoSProfile(depth=1000))
     # Our signal handlers only ask the loop to stop, so a message is never cut mid-write.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop_requested = []
@@ -355,7 +359,7 @@ def _main() -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     record = commands.add_parser("record")
     record.add_argument("path")
-    record.add_argument("qos", choices=["reliable", "sensor_data"])
+    record.add_argument("qos", choices=["reliable", "latched", "sensor_data"])
     record.add_argument("topics", nargs="+", metavar="NAME=pkg/msg/Type")
     args = parser.parse_args()
     return _record(args.path, args.qos, args.topics)

@@ -80,16 +80,22 @@ def test_replay_reproduces_live_alarm_times(tmp_path):
                            for c, _, raw in reader.messages(connections=alarm_connections))
     assert live and live[0][0] == "error"
 
-    replayed_alarms = TopicRecorder({ALARM: ARRAY})
+    # The replay starts once this recorder has matched the new monitor (the latched start-up
+    # state has come): a short recording replays its crack within seconds of the start, and a
+    # volatile recorder matched later missed the alarm (1 run in 5 here).
+    replayed_alarms = TopicRecorder({ALARM: ARRAY}, qos="latched")
     monitor = start_monitor(baseline)
-    player = RosProcess.python_module("gear_monitor.cli.replay", [
-        str(recording), "--topics", BLOCKS, "/diagnostics", "--wait-for-subscribers", "1"])
+    player = None
     try:
+        replayed_alarms.wait_until(ALARM, lambda received: len(received) > 0, timeout_s=40.0)
+        player = RosProcess.python_module("gear_monitor.cli.replay", [
+            str(recording), "--topics", BLOCKS, "/diagnostics", "--wait-for-subscribers", "1"])
         replayed_alarms.wait_until(ALARM, lambda r: transitions(m.msg.status[0] for m in r),
                                    timeout_s=40.0)
         replayed = transitions(m.msg.status[0] for m in replayed_alarms.messages(ALARM))
     finally:
-        player.stop(signal.SIGINT)
+        if player is not None:
+            player.stop(signal.SIGINT)
         assert monitor.stop(signal.SIGINT) == 0
         replayed_alarms.close()
     assert replayed[0][0] == live[0][0]
