@@ -82,7 +82,7 @@ def test_replay_reproduces_live_alarm_times(tmp_path):
 
     # The replay starts once this recorder has matched the new monitor (the latched start-up
     # state has come): a short recording replays its crack within seconds of the start, and a
-    # volatile recorder matched later missed the alarm (1 run in 5 here).
+    # volatile recorder that matched later missed the alarm.
     replayed_alarms = TopicRecorder({ALARM: ARRAY}, qos="latched")
     monitor = start_monitor(baseline)
     player = None
