@@ -351,8 +351,7 @@ class MonitorNode(Node):
             level, message, values = self._last_window
             status = self._status(level, message, {**values, **self._common_values()})
             stamp_ns = round(result.end_time_s * NS_PER_S)
-            self._indicators.publish(encode_diagnostic_array(
-                DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)), status=[status])))
+            self._indicators.publish(_status_array(stamp_ns, status))
             if heard:
                 for topic, message in window_levels(result, status.level[0], self._level_cdr, stamp_ns):
                     if topic in heard:
@@ -476,9 +475,7 @@ class MonitorNode(Node):
 
     def _publish_status(self, status: DiagnosticStatus) -> None:
         self._last_status_s, self._status_level = time.monotonic(), status.level
-        stamp = time_msg(self.get_clock().now().nanoseconds)
-        self._diagnostics.publish(encode_diagnostic_array(
-            DiagnosticArray(header=Header(stamp=stamp), status=[status])))
+        self._diagnostics.publish(_status_array(self.get_clock().now().nanoseconds, status))
 
     def _publish_alarm_state(self, cause: AlarmTransition | str) -> None:
         """Publish the alarm state on the latched topic when it changed (or at the start)."""
@@ -500,8 +497,13 @@ class MonitorNode(Node):
         self._alarm_state = state
         level = self._bad_data_level() if state == "bad_data" else self._level_of(detector.level)
         status = self._status(level, f"{state}: {message}", values)
-        self._alarm.publish(encode_diagnostic_array(
-            DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)), status=[status])))
+        self._alarm.publish(_status_array(stamp_ns, status))
+
+
+def _status_array(stamp_ns: int, status: DiagnosticStatus) -> bytes:
+    """The serialized ``DiagnosticArray`` of ``status`` stamped ``stamp_ns``."""
+    return encode_diagnostic_array(DiagnosticArray(header=Header(stamp=time_msg(stamp_ns)),
+                                                   status=[status]))
 
 
 def run(args: Sequence[str] | None = None, overrides: Iterable[Parameter] = ()) -> int:

@@ -47,8 +47,14 @@ def overall_levels(samples: np.ndarray) -> np.ndarray:
     ndarray, shape (channels, 3)
         One row per column, in the order of :data:`LEVEL_NAMES`.
     """
-    rms = np.sqrt(np.mean(samples * samples, axis=0))
-    peak = np.max(np.abs(samples), axis=0)
+    return _levels(np.add.reduce(samples * samples, axis=0), np.max(np.abs(samples), axis=0),
+                   len(samples))
+
+
+def _levels(sum_squares: np.ndarray, peak: np.ndarray, count: int) -> np.ndarray:
+    """The ``(channels, 3)`` levels from each column's sum of squares and peak over ``count``
+    samples."""
+    rms = np.sqrt(sum_squares / count)
     with np.errstate(invalid="ignore", divide="ignore"):
         crest = np.where(rms > 0.0, peak / rms, np.nan)
     return np.stack([rms, peak, crest], axis=1)
@@ -103,7 +109,7 @@ class RevolutionLevels:
         for position in pulse_positions:
             if self._started:
                 self._accumulate(squares[start:position], magnitudes[start:position])
-                levels.append(self._levels())
+                levels.append(_levels(self._sum_squares, self._peak, self._count))
             self._forget_revolution()
             self._started, start = True, position
         if self._started:
@@ -132,10 +138,3 @@ class RevolutionLevels:
             magnitudes = np.vstack([self._peak, magnitudes])
         self._sum_squares = np.add.reduce(squares, axis=0)
         self._peak = np.maximum.reduce(magnitudes, axis=0)
-
-    def _levels(self) -> np.ndarray:
-        """Those of :func:`overall_levels`, from the sums (same operations, same order)."""
-        rms = np.sqrt(self._sum_squares / self._count)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            crest = np.where(rms > 0.0, self._peak / rms, np.nan)
-        return np.stack([rms, self._peak, crest], axis=1)

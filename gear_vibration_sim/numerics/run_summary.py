@@ -62,7 +62,6 @@ class RunSummary:
         self._cracked = cracked
         self._span = max(1, math.ceil(IMPACT_SPAN_REVOLUTIONS * 60.0 / speed_rpm * self._sample_rate))
         self._to_skip = int(round(transient_s * self._sample_rate))
-        self.samples = 0
         self._settled = 0
         self._last_row: np.ndarray | None = None
         self._max_delta = self._max_abs_y = -math.inf
@@ -76,7 +75,6 @@ class RunSummary:
         """Take the next block's samples, ``(n, channels)`` in ``CHANNEL_NAMES`` order."""
         if len(columns) == 0:
             return
-        self.samples += len(columns)
         self._last_row = np.array(columns[-1])
         skipped = min(self._to_skip, len(columns))
         self._to_skip -= skipped
@@ -87,7 +85,7 @@ class RunSummary:
 
     def _take(self, settled: np.ndarray) -> None:
         self._settled += len(settled)
-        delta = np.array(settled[:, _DELTA])
+        delta = settled[:, _DELTA]
         self._max_delta = max(self._max_delta, float(delta.max()))
         self._max_abs_y = max(self._max_abs_y, float(np.abs(settled[:, _PINION_Y]).max()))
         acceleration = settled[:, _PINION_Y_ACC]
@@ -98,7 +96,7 @@ class RunSummary:
         phase_bin = np.minimum((phase * MESH_PHASE_BINS).astype(np.intp), MESH_PHASE_BINS - 1)
         self._bin_counts += np.bincount(phase_bin, minlength=MESH_PHASE_BINS)
         self._bin_sums += np.bincount(phase_bin, weights=delta, minlength=MESH_PHASE_BINS)
-        self._tail.append((phase_bin, delta))
+        self._tail.append((phase_bin, delta.copy()))      # not a view that holds the block
         self._tail_samples += len(delta)
         while self._tail_samples - len(self._tail[0][1]) >= self._span:
             self._tail_samples -= len(self._tail.popleft()[1])
