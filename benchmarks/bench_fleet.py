@@ -12,8 +12,10 @@ clock:
   ``gear-monitor monitor --gearboxes n --first-gearbox k`` (P = 1: one for all), each monitor
   learning its baseline live (``--baseline-revolutions``, finished before the onset);
 * **recorder**: one ``gear-monitor record`` of the whole fleet: every gearbox's
-  ``vibration/block``, ``tach``, ``monitor/indicators``, ``monitor/alarm`` and ``/diagnostics``
-  (not the per-revolution level topics, which a dashboard plots);
+  ``vibration/sensors`` (what an installation records; ``--record blocks``: its
+  ``vibration/block``, the model's whole state, instead), ``tach``, ``monitor/indicators``,
+  ``monitor/alarm`` and ``/diagnostics`` (not the per-revolution level topics, which a dashboard
+  plots);
 * **dashboard**: one ``gear-monitor dashboard`` of the fleet, no page open (it learns each
   gearbox's baseline average from its first blocks, then follows statuses and alarms).
 
@@ -58,10 +60,18 @@ from bench_dashboard import cpu_seconds
 
 from gear_monitor.cli.processes import ProcessGroup, ProcessSpec
 from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC
-from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, TACH_TOPIC, fleet_namespace
+from gear_vibration_sim.messages.topics import (
+    BLOCK_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    SENSOR_TOPIC,
+    TACH_TOPIC,
+    fleet_namespace,
+)
 
 _CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 CRACK_DEPTH_MM = 2.0
+#: ``--record`` choices: the stream of each gearbox the recorder records.
+RECORDED_STREAMS = {"sensors": SENSOR_TOPIC, "blocks": BLOCK_TOPIC}
 CRACK_ANGLE_DEG = 50.0
 #: Longest wait for every simulator's first status (numba cache load, discovery), s.
 STARTUP_TIMEOUT_S = 180.0
@@ -86,9 +96,11 @@ def cracked(gearbox: int) -> bool:
     return gearbox % 2 == 1
 
 
-def params_file(path: Path, gearboxes: int, onset_s: float, block_depth: int | None) -> Path:
-    """A ``--params-file`` with the crack schedule of each cracked gearbox's node, and the depth
-    of every block publisher's history if given (its documented QoS override)."""
+def params_file(path: Path, gearboxes: int, onset_s: float, block_depth: int | None,
+                block_duration_s: float | None = None) -> Path:
+    """A ``--params-file`` with the crack schedule of each cracked gearbox's node, and, if given,
+    the depth of every block publisher's history (its documented QoS override) and the duration
+    of every block."""
     lines = []
     for k in range(1, gearboxes + 1):
         settings = []
@@ -99,6 +111,8 @@ def params_file(path: Path, gearboxes: int, onset_s: float, block_depth: int | N
         if block_depth is not None:
             settings.append(f"    qos_overrides.{fleet_namespace(k)}/{BLOCK_TOPIC}.publisher.depth: "
                             f"{block_depth}")
+        if block_duration_s is not None:
+            settings.append(f"    block_duration_s: {block_duration_s!r}")
         if settings:
             lines += [f"{fleet_namespace(k)}/sim:", "  ros__parameters:", *settings]
     path.write_text("\n".join(lines) + "\n" if lines else "{}\n")
@@ -107,11 +121,12 @@ def params_file(path: Path, gearboxes: int, onset_s: float, block_depth: int | N
 
 def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_revolutions: int,
                     monitor_processes: int | None, part_bytes: int | None = None,
-                    block_depth: int | None = None) -> list[ProcessSpec]:
+                    block_depth: int | None = None, block_duration_s: float | None = None,
+                    stream: str = SENSOR_TOPIC) -> list[ProcessSpec]:
     python = sys.executable
     namespaces = [fleet_namespace(k) for k in range(1, gearboxes + 1)]
     topics = [DIAGNOSTICS_TOPIC] + [f"{ns}/{topic}" for ns in namespaces for topic in (
-        BLOCK_TOPIC, TACH_TOPIC, INDICATORS_TOPIC, ALARM_TOPIC)]
+        stream, TACH_TOPIC, INDICATORS_TOPIC, ALARM_TOPIC)]
     split = () if part_bytes is None else ("--max-bytes", str(part_bytes))
     specs = [ProcessSpec("recorder", (python, "-m", "gear_monitor.cli.record", "--output",
                                       str(directory / "fleet.mcap"), *split, "--topics", *topics))]
@@ -136,7 +151,8 @@ def fleet_processes(gearboxes: int, directory: Path, onset_s: float, baseline_re
     specs.append(ProcessSpec("simulators", (
         python, "-m", "gear_vibration_sim.cli.main", "run", "--gearboxes", str(gearboxes),
         "--ros-args", "-p", "seed:=0", "--params-file",
-        str(params_file(directory / "fleet.yaml", gearboxes, onset_s, block_depth)))))
+        str(params_file(directory / "fleet.yaml", gearboxes, onset_s, block_depth,
+                        block_duration_s)))))
     return specs
 
 
@@ -208,10 +224,10 @@ class RecordingTally:
     blocks recorded (and the last block's number), the monitors' last counts, the alarm states
     with their stream times."""
 
-    def __init__(self, gearboxes: int):
+    def __init__(self, gearboxes: int, stream: str = SENSOR_TOPIC):
         names = {f"gearbox{k}": k for k in range(1, gearboxes + 1)}
         self.gearboxes = {name: Gearbox() for name in names}
-        self._blocks = {f"{fleet_namespace(k)}/vibration/block": name for name, k in names.items()}
+        self._blocks = {f"{fleet_namespace(k)}/{stream}": name for name, k in names.items()}
         self._alarms = {f"{fleet_namespace(k)}/monitor/alarm": name for name, k in names.items()}
         self._start_s: dict[str, float] = {}      # ROS time of each simulator's sample 0
 
@@ -299,12 +315,14 @@ def recording_parts(directory: Path) -> list[Path]:
 def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutions: int,
               monitor_processes: int | None, env: dict[str, str], keep: Path | None,
               rss_every_s: float = 60.0, part_bytes: int | None = None,
-              block_depth: int | None = None) -> dict:
+              block_depth: int | None = None, block_duration_s: float | None = None,
+              stream: str = SENSOR_TOPIC) -> dict:
     with tempfile.TemporaryDirectory(prefix=f"bench_fleet_{gearboxes}_") as name:
         directory = Path(name)
         group = ProcessGroup(fleet_processes(gearboxes, directory, onset_s, baseline_revolutions,
-                                             monitor_processes, part_bytes, block_depth))
-        tally, size_mb = RecordingTally(gearboxes), 0.0
+                                             monitor_processes, part_bytes, block_depth,
+                                             block_duration_s, stream))
+        tally, size_mb = RecordingTally(gearboxes, stream), 0.0
 
         def tally_parts(closed_only: bool) -> None:
             # A split recording is tallied part by part and each part deleted once read, so a
@@ -495,6 +513,12 @@ def main() -> int:
     parser.add_argument("--block-depth", type=int, metavar="D",
                         help="history depth of every simulator's block publisher (default: the "
                              "simulator's, a second of blocks): how far a reader may fall behind")
+    parser.add_argument("--record", choices=sorted(RECORDED_STREAMS), default="sensors",
+                        help="each gearbox's stream the recorder records: its sensor channels "
+                             "(default) or the model's whole state")
+    parser.add_argument("--block-duration-s", type=float, metavar="S",
+                        help="duration of every simulator's vibration/block message (default: "
+                             "the simulator's): fewer, longer messages for the same samples")
     options = parser.parse_args()
     if options.monitor_processes is not None and not 1 <= options.monitor_processes <= min(
             options.gearboxes):
@@ -502,6 +526,8 @@ def main() -> int:
                      f"{options.monitor_processes}")
     if options.block_depth is not None and not 1 <= options.block_depth <= 10000:
         parser.error(f"--block-depth must be 1 to 10000, got {options.block_depth}")
+    if options.block_duration_s is not None and not 0.001 <= options.block_duration_s <= 1.0:
+        parser.error(f"--block-duration-s must be 0.001 to 1, got {options.block_duration_s}")
     if options.part_gb is not None and not options.part_gb > 0:
         parser.error(f"--part-gb must be > 0, got {options.part_gb}")
     if options.seconds < 16:
@@ -519,14 +545,17 @@ def main() -> int:
     print(f"bench_fleet: {options.seconds:g} s per fleet, crack {CRACK_DEPTH_MM:g} mm on the odd "
           f"gearboxes at {onset:g} s, {os.cpu_count()} cores, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
           f"transport {options.transport}, block history "
-          f"{options.block_depth or 'the simulator default'}",
+          f"{options.block_depth or 'the simulator default'}, blocks of "
+          f"{options.block_duration_s or 'the simulator default'} s, recording "
+          f"{RECORDED_STREAMS[options.record]}",
           flush=True)
     results = []
     for n in options.gearboxes:
         result = run_fleet(n, options.seconds, onset, options.baseline_revolutions,
                            options.monitor_processes, env, options.keep_logs, options.rss_every_s,
                            None if options.part_gb is None else round(options.part_gb * 1e9),
-                           options.block_depth)
+                           options.block_depth, options.block_duration_s,
+                           RECORDED_STREAMS[options.record])
         print_result(result)
         sys.stdout.flush()
         results.append(result)

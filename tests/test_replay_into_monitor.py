@@ -1,9 +1,10 @@
 """A recording replayed into a fresh monitor reproduces the live monitor's alarms at the same times.
 
-Live: simulator (healthy, then a 1.5 mm crack at 4 s) -> monitor -> alarms; the recorder takes
-the block stream, ``/diagnostics`` and the live alarms. Replay: the player republishes the block
-stream and ``/diagnostics`` from the file into a new monitor with the same baseline and
-parameters; its alarm transitions carry the same stamps (the monitor runs on the stream's own
+Live: simulator (healthy, then a 1.5 mm crack at 4 s) -> monitor (on the sensor stream) -> alarms;
+the recorder takes the block stream (the whole state), ``/diagnostics`` and the live alarms.
+Replay: the player republishes the block stream and ``/diagnostics`` from the file into a new
+monitor with the same baseline and parameters, which reads the block stream since no sensor
+stream is published; its alarm transitions carry the same stamps (the monitor runs on the stream's own
 time), so they must match the recorded ones to within one hop (the replayed stream may start a
 few blocks later than the live one, which shifts the window grid by less than a hop).
 """
@@ -98,5 +99,8 @@ def test_replay_reproduces_live_alarm_times(tmp_path):
             player.stop(signal.SIGINT)
         assert monitor.stop(signal.SIGINT) == 0
         replayed_alarms.close()
+    # The recording holds the block stream only: the monitor reads it, as no sensor stream came.
+    assert f"monitoring pinion_y_acc_m_s2 on {NAMESPACE}/vibration/sensors" in monitor.stderr
+    assert f"reading {BLOCKS}" in monitor.stderr
     assert replayed[0][0] == live[0][0]
     assert abs(replayed[0][1] - live[0][1]) <= HOP_S + 1e-6

@@ -31,7 +31,7 @@ from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.runner import default_gearbox_name
 from gear_vibration_sim.nodes.sim_node import blocks_due
-from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
+from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES, SENSOR_CHANNELS
 from gear_vibration_sim.numerics.crack_schedule import crack_schedule
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.operating import OperatingProfile
@@ -47,11 +47,13 @@ SCHEDULE_SAMPLE = 40_250                  # 2.0125 s
 NODE_MODULE = "gear_vibration_sim.cli.run"
 TOPICS = {
     f"{NAMESPACE}/vibration/block": "sensor_msgs/msg/PointCloud2",
+    f"{NAMESPACE}/vibration/sensors": "sensor_msgs/msg/PointCloud2",
     **{f"{NAMESPACE}/{topic}": "geometry_msgs/msg/Vector3Stamped" for topic in LEVEL_TOPICS},
     f"{NAMESPACE}/tach": "sensor_msgs/msg/TimeReference",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 BLOCKS = f"{NAMESPACE}/vibration/block"
+SENSORS = f"{NAMESPACE}/vibration/sensors"
 TRUTH = f"{NAMESPACE}/sim/truth"
 
 
@@ -212,6 +214,50 @@ def test_block_messages_name_every_channel_with_its_unit(run):
     assert {"mesh_deflection_m", "mesh_force_N", "mesh_stiffness_N_m", "pinion_y_acc_m_s2",
             "gear_theta_acc_rad_s2", "time_s"} <= set(block.channel_names)
     assert msg.header.frame_id == "gearbox1"
+
+
+@pytest.mark.ros
+def test_sensor_messages_carry_the_sensor_channels_of_each_block(run):
+    blocks = {block.stamp_ns: block for _, block, _ in run["blocks"]}
+    sensors = [msg_to_block(message.msg) for message in run["messages"][SENSORS]]
+    columns = [CHANNEL_INDEX[name] for name in SENSOR_CHANNELS]
+    matched = [sensor for sensor in sensors if sensor.stamp_ns in blocks]
+    assert len(matched) >= 0.9 * len(blocks) > 0
+    for sensor in matched:
+        assert sensor.channel_names == SENSOR_CHANNELS
+        np.testing.assert_array_equal(sensor.samples, blocks[sensor.stamp_ns].samples[:, columns])
+
+
+@pytest.mark.ros
+def test_the_whole_state_comes_from_the_next_block_once_subscribed():
+    """Nothing reads the block stream at first: the node builds it only while subscribed, so a
+    subscriber that joins gets it from a block whose sensor message it has also published."""
+    sensors = TopicRecorder({SENSORS: TOPICS[SENSORS]})
+    node = RosProcess.python_module(NODE_MODULE, [
+        "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", f"seed:={SEED}", *RATE_ARGS])
+    late = None
+    try:
+        sensors.wait_until(SENSORS, lambda r: len(r) >= 20, timeout_s=30.0)
+        late = TopicRecorder({BLOCKS: TOPICS[BLOCKS]})
+        late.wait_until(BLOCKS, lambda r: len(r) >= 10, timeout_s=30.0)
+        first_sensor = msg_to_block(sensors.messages(SENSORS)[0].msg)
+        blocks = [msg_to_block(message.msg) for message in late.messages(BLOCKS)]
+        sensors.wait_until(SENSORS, lambda r: msg_to_block(r[-1].msg).stamp_ns >= blocks[-1].stamp_ns,
+                           timeout_s=10.0)
+        by_stamp = {block.stamp_ns: block for block in
+                    (msg_to_block(message.msg) for message in sensors.messages(SENSORS))}
+    finally:
+        assert node.stop(signal.SIGINT) == 0
+        node.close()
+        sensors.close()
+        if late is not None:
+            late.close()
+    assert blocks[0].stamp_ns > first_sensor.stamp_ns
+    indices = [_first_index(block) for block in blocks]
+    assert np.all(np.diff(indices) == BLOCK)                  # contiguous from the first
+    columns = [CHANNEL_INDEX[name] for name in SENSOR_CHANNELS]
+    for block in blocks:
+        np.testing.assert_array_equal(by_stamp[block.stamp_ns].samples, block.samples[:, columns])
 
 
 @pytest.mark.ros

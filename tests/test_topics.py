@@ -25,6 +25,7 @@ from gear_vibration_sim.messages.topics import (
     BLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
     LEVEL_TOPICS,
+    SENSOR_TOPIC,
     TACH_TOPIC,
     BlockSequenceError,
     MessageBuilder,
@@ -32,10 +33,11 @@ from gear_vibration_sim.messages.topics import (
     Vector3StampedCdr,
     level_topic,
     published_topics,
+    stream_topic,
     topic_layout,
 )
 from gear_vibration_sim.model.crack import RootCrack
-from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
+from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES, SENSOR_CHANNELS
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
 from gear_vibration_sim.numerics.revolution_levels import LEVEL_CHANNELS
@@ -81,7 +83,7 @@ def test_topics_are_relative_except_diagnostics_and_qos_is_reliable_with_one_sec
         "pinion_x_acc_m_s2", "pinion_y_acc_m_s2", "pinion_theta_acc_rad_s2",
         "gear_x_acc_m_s2", "gear_y_acc_m_s2", "gear_theta_acc_rad_s2", "mesh_deflection_m")}
     assert {name: spec.msg_type for name, spec in layout.items()} == {
-        "vibration/block": PointCloud2, **levels,
+        "vibration/block": PointCloud2, "vibration/sensors": PointCloud2, **levels,
         "tach": TimeReference, "/diagnostics": DiagnosticArray, "sim/truth": DiagnosticArray}
     assert published_topics() == tuple(layout)
     for spec in layout.values():
@@ -90,7 +92,7 @@ def test_topics_are_relative_except_diagnostics_and_qos_is_reliable_with_one_sec
         assert spec.qos.durability == (DurabilityPolicy.TRANSIENT_LOCAL if spec.name == "sim/truth"
                                        else DurabilityPolicy.VOLATILE)
     assert layout["sim/truth"].qos.depth == 1
-    assert layout[BLOCK_TOPIC].qos.depth == 20              # 1 s of 50 ms blocks
+    assert layout[BLOCK_TOPIC].qos.depth == layout[SENSOR_TOPIC].qos.depth == 20   # 1 s of 50 ms blocks
     for topic in (TACH_TOPIC, *LEVEL_TOPICS):
         assert layout[topic].qos.depth == 334               # 1 s of revolutions at 20 000 rpm
 
@@ -104,6 +106,31 @@ def test_block_message_holds_the_block_stamped_at_its_first_sample(engine_blocks
         np.testing.assert_array_equal(decoded.samples, block.columns)
         assert stamp == decoded.stamp_ns == _stamp_ns(block.start_index)
         assert decoded.frame_id == "gb7"
+
+
+def test_sensor_message_holds_the_sensor_channels_of_the_block_in_one_dds_fragment(engine_blocks):
+    builder = _builder()
+    columns = [CHANNEL_INDEX[name] for name in SENSOR_CHANNELS]
+    for block in engine_blocks:
+        messages = builder.build(block)
+        assert [name for name, _, _ in messages[:2]] == [BLOCK_TOPIC, SENSOR_TOPIC]
+        (msg, stamp), = _by_topic(messages, SENSOR_TOPIC)
+        decoded = msg_to_block(msg)
+        assert decoded.channel_names == SENSOR_CHANNELS
+        np.testing.assert_array_equal(decoded.samples, block.columns[:, columns])
+        assert stamp == decoded.stamp_ns == _stamp_ns(block.start_index)
+        assert decoded.frame_id == "gb7"
+        assert len(messages[1][1]) < 64000 < len(messages[0][1])
+    assert {"pinion_angle_rad", "pinion_y_acc_m_s2"} <= set(SENSOR_CHANNELS)
+    assert stream_topic("pinion_y_acc_m_s2") == SENSOR_TOPIC
+    assert stream_topic("mesh_force_N") == BLOCK_TOPIC
+
+
+def test_without_the_state_only_the_block_message_is_left_out(engine_blocks):
+    full, lean = _builder(), _builder()
+    for block in engine_blocks:
+        expected = [message for message in full.build(block) if message[0] != BLOCK_TOPIC]
+        assert lean.build(block, state=False) == expected
 
 
 def test_stamps_are_exact_over_long_runs():
@@ -332,12 +359,13 @@ def test_offline_file_has_the_node_topics_types_and_qos(recording):
         topics = bag.topics
     assert {name: info.type_name for name, info in topics.items()} == {
         "/gearbox3/vibration/block": "sensor_msgs/msg/PointCloud2",
+        "/gearbox3/vibration/sensors": "sensor_msgs/msg/PointCloud2",
         **{f"/gearbox3/{topic}": "geometry_msgs/msg/Vector3Stamped" for topic in LEVEL_TOPICS},
         "/gearbox3/tach": "sensor_msgs/msg/TimeReference",
         "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
         "/gearbox3/sim/truth": "diagnostic_msgs/msg/DiagnosticArray"}
     counts = {name: info.message_count for name, info in topics.items()}
-    assert counts["/gearbox3/vibration/block"] == 50
+    assert counts["/gearbox3/vibration/block"] == counts["/gearbox3/vibration/sensors"] == 50
     assert counts["/gearbox3/dashboard/levels/mesh_deflection_m"] == 99     # 100 revolutions start
     assert counts["/gearbox3/tach"] == 100           # revolutions starting in [0, 2.5 s)
     assert counts["/diagnostics"] == 2               # at 1 s and 2 s

@@ -4,15 +4,16 @@ Run with ``gear-monitor dashboard [--port P] [--host H]``, ``ros2 run gear_monit
 ``python -m gear_monitor.nodes.dashboard_node [--ros-args -p port:=8765]``; the page, the data
 path and the security rules are described in ``docs/dashboard.md``.
 
-Gearboxes are found by their topics: every ``<ns>/vibration/block`` (``sensor_msgs/PointCloud2``)
-on the graph, in any namespace, is a gearbox, checked every second. For each the node subscribes
-to ``<ns>/monitor/indicators`` and the latched ``<ns>/monitor/alarm``; ``/diagnostics`` gives the
-simulator's true state and the monitor's status. Every message is taken as raw CDR and read
-without rclpy message objects (statuses by
+Gearboxes are found by their topics: every ``<ns>/vibration/sensors`` or ``<ns>/vibration/block``
+(``sensor_msgs/PointCloud2``) on the graph, in any namespace, is a gearbox, checked every second.
+For each the node subscribes to ``<ns>/monitor/indicators`` and the latched
+``<ns>/monitor/alarm``; ``/diagnostics`` gives the simulator's true state and the monitor's
+status. Every message is taken as raw CDR and read without rclpy message objects (statuses by
 :func:`~gear_vibration_sim.messages.diagnostics_cdr.decode_statuses`, blocks by
-:func:`~gear_vibration_sim.messages.block_cdr.decode_block`). A gearbox's blocks are subscribed
-to while the baseline average shown is learned from the stream's start, and after that only
-while a page shows that gearbox. The web server (:mod:`gear_monitor.dashboard.server`) runs in a
+:func:`~gear_vibration_sim.messages.block_cdr.decode_block`). A gearbox's blocks (its sensor
+stream, or its block stream if the channel shown is not a sensor's or no sensor stream is
+published) are subscribed to while the baseline average shown is learned from the stream's start,
+and after that only while a page shows that gearbox. The web server (:mod:`gear_monitor.dashboard.server`) runs in a
 thread of this process and reads what the callbacks store in a
 :class:`~gear_monitor.dashboard.fleet.Fleet`.
 """
@@ -48,7 +49,13 @@ from gear_vibration_sim.messages.diagnostics_cdr import (
     Status,
     decode_statuses,
 )
-from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
+from gear_vibration_sim.messages.topics import (
+    BLOCK_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    SENSOR_FALLBACK_S,
+    SENSOR_TOPIC,
+    stream_topic,
+)
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
 from gear_vibration_sim.nodes.runner import default_gearbox_name, spin_node
@@ -108,6 +115,7 @@ class DashboardNode(Node):
         self._gearbox_subscriptions: dict[str, list] = {}
         self._block_subscriptions: dict[str, Any] = {}
         self._last_viewed_s: dict[str, float] = {}
+        self._found_s: dict[str, float] = {}
         self._bad_block_reported = False
         self._bad_status_reported = False
         self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
@@ -201,14 +209,16 @@ class DashboardNode(Node):
 
     # -- discovery and callbacks ----------------------------------------------------------------
     def _discover(self) -> None:
-        suffix = "/" + BLOCK_TOPIC
+        suffixes = ("/" + SENSOR_TOPIC, "/" + BLOCK_TOPIC)
         for topic, types in self.get_topic_names_and_types():
-            if not topic.endswith(suffix) or BLOCK_TYPE not in types:
+            suffix = next((suffix for suffix in suffixes if topic.endswith(suffix)), None)
+            if suffix is None or BLOCK_TYPE not in types:
                 continue
             namespace = topic[:-len(suffix)]
             if namespace in self._gearbox_subscriptions:
                 continue
             self.fleet.add(namespace, default_gearbox_name(namespace))
+            self._found_s[namespace] = time.monotonic()
             self._gearbox_subscriptions[namespace] = [
                 self.create_subscription(DiagnosticArray, f"{namespace}/{INDICATORS_TOPIC}",
                                          self._indicators_callback(namespace), self._indicator_qos,
@@ -226,14 +236,26 @@ class DashboardNode(Node):
         now = time.monotonic()
         for namespace in viewed:
             self._last_viewed_s[namespace] = now
-            if namespace not in self._block_subscriptions:
+            topic = None if namespace in self._block_subscriptions else self._stream_of(namespace, now)
+            if topic is not None:
                 self.fleet.restart_stream(namespace)
                 self._block_subscriptions[namespace] = self.create_subscription(
-                    PointCloud2, f"{namespace}/{BLOCK_TOPIC}", self._block_callback(namespace),
-                    self._block_qos, raw=True)
+                    PointCloud2, topic, self._block_callback(namespace), self._block_qos, raw=True)
         for namespace in list(self._block_subscriptions):
             if now - self._last_viewed_s.get(namespace, now) > UNVIEWED_GRACE_S:
                 self.destroy_subscription(self._block_subscriptions.pop(namespace))
+
+    def _stream_of(self, namespace: str, now: float) -> str | None:
+        """The stream of ``namespace`` to read: its sensor stream if it carries the channel shown
+        and is published; its block stream if the channel is not a sensor's, or once no sensor
+        stream has been published for ``SENSOR_FALLBACK_S`` since the gearbox was found (a
+        simulator or a recording from before the sensor stream); until then none."""
+        topic = stream_topic(self.fleet.config.channel)
+        if topic == SENSOR_TOPIC and self.count_publishers(f"{namespace}/{SENSOR_TOPIC}") == 0:
+            if now - self._found_s[namespace] < SENSOR_FALLBACK_S:
+                return None
+            topic = BLOCK_TOPIC
+        return f"{namespace}/{topic}"
 
     def _block_callback(self, namespace: str):
         def on_block(data: bytes) -> None:

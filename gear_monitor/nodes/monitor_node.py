@@ -57,7 +57,14 @@ from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.diagnostics import LEVELS, diagnostic_name, key_values
 from gear_vibration_sim.messages.diagnostics_cdr import encode_diagnostic_array
 from gear_vibration_sim.messages.stamps import time_msg
-from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, Vector3StampedCdr
+from gear_vibration_sim.messages.topics import (
+    BLOCK_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    SENSOR_FALLBACK_S,
+    SENSOR_TOPIC,
+    Vector3StampedCdr,
+    stream_topic,
+)
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
 from gear_vibration_sim.nodes.runner import default_gearbox_name, spin_node
@@ -131,8 +138,9 @@ class MonitorNode(Node):
             DiagnosticArray, ALARM_TOPIC,
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, **reliable))
         # Raw: a block is decoded from its CDR bytes without building an rclpy message first.
-        self._block_subscription = self.create_subscription(
-            PointCloud2, BLOCK_TOPIC, self._on_block, volatile, raw=True)
+        self._block_qos = volatile
+        self._sensorless_checks = 0
+        self._block_subscription = self._subscribe_blocks(stream_topic(config.channel))
         # Raw: every status of the fleet arrives here, for every monitor of a process; only the
         # messages that hold this gearbox's simulator status (its name, NUL-terminated in the
         # CDR) are deserialized.
@@ -387,8 +395,30 @@ class MonitorNode(Node):
         else:
             logger.info(event.message)
 
+    def _subscribe_blocks(self, topic: str):
+        self._block_topic = topic
+        return self.create_subscription(PointCloud2, topic, self._on_block, self._block_qos, raw=True)
+
+    def _follow_stream(self) -> None:
+        """Read the sensor stream when it carries the monitored channel, but the block stream
+        while only that one is published (a simulator or a recording from before the sensor
+        stream), and back when the sensors appear."""
+        wanted = stream_topic(self._monitor.detector.config.channel)
+        if (wanted == SENSOR_TOPIC and self.count_publishers(SENSOR_TOPIC) == 0
+                and self.count_publishers(BLOCK_TOPIC) > 0):
+            self._sensorless_checks += 1
+            if self._sensorless_checks * _CHECK_PERIOD_S >= SENSOR_FALLBACK_S:
+                wanted = BLOCK_TOPIC
+        else:
+            self._sensorless_checks = 0
+        if wanted != self._block_topic:
+            self.destroy_subscription(self._block_subscription)
+            self._block_subscription = self._subscribe_blocks(wanted)
+            self.get_logger().info(f"reading {self._block_subscription.topic_name}")
+
     def _check_stream(self) -> None:
         """Publish STALE as soon as the stream stops, and a status at least every second."""
+        self._follow_stream()
         now = time.monotonic()
         state = self._stream_state(now)
         became_stale = state == "stale" and self._state != "stale"

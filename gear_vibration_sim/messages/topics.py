@@ -3,8 +3,13 @@
 Topic names are relative, so ``--ros-args -r __ns:=/gearbox1`` moves all of them except
 ``/diagnostics`` (absolute, as diagnostic aggregators expect):
 
-* ``vibration/block`` (``sensor_msgs/PointCloud2``): every channel of one block (see
-  :mod:`.block_msg`), stamped with the first sample's acquisition time;
+* ``vibration/sensors`` (``sensor_msgs/PointCloud2``): what an installation measures, the
+  channels of :data:`~gear_vibration_sim.numerics.channels.SENSOR_CHANNELS` (index, time, shaft
+  angle, an accelerometer on each bearing housing) of one block, in the layout of
+  :mod:`.block_msg`, stamped with the first sample's acquisition time; what the monitor and the
+  dashboard read;
+* ``vibration/block`` (``sensor_msgs/PointCloud2``): every channel of the same block, the model's
+  whole state (displacements, forces, stiffness: ground truth no sensor gives);
 * ``dashboard/levels/<channel>`` (``geometry_msgs/Vector3Stamped``), one per channel of
   :data:`~gear_vibration_sim.numerics.revolution_levels.LEVEL_CHANNELS` (each wheel's three
   accelerations and the mesh deflection): once per pinion revolution, ``x`` = RMS, ``y`` = peak,
@@ -60,7 +65,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import PointCloud2, TimeReference
 
 from gear_vibration_sim.errors import GearSimError
-from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
+from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES, SENSOR_CHANNELS
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import MAX_SPEED_RPM
 from gear_vibration_sim.numerics.revolution_levels import LEVEL_CHANNELS, RevolutionLevels
@@ -70,6 +75,7 @@ from .block_cdr import BlockCdrEncoder
 from .cdr import CDR_LITTLE_ENDIAN_HEADER
 
 BLOCK_TOPIC = "vibration/block"
+SENSOR_TOPIC = "vibration/sensors"
 LEVELS_NAMESPACE = "dashboard/levels"
 TACH_TOPIC = "tach"
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -96,6 +102,19 @@ BURST_S = 1.0
 _TWO_PI = 2.0 * math.pi
 
 _ANGLE_COLUMN = CHANNEL_INDEX["pinion_angle_rad"]
+_SENSOR_COLUMNS = [CHANNEL_INDEX[name] for name in SENSOR_CHANNELS]
+
+
+#: How long a reader of a sensor channel waits, while only a block stream of a gearbox is on the
+#: graph, before it reads that stream (a simulator or a recording from before the sensor stream):
+#: discovery may announce a simulator's block publisher before its sensor publisher.
+SENSOR_FALLBACK_S = 2.0
+
+
+def stream_topic(channel: str) -> str:
+    """The topic a reader of ``channel`` subscribes to: the sensor stream if it carries the
+    channel, else the block stream (a reader of the sensors receives about a quarter of the bytes)."""
+    return SENSOR_TOPIC if channel in SENSOR_CHANNELS else BLOCK_TOPIC
 
 
 @dataclass(frozen=True)
@@ -126,6 +145,7 @@ def topic_layout(sample_rate_hz: float, block_samples: int) -> tuple[TopicSpec, 
     per_revolution = _reliable(math.ceil(BURST_S * MAX_SPEED_RPM / 60.0))
     return (
         TopicSpec(BLOCK_TOPIC, PointCloud2, _reliable(block_depth)),
+        TopicSpec(SENSOR_TOPIC, PointCloud2, _reliable(block_depth)),
         *(TopicSpec(topic, Vector3Stamped, per_revolution) for topic in LEVEL_TOPICS),
         TopicSpec(TACH_TOPIC, TimeReference, per_revolution),
         # rclpy's default depth, as diagnostic_updater publishers use.
@@ -241,6 +261,7 @@ class MessageBuilder:
         self._ns_numerator = NS_PER_S * rate.denominator
         self._ns_denominator = rate.numerator
         self._block_cdr = BlockCdrEncoder(frame_id, CHANNEL_NAMES)
+        self._sensor_cdr = BlockCdrEncoder(frame_id, SENSOR_CHANNELS)
         self._tach_cdr = TimeReferenceCdr(frame_id, TACH_SOURCE)
         self._vector_cdr = Vector3StampedCdr(frame_id)
         self._levels = RevolutionLevels()
@@ -257,14 +278,18 @@ class MessageBuilder:
         numerator = sample_index * self._ns_numerator
         return self.start_stamp_ns + (2 * numerator + self._ns_denominator) // (2 * self._ns_denominator)
 
-    def build(self, block: SimulationBlock, *, levels: bool = True) -> list[tuple[str, bytes, int]]:
-        """The messages of one block: the block, the levels of the revolutions it completes and
-        its tach pulses.
+    def build(self, block: SimulationBlock, *, levels: bool = True,
+              state: bool = True) -> list[tuple[str, bytes, int]]:
+        """The messages of one block: the block, its sensor channels, the levels of the
+        revolutions it completes and its tach pulses.
 
         Parameters
         ----------
         block : SimulationBlock
             The block that follows the previous one given (any length).
+        state : bool
+            Whether to build the ``vibration/block`` message (every channel); the sensor
+            message is always built.
         levels : bool
             Whether to compute the level topics' messages. Without them the revolution in
             progress is forgotten, so levels asked for again start with the next whole
@@ -277,7 +302,8 @@ class MessageBuilder:
             :meth:`~gear_vibration_sim.bag.writer.BagWriter.write` take as it is (decode it with
             ``rclpy.serialization.deserialize_message`` and the type of :func:`topic_layout`),
             and its ``header.stamp`` in ns (the time an offline recording logs it at). The block
-            comes first, then each level topic in time order, then the tach pulses.
+            comes first, then its sensor channels, then each level topic in time order, then the
+            tach pulses.
 
         Raises
         ------
@@ -285,10 +311,10 @@ class MessageBuilder:
             If the block does not follow the previous one or has another sample rate.
         """
         return [(topic, data, stamp_ns)
-                for topic, datas, stamps in self.build_batches(block, levels=levels)
+                for topic, datas, stamps in self.build_batches(block, levels=levels, state=state)
                 for data, stamp_ns in zip(datas, stamps)]
 
-    def build_batches(self, block: SimulationBlock, *, levels: bool = True,
+    def build_batches(self, block: SimulationBlock, *, levels: bool = True, state: bool = True,
                       ) -> list[tuple[str, list[bytes], list[int]]]:
         """The messages of :meth:`build`, in the same order, grouped by topic:
         ``(topic, datas, stamps_ns)`` per topic with messages in this block."""
@@ -302,7 +328,10 @@ class MessageBuilder:
         if len(block) == 0:
             return []
         stamp_ns = self.sample_stamp_ns(block.start_index)
-        batches = [(BLOCK_TOPIC, [self._block_cdr.encode(block.columns, stamp_ns)], [stamp_ns])]
+        batches = [(BLOCK_TOPIC, [self._block_cdr.encode(block.columns, stamp_ns)], [stamp_ns])] \
+            if state else []
+        batches.append((SENSOR_TOPIC, [self._sensor_cdr.encode(block.columns[:, _SENSOR_COLUMNS],
+                                                               stamp_ns)], [stamp_ns]))
         positions, pulses_ns = self._pulses(block)
         if levels:
             revolutions = self._levels.add(block.columns, positions)

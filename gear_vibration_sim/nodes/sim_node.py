@@ -43,6 +43,7 @@ from gear_vibration_sim.messages.topics import (
     BURST_S,
     DIAGNOSTICS_TOPIC,
     LEVEL_TOPICS,
+    SENSOR_TOPIC,
     TRUTH_TOPIC,
     MessageBuilder,
     topic_layout,
@@ -192,7 +193,8 @@ class SimNode(Node):
         self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.get_logger().info(
             f"{self.gearbox_name}: {self.block_samples} samples x {sample_rate_hz:g} Hz per block "
-            f"on {self._topic_publishers[BLOCK_TOPIC].topic_name}, seed {self.seed}")
+            f"on {self._topic_publishers[SENSOR_TOPIC].topic_name} (and the whole state on "
+            f"{self._topic_publishers[BLOCK_TOPIC].topic_name} while subscribed), seed {self.seed}")
 
     # -- parameters -----------------------------------------------------------------------------
     def _declare(self, name: str, default: Any, description: str, *, read_only: bool = False,
@@ -361,9 +363,10 @@ class SimNode(Node):
                 self._block_timer.reset()
             return
         due = blocks_due(tick_ns - self._start_ns, self._rate, self.block_samples) - self.blocks_published
-        # The level topics are derived for dashboards: computed and published only while
-        # subscribed (a volatile message no subscription has matched reaches nobody).
-        unheard = {topic for topic in LEVEL_TOPICS
+        # The whole state and the level topics are built and published only while subscribed
+        # (a volatile message no subscription has matched reaches nobody); the sensor stream,
+        # what the monitors read, always.
+        unheard = {topic for topic in (BLOCK_TOPIC, *LEVEL_TOPICS)
                    if self._topic_publishers[topic].get_subscription_count() == 0}
         for _ in range(min(due, self._max_blocks_per_tick)):
             block = self._next_block()
@@ -371,7 +374,8 @@ class SimNode(Node):
             for truth in self._due_truth:
                 self._topic_publishers[TRUTH_TOPIC].publish(encode_diagnostic_array(truth))
             self._due_truth.clear()
-            for topic, msg, _ in self._builder.build(block, levels=len(unheard) < len(LEVEL_TOPICS)):
+            for topic, msg, _ in self._builder.build(block, state=BLOCK_TOPIC not in unheard,
+                                                     levels=not unheard.issuperset(LEVEL_TOPICS)):
                 if topic not in unheard:
                     self._topic_publishers[topic].publish(msg)
             self.blocks_published += 1

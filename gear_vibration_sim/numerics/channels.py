@@ -60,6 +60,15 @@ MEASURED_CHANNELS: tuple[str, ...] = tuple(
 ) + VELOCITY_NAMES
 CHANNEL_INDEX: dict[str, int] = {name: i for i, name in enumerate(CHANNEL_NAMES)}
 
+#: What an installation measures, in the order of ``CHANNEL_NAMES``: the acquisition's sample index
+#: and time, the shaft angle (the encoder or the tach's interpolation of it) and one accelerometer
+#: on each shaft's bearing housing along the line of action, where the mesh force acts (the
+#: paper's y direction). The sensor stream (``vibration/sensors``) carries these; the block stream
+#: carries the model's whole state. Five float64 channels keep a block of the default rate in one
+#: DDS fragment (64 kB).
+SENSOR_CHANNELS: tuple[str, ...] = (
+    "sample_index", "time_s", "pinion_angle_rad", "pinion_y_acc_m_s2", "gear_y_acc_m_s2")
+
 
 def channel(name: str) -> Channel:
     """Look a channel up by name; raises ``KeyError`` naming the known channels."""
