@@ -23,7 +23,7 @@ from gear_monitor.detection.baseline import Baseline
 from gear_monitor.detection.detector import DetectorConfig
 from gear_monitor.detection.pipeline import StreamMonitor
 from gear_monitor.messages.status import reported_operating_point
-from gear_monitor.offline.analysis import RecordingError, analyze_recording, learn_baseline
+from gear_monitor.offline.analysis import RecordingError, analyze_recording, find_block_topic, learn_baseline
 from gear_vibration_sim.bag.indexed import recorded_messages
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.bag.writer import BagWriter
@@ -31,6 +31,7 @@ from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
 from gear_vibration_sim.messages.diagnostics import diagnostics_message
 from gear_vibration_sim.messages.run_writer import McapRunWriter, write_mcap
+from gear_vibration_sim.messages.topics import SENSOR_TOPIC, MessageBuilder
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
@@ -47,6 +48,7 @@ REVOLUTION_S = 0.025
 HOP_S = 5 * REVOLUTION_S
 ONSET_S = 4.0
 BLOCKS = "/gb_offline/vibration/block"
+SENSORS = "/gb_offline/vibration/sensors"
 
 
 @pytest.fixture(scope="module")
@@ -69,10 +71,19 @@ def files(tmp_path_factory):
     return dict(directory=directory, healthy=healthy, cracked=cracked, baseline=baseline)
 
 
+def test_the_sensor_stream_and_the_block_stream_give_the_same_verdicts(files):
+    baseline = Baseline.load(files["baseline"])
+    from_sensors = analyze_recording(files["cracked"], CONFIG, baseline=baseline)
+    from_blocks = analyze_recording(files["cracked"], CONFIG, baseline=baseline, topic=BLOCKS)
+    assert (from_sensors.topic, from_blocks.topic) == (SENSORS, BLOCKS)
+    assert from_sensors.windows == from_blocks.windows and from_sensors.windows
+    assert from_sensors.transitions == from_blocks.transitions
+
+
 def test_analysis_of_a_cracked_recording_raises_error_right_after_the_onset(files):
     baseline = Baseline.load(files["baseline"])
     analysis = analyze_recording(files["cracked"], CONFIG, baseline=baseline)
-    assert analysis.topic == BLOCKS and analysis.gearbox == "gb_offline"
+    assert analysis.topic == SENSORS and analysis.gearbox == "gb_offline"
     assert analysis.blocks == 120 and analysis.samples == round(6 * DEFAULT_SAMPLE_RATE_HZ)
     transitions = analysis.transitions
     assert [(t.previous, t.level) for t in transitions] == [(AlarmLevel.OK, AlarmLevel.ERROR)]
@@ -91,7 +102,7 @@ def test_cli_json_lists_every_window_and_transition_and_plot_is_written(files):
         capture_output=True, text=True, timeout=120)
     assert completed.returncode == 0, completed.stderr
     report = json.loads(completed.stdout)
-    assert report["topic"] == BLOCKS and report["gearbox"] == "gb_offline"
+    assert report["topic"] == SENSORS and report["gearbox"] == "gb_offline"
     assert report["baseline"]["source"] == str(files["baseline"])
     assert report["config"]["window_revolutions"] == 10     # taken from the baseline file
     windows = report["windows"]
@@ -203,10 +214,22 @@ def _only_diagnostics(path):
                   diagnostics_message(0, "gearbox", DiagnosticStatus.OK, "status", {}), 0)
 
 
+def _only_sensors(path):
+    """A recording of 0.2 s of one gearbox's sensor stream and nothing else."""
+    engine = StreamingEngine(load_gear_pair(), seed=3)
+    builder = MessageBuilder.for_engine(engine, "gb_offline", 0)
+    with BagWriter(path) as bag:
+        bag.add_topic(SENSORS, PointCloud2)
+        for _ in range(4):
+            for topic, data, stamp_ns in builder.build(engine.advance(1280), state=False, levels=False):
+                if topic == SENSOR_TOPIC:
+                    bag.write(SENSORS, data, stamp_ns)
+
+
 @pytest.mark.parametrize("case, words", [
     ("missing", ["does not exist"]),
     ("not_mcap", ["not an MCAP file"]),
-    ("no_block_topic", ["no vibration/block topic", "/diagnostics"]),
+    ("no_block_topic", ["no vibration/sensors or vibration/block topic", "/diagnostics"]),
     ("mismatched_baseline", ["window_revolutions", "20", "10"]),
     ("corrupt_baseline", ["baseline file", "not a readable"]),
     ("short_for_baseline", ["too short for a baseline"]),
@@ -241,8 +264,15 @@ def test_bad_inputs_exit_with_a_clear_message(files, tmp_path, capsys, case, wor
 
 def test_recording_without_blocks_or_operating_point_raises_typed_errors(files, tmp_path):
     _only_diagnostics(tmp_path / "diagnostics_only.mcap")
-    with pytest.raises(RecordingError, match="no vibration/block topic"):
+    with pytest.raises(RecordingError, match="no vibration/sensors or vibration/block topic"):
         analyze_recording(tmp_path / "diagnostics_only.mcap", CONFIG)
+    sensors_only = tmp_path / "sensors_only.mcap"
+    _only_sensors(sensors_only)
+    with BagReader(sensors_only) as reader:
+        assert find_block_topic(reader, channel="pinion_y_acc_m_s2") == SENSORS
+        assert find_block_topic(reader) == SENSORS          # any channel: the block, else the sensors
+        with pytest.raises(RecordingError, match="no vibration/block topic"):
+            find_block_topic(reader, channel="mesh_force_N")    # not a sensor channel
     with pytest.raises(RecordingError, match="no topic /elsewhere/vibration/block"):
         analyze_recording(files["cracked"], CONFIG, topic="/elsewhere/vibration/block")
     with pytest.raises(RecordingError, match="no operating point for gearbox 'nobody'"):

@@ -93,7 +93,7 @@ def test_analyze_names_the_topic_choices_and_says_why_no_window(recordings, caps
     fleet = str(recordings["fleet"])
     assert main(["analyze", fleet, *WINDOW]) == 2
     err = capsys.readouterr().err
-    assert "--topic" in err and "/gb1/vibration/block" in err and "/gb2/vibration/block" in err
+    assert "--topic" in err and "/gb1/vibration/sensors" in err and "/gb2/vibration/sensors" in err
     assert len(err.strip().splitlines()) == 1
     # 1.2 s of gb2 (48 revolutions): too short for its baseline; the output says so instead of "None" levels.
     assert main(["analyze", fleet, *WINDOW, "--topic", "/gb2/vibration/block"]) == 0
@@ -101,7 +101,8 @@ def test_analyze_names_the_topic_choices_and_says_why_no_window(recordings, caps
     assert "None" not in out
     assert re.search(r"no window judged: the baseline was not learned: \d+ of 60 revolutions of gb2", out), out
     assert main(["analyze", fleet, *WINDOW, "--topic", "/gb3/vibration/block"]) == 2
-    assert "block topics (--topic): /gb1/vibration/block, /gb2/vibration/block" in capsys.readouterr().err
+    assert ("block topics (--topic): /gb1/vibration/block, /gb1/vibration/sensors, /gb2/vibration/block, "
+            "/gb2/vibration/sensors") in capsys.readouterr().err
 
 
 NO_MATPLOTLIB = "import sys; sys.modules['matplotlib'] = None; from {module} import main; sys.exit(main({args!r}))"

@@ -75,6 +75,7 @@ def _size(n_bytes: int) -> str:
 def _run_info(options: argparse.Namespace, argv: Sequence[str]) -> int:
     from gear_vibration_sim.bag.errors import BagTruncatedError
     from gear_vibration_sim.bag.reader import BagReader
+    from gear_vibration_sim.messages.topics import BLOCK_TOPIC, SENSOR_TOPIC
     try:
         reader = BagReader(options.file, recover=options.recover)
     except BagTruncatedError as error:
@@ -97,7 +98,7 @@ def _run_info(options: argparse.Namespace, argv: Sequence[str]) -> int:
         for message in reader.messages(deserialize=False):
             span = spans.setdefault(message.topic, [message.log_time_ns, message.log_time_ns])
             span[0], span[1] = min(span[0], message.log_time_ns), max(span[1], message.log_time_ns)
-        blocks = [spans[name][0] for name in spans if name.endswith("vibration/block")]
+        blocks = [spans[name][0] for name in spans if name.endswith((BLOCK_TOPIC, SENSOR_TOPIC))]
         if blocks and (lead_s := (min(blocks) - reader.start_time_ns) / 1e9) >= 1.0:
             print(f"           of which {lead_s:.1f} s before the first block (the nodes "
                   f"starting; the simulator compiles its kernels on a first run), "

@@ -132,7 +132,8 @@ def _add_detector_arguments(parser: argparse.ArgumentParser) -> None:
                                 "(default: the simulator's statuses on /diagnostics)")
     recording.add_argument("--torque-Nm", type=float, metavar="NM",
                            help="pinion torque of the whole recording, with --speed-rpm")
-    recording.add_argument("--topic", help="block topic (default: the only .../vibration/block)")
+    recording.add_argument("--topic", help="block topic (default: the only .../vibration/sensors, else the "
+                           "only .../vibration/block)")
     recording.add_argument("--gearbox",
                            help="gearbox whose status gives the operating point (default: the "
                                 "blocks' frame_id)")

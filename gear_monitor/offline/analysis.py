@@ -1,8 +1,9 @@
 """Offline crack analysis of MCAP recordings, and baselines learned from healthy recordings.
 
 The recording is judged by the node's own code (:class:`gear_monitor.detection.pipeline.StreamMonitor`
-around :class:`~gear_monitor.detection.detector.CrackDetector`): the blocks of the ``vibration/block``
-topic in recorded order, under the operating point of the simulator's statuses recorded on
+around :class:`~gear_monitor.detection.detector.CrackDetector`): the blocks of the ``vibration/sensors``
+topic (``vibration/block`` if the recording has no sensor stream, or the channel is not a
+sensor's: :func:`find_block_topic`) in recorded order, under the operating point of the simulator's statuses recorded on
 ``/diagnostics`` (or one given by the caller). The differences from a live run: samples are fed
 to the detector half a second at a time (same verdicts, half the cost) and nothing is lost in
 transport.
@@ -37,7 +38,7 @@ from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.messages.block_cdr import decode_block
 from gear_vibration_sim.messages.diagnostics import diagnostic_name
-from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC
+from gear_vibration_sim.messages.topics import BLOCK_TOPIC, DIAGNOSTICS_TOPIC, SENSOR_TOPIC, stream_topic
 from gear_vibration_sim.numerics.limits import DEFAULT_SAMPLE_RATE_HZ
 from gear_vibration_sim.units import NS_PER_S
 
@@ -48,8 +49,13 @@ class RecordingError(MonitorError):
     """A recording cannot be analysed: no block topic, no operating point, too short..."""
 
 
-def find_block_topic(reader: BagReader, topic: str | None = None) -> str:
-    """The block topic of a recording: ``topic`` if given, else the only ``.../vibration/block``.
+def find_block_topic(reader: BagReader, topic: str | None = None, channel: str | None = None) -> str:
+    """The block topic of a recording: ``topic`` if given, else its only stream of ``channel``.
+
+    With ``channel`` a sensor channel, the only ``.../vibration/sensors`` (a quarter of the bytes
+    to read), else the only ``.../vibration/block``; with ``channel`` another channel, the only
+    ``.../vibration/block``; without ``channel`` (a detector that may read any channel), the only
+    ``.../vibration/block``, else the only ``.../vibration/sensors``.
 
     Raises
     ------
@@ -57,17 +63,25 @@ def find_block_topic(reader: BagReader, topic: str | None = None) -> str:
         If there is no such topic, several (without ``topic``), or it is not a PointCloud2.
     """
     topics = reader.topics
+    if channel is None:
+        streams: tuple[str, ...] = (BLOCK_TOPIC, SENSOR_TOPIC)
+    else:
+        streams = (SENSOR_TOPIC, BLOCK_TOPIC) if stream_topic(channel) == SENSOR_TOPIC else (BLOCK_TOPIC,)
+
+    def streams_of(suffix: str) -> list[str]:
+        return sorted(name for name in topics if name.rstrip("/").endswith(suffix))
+
     if topic is None:
-        candidates = sorted(name for name in topics if name.rstrip("/").endswith(BLOCK_TOPIC))
+        candidates = next((found for found in map(streams_of, streams) if found), [])
         if not candidates:
-            raise RecordingError(f"{reader.path} has no {BLOCK_TOPIC} topic (topics: "
+            raise RecordingError(f"{reader.path} has no {' or '.join(streams)} topic (topics: "
                                  f"{', '.join(sorted(topics)) or 'none'})")
         if len(candidates) > 1:
             raise RecordingError(f"{reader.path} has several block topics; choose one with "
                                  f"--topic: {', '.join(candidates)}")
         topic = candidates[0]
     if topic not in topics:
-        blocks = sorted(name for name in topics if name.rstrip("/").endswith(BLOCK_TOPIC))
+        blocks = sorted(name for suffix in (BLOCK_TOPIC, SENSOR_TOPIC) for name in streams_of(suffix))
         raise RecordingError(f"{reader.path} has no topic {topic}; its block topics (--topic): "
                              f"{', '.join(blocks) or 'none'}")
     if topics[topic].type_name != _BLOCK_TYPE:
@@ -284,7 +298,8 @@ def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = N
     operating_point : OperatingPoint, optional
         Operating point of the whole recording; default: the simulator's recorded statuses.
     topic : str, optional
-        Block topic (default: the recording's only ``.../vibration/block``).
+        Block topic (default: the recording's only stream of the monitored channel,
+        :func:`find_block_topic`).
     gearbox : str, optional
         Gearbox whose status gives the operating point (default: the blocks' ``frame_id``).
     recover : bool
@@ -306,7 +321,7 @@ def analyze_recording(path: str | os.PathLike, config: DetectorConfig | None = N
     started = time.perf_counter()
     config = DetectorConfig() if config is None else config
     with BagReader(path, recover=recover) as reader:
-        topic = find_block_topic(reader, topic)
+        topic = find_block_topic(reader, topic, config.channel)
         statuses_recorded = DIAGNOSTICS_TOPIC in reader.topics
     if operating_point is None and not statuses_recorded:
         raise RecordingError(f"{path} has no {DIAGNOSTICS_TOPIC} topic to take the operating "
