@@ -1,9 +1,10 @@
 """The dashboard in a real browser (Debian's chromium, driven by Playwright) on real ROS processes.
 
-* ``test_page_shows_exactly_what_was_published``: a test publisher sends known blocks (a 1 kHz
-  sinusoid of amplitude 2.5 with a 7.25 spike per block, shaft at 40 Hz), a known indicator
-  window, alarm and simulator status; the page's numbers must be those values, and no WebSocket
-  frame may carry the raw samples.
+* ``test_page_shows_exactly_what_was_published``: a test publisher sends known blocks on the
+  block stream only, as a simulator from before the sensor stream did (the dashboard reads it once
+  no sensor stream has come): a 1 kHz sinusoid of amplitude 2.5 with a 7.25 spike per block,
+  shaft at 40 Hz; and a known indicator window, alarm and simulator status. The page's numbers
+  must be those values, and no WebSocket frame may carry the raw samples.
 * ``TestCrack``: a simulator grows a crack (1.5 mm, then 2.0 mm) under a monitor that learns its
   baseline live; the page's tile goes WARN, then ERROR, each within 1 s of the alarm message's
   receipt by an independent subscriber; the canvases are drawn; the tile's numbers are published
