@@ -13,9 +13,9 @@ status. Every message is taken as raw CDR and read without rclpy message objects
 :func:`~gear_vibration_sim.messages.block_cdr.decode_block`). A gearbox's blocks (its sensor
 stream, or its block stream if the channel shown is not a sensor's or no sensor stream is
 published) are subscribed to while the baseline average shown is learned from the stream's start,
-and after that only while a page shows that gearbox. The web server (:mod:`gear_monitor.dashboard.server`) runs in a
-thread of this process and reads what the callbacks store in a
-:class:`~gear_monitor.dashboard.fleet.Fleet`.
+and after that only while a page shows that gearbox. The web server
+(:mod:`gear_monitor.dashboard.server`) runs in a thread of this process and reads what the
+callbacks store in a :class:`~gear_monitor.dashboard.fleet.Fleet`.
 """
 
 from __future__ import annotations

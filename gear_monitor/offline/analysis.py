@@ -1,12 +1,12 @@
 """Offline crack analysis of MCAP recordings, and baselines learned from healthy recordings.
 
 The recording is judged by the node's own code (:class:`gear_monitor.detection.pipeline.StreamMonitor`
-around :class:`~gear_monitor.detection.detector.CrackDetector`): the blocks of the ``vibration/sensors``
-topic (``vibration/block`` if the recording has no sensor stream, or the channel is not a
-sensor's: :func:`find_block_topic`) in recorded order, under the operating point of the simulator's statuses recorded on
-``/diagnostics`` (or one given by the caller). The differences from a live run: samples are fed
-to the detector half a second at a time (same verdicts, half the cost) and nothing is lost in
-transport.
+around :class:`~gear_monitor.detection.detector.CrackDetector`): the blocks of the
+``vibration/sensors`` topic (``vibration/block`` if the recording has no sensor stream or the
+channel is not a sensor's: :func:`find_block_topic`) in recorded order, under the operating point
+of the simulator's statuses recorded on ``/diagnostics`` (or one given by the caller). The
+differences from a live run: samples are fed to the detector half a second at a time (same
+verdicts, half the cost) and nothing is lost in transport.
 
 Reading: the blocks and statuses are cut out of their chunks through the message indexes
 (:func:`gear_vibration_sim.bag.indexed.recorded_messages`) and decoded straight from their CDR
