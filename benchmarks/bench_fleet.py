@@ -30,7 +30,9 @@ the last recorded block's number or the monitor's count if higher), received (th
 and the stream gaps the monitors saw (a block lost mid-stream is one; those published before
 a monitor had matched its simulator are not); and
 whether every cracked gearbox alarmed (WARN or ERROR after the onset) and no healthy one did.
-``--plot FILE.png`` draws CPU against N (needs matplotlib).
+``--plot FILE.png`` draws CPU against N (needs matplotlib). ``--block-duration-s S`` sets every
+simulator's block duration (fewer, longer messages for the same samples) and ``--block-depth D``
+its block history.
 
     python benchmarks/bench_fleet.py --gearboxes 1 2 4 8 16 --seconds 30 --plot fleet.png
     python benchmarks/bench_fleet.py --monitor-processes 1
