@@ -25,6 +25,7 @@ from gear_vibration_sim.messages.topics import (
     BLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
     LEVEL_TOPICS,
+    SENSOR_FALLBACK_S,
     SENSOR_TOPIC,
     TACH_TOPIC,
     BlockSequenceError,
@@ -33,6 +34,7 @@ from gear_vibration_sim.messages.topics import (
     Vector3StampedCdr,
     level_topic,
     published_topics,
+    stream_to_read,
     stream_topic,
     topic_layout,
 )
@@ -124,6 +126,14 @@ def test_sensor_message_holds_the_sensor_channels_of_the_block_in_one_dds_fragme
     assert {"pinion_angle_rad", "pinion_y_acc_m_s2"} <= set(SENSOR_CHANNELS)
     assert stream_topic("pinion_y_acc_m_s2") == SENSOR_TOPIC
     assert stream_topic("mesh_force_N") == BLOCK_TOPIC
+
+
+def test_a_reader_falls_back_to_the_block_stream_only_for_a_sensor_channel_without_sensors():
+    wait = SENSOR_FALLBACK_S
+    assert stream_to_read("pinion_y_acc_m_s2", sensors_published=False, sensorless_s=wait) == BLOCK_TOPIC
+    assert stream_to_read("gear_y_acc_m_s2", sensors_published=False, sensorless_s=0.99 * wait) == SENSOR_TOPIC
+    assert stream_to_read("pinion_y_acc_m_s2", sensors_published=True, sensorless_s=10 * wait) == SENSOR_TOPIC
+    assert stream_to_read("mesh_force_N", sensors_published=True, sensorless_s=0.0) == BLOCK_TOPIC
 
 
 def test_without_the_state_only_the_block_message_is_left_out(engine_blocks):

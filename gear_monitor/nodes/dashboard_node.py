@@ -52,9 +52,8 @@ from gear_vibration_sim.messages.diagnostics_cdr import (
 from gear_vibration_sim.messages.topics import (
     BLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
-    SENSOR_FALLBACK_S,
     SENSOR_TOPIC,
-    stream_topic,
+    stream_to_read,
 )
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.nodes.parameters import descriptor, integers_as_doubles
@@ -246,15 +245,14 @@ class DashboardNode(Node):
                 self.destroy_subscription(self._block_subscriptions.pop(namespace))
 
     def _stream_of(self, namespace: str, now: float) -> str | None:
-        """The stream of ``namespace`` to read: its sensor stream if it carries the channel shown
-        and is published; its block stream if the channel is not a sensor's, or once no sensor
-        stream has been published for ``SENSOR_FALLBACK_S`` since the gearbox was found (a
-        simulator or a recording from before the sensor stream); until then none."""
-        topic = stream_topic(self.fleet.config.channel)
-        if topic == SENSOR_TOPIC and self.count_publishers(f"{namespace}/{SENSOR_TOPIC}") == 0:
-            if now - self._found_s[namespace] < SENSOR_FALLBACK_S:
-                return None
-            topic = BLOCK_TOPIC
+        """The stream of ``namespace`` to read (``topics.stream_to_read``, counting the time
+        without a sensor stream from when the gearbox was found), or none while its sensor
+        stream, not yet published, may still come."""
+        sensors = self.count_publishers(f"{namespace}/{SENSOR_TOPIC}") > 0
+        topic = stream_to_read(self.fleet.config.channel, sensors_published=sensors,
+                               sensorless_s=now - self._found_s[namespace])
+        if topic == SENSOR_TOPIC and not sensors:
+            return None                 # not published yet: wait for it, or for the fallback
         return f"{namespace}/{topic}"
 
     def _block_callback(self, namespace: str):

@@ -63,6 +63,7 @@ from gear_vibration_sim.messages.topics import (
     SENSOR_FALLBACK_S,
     SENSOR_TOPIC,
     Vector3StampedCdr,
+    stream_to_read,
     stream_topic,
 )
 from gear_vibration_sim.model.params import load_gear_pair
@@ -139,7 +140,7 @@ class MonitorNode(Node):
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, **reliable))
         # Raw: a block is decoded from its CDR bytes without building an rclpy message first.
         self._block_qos = volatile
-        self._sensorless_checks = 0
+        self._sensorless_since: float | None = None    # since when only a block stream is published
         self._block_subscription = self._subscribe_blocks(stream_topic(config.channel))
         # Raw: every status of the fleet arrives here, for every monitor of a process; only the
         # messages that hold this gearbox's simulator status (its name, NUL-terminated in the
@@ -399,27 +400,31 @@ class MonitorNode(Node):
         self._block_topic = topic
         return self.create_subscription(PointCloud2, topic, self._on_block, self._block_qos, raw=True)
 
-    def _follow_stream(self) -> None:
+    def _follow_stream(self, now: float) -> None:
         """Read the sensor stream when it carries the monitored channel, but the block stream
         while only that one is published (a simulator or a recording from before the sensor
-        stream), and back when the sensors appear."""
-        wanted = stream_topic(self._monitor.detector.config.channel)
-        if (wanted == SENSOR_TOPIC and self.count_publishers(SENSOR_TOPIC) == 0
-                and self.count_publishers(BLOCK_TOPIC) > 0):
-            self._sensorless_checks += 1
-            if self._sensorless_checks * _CHECK_PERIOD_S >= SENSOR_FALLBACK_S:
-                wanted = BLOCK_TOPIC
-        else:
-            self._sensorless_checks = 0
-        if wanted != self._block_topic:
+        stream), and back when the sensors appear (``topics.stream_to_read``)."""
+        channel = self._monitor.detector.config.channel
+        if (self._block_topic == stream_topic(channel) and self._last_block_s is not None
+                and now - self._last_block_s < SENSOR_FALLBACK_S):
+            self._sensorless_since = None        # its own stream flows: nothing to look up
+            return
+        sensors = self.count_publishers(SENSOR_TOPIC) > 0
+        if sensors or self.count_publishers(BLOCK_TOPIC) == 0:
+            self._sensorless_since = None
+        elif self._sensorless_since is None:
+            self._sensorless_since = now
+        topic = stream_to_read(channel, sensors_published=sensors, sensorless_s=(
+            0.0 if self._sensorless_since is None else now - self._sensorless_since))
+        if topic != self._block_topic:
             self.destroy_subscription(self._block_subscription)
-            self._block_subscription = self._subscribe_blocks(wanted)
+            self._block_subscription = self._subscribe_blocks(topic)
             self.get_logger().info(f"reading {self._block_subscription.topic_name}")
 
     def _check_stream(self) -> None:
         """Publish STALE as soon as the stream stops, and a status at least every second."""
-        self._follow_stream()
         now = time.monotonic()
+        self._follow_stream(now)
         state = self._stream_state(now)
         became_stale = state == "stale" and self._state != "stale"
         self._state = state

@@ -117,6 +117,16 @@ def stream_topic(channel: str) -> str:
     return SENSOR_TOPIC if channel in SENSOR_CHANNELS else BLOCK_TOPIC
 
 
+def stream_to_read(channel: str, *, sensors_published: bool, sensorless_s: float) -> str:
+    """The stream a live reader of ``channel`` reads: :func:`stream_topic`, except the block stream
+    once a gearbox has published no sensor stream for :data:`SENSOR_FALLBACK_S` while it published
+    its block stream (``sensorless_s``: for how long so far)."""
+    topic = stream_topic(channel)
+    if topic == SENSOR_TOPIC and not sensors_published and sensorless_s >= SENSOR_FALLBACK_S:
+        return BLOCK_TOPIC
+    return topic
+
+
 @dataclass(frozen=True)
 class TopicSpec:
     """One published topic: relative (or absolute) name, message class and offered QoS."""
@@ -328,8 +338,9 @@ class MessageBuilder:
         if len(block) == 0:
             return []
         stamp_ns = self.sample_stamp_ns(block.start_index)
-        batches = [(BLOCK_TOPIC, [self._block_cdr.encode(block.columns, stamp_ns)], [stamp_ns])] \
-            if state else []
+        batches = []
+        if state:
+            batches.append((BLOCK_TOPIC, [self._block_cdr.encode(block.columns, stamp_ns)], [stamp_ns]))
         batches.append((SENSOR_TOPIC, [self._sensor_cdr.encode(block.columns[:, _SENSOR_COLUMNS],
                                                                stamp_ns)], [stamp_ns]))
         positions, pulses_ns = self._pulses(block)
