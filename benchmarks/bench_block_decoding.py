@@ -51,10 +51,10 @@ def main() -> None:
     from gear_vibration_sim.model.params import load_gear_pair
     from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
     from gear_vibration_sim.numerics.engine import StreamingEngine
-    from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
+    from gear_vibration_sim.numerics.limits import samples_per_block
 
     engine = StreamingEngine(load_gear_pair(), seed=1)
-    samples = round(engine.sample_rate * DEFAULT_BLOCK_DURATION_S)
+    samples = samples_per_block(engine.sample_rate)
     engine.advance(samples)                   # compile / load the kernels first
     block = engine.advance(samples)
     full = BlockCdrEncoder("gearbox1", CHANNEL_NAMES).encode(block.columns, 10**9)

@@ -24,7 +24,12 @@ from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
 from gear_vibration_sim.numerics import kernel, simulate
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_BLOCK_DURATION_S,
+    DEFAULT_SPEED_RPM,
+    DEFAULT_TORQUE_NM,
+    samples_per_block,
+)
 from gear_vibration_sim.numerics.mesh_tables import MeshTables
 from gear_vibration_sim.numerics.operating import DEMO_PROFILE
 
@@ -35,7 +40,7 @@ REPEATS = 5
 
 def _block(engine: StreamingEngine) -> int:
     """Samples of one 50 ms block at the engine's output rate."""
-    return round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate)
+    return samples_per_block(engine.sample_rate)
 
 
 def engine_rtf(pair, **options) -> float:

@@ -42,9 +42,10 @@ from gear_vibration_sim.numerics.limits import (
     DEFAULT_BLOCK_DURATION_S,
     DEFAULT_SAMPLE_RATE_HZ,
     DEFAULT_SPEED_RPM,
+    samples_per_block,
 )
 
-BLOCK_SAMPLES = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)
+BLOCK_SAMPLES = samples_per_block(DEFAULT_SAMPLE_RATE_HZ)
 CHANNELS = 18
 BLOCK_RATE_HZ = 1.0 / DEFAULT_BLOCK_DURATION_S
 #: One level message per topic and revolution at the default speed (a multiple of the block rate).

@@ -43,10 +43,10 @@ from sensor_msgs.msg import PointCloud2
 from gear_vibration_sim.messages.topics import MessageBuilder, fleet_namespace, topic_layout
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, samples_per_block
 gearboxes, stream = int(sys.argv[1]), sys.argv[2]
 engine = StreamingEngine(load_gear_pair(None), seed=1)
-block = engine.advance(round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
+block = engine.advance(samples_per_block(engine.sample_rate))
 payload = next(data for topic, data, _ in MessageBuilder.for_engine(engine, "gearbox1", 0).build(block)
                if topic == stream)
 qos = next(spec.qos for spec in topic_layout(engine.sample_rate, len(block)) if spec.name == stream)

@@ -40,9 +40,9 @@ from gear_vibration_sim.messages.topics import BLOCK_TOPIC, MessageBuilder
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import (
-    DEFAULT_BLOCK_DURATION_S,
     DEFAULT_SPEED_RPM,
     DEFAULT_TORQUE_NM,
+    samples_per_block,
 )
 from gear_vibration_sim.units import NS_PER_S
 
@@ -76,7 +76,7 @@ def run_seed(pair, seed: int, duration_s: float, start_stamp_ns: int, config: De
     engine = StreamingEngine(pair, seed=seed)  # the node's defaults: speed, torque, noise
     builder = MessageBuilder.for_engine(engine, f"gearbox{seed}", start_stamp_ns)
     monitor = StreamMonitor(config, operating_point=OPERATING_POINT, hold_until_verdict=True)
-    block_samples = round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate)
+    block_samples = samples_per_block(engine.sample_rate)
     total = round(duration_s * engine.sample_rate)
     directions = np.array(INDICATOR_DIRECTIONS, dtype=float)
     z, values, ends, transitions = [], [], [], []

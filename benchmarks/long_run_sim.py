@@ -23,10 +23,13 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2
 
 from gear_vibration_sim.messages.block_msg import msg_to_block
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_SAMPLE_RATE_HZ,
+    samples_per_block,
+)
 
 RATE_HZ = round(DEFAULT_SAMPLE_RATE_HZ)          # the node runs at its defaults
-BLOCK_SAMPLES = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)
+BLOCK_SAMPLES = samples_per_block(DEFAULT_SAMPLE_RATE_HZ)
 
 
 def main() -> None:

@@ -20,13 +20,13 @@ from gear_vibration_sim.messages.run_writer import McapRunWriter
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, samples_per_block
 
 
 def record(path: Path, seconds: float, seed: int, onset_s: float | None = None, depth_mm: float = 0.0) -> None:
     """One recording; the crack is set between the blocks at ``onset_s`` (rounded to a block)."""
     engine = StreamingEngine(load_gear_pair(), seed=seed)
-    block = round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate)
+    block = samples_per_block(engine.sample_rate)
     onset_block = None if onset_s is None else round(onset_s / DEFAULT_BLOCK_DURATION_S)
     with McapRunWriter(path, engine, overwrite=True) as writer:
         for k in range(round(seconds / DEFAULT_BLOCK_DURATION_S)):

@@ -7,9 +7,13 @@ from pathlib import Path
 from gear_vibration_sim.messages.run_writer import McapRunWriter
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_BLOCK_DURATION_S,
+    DEFAULT_SAMPLE_RATE_HZ,
+    samples_per_block,
+)
 
-BLOCK = round(DEFAULT_BLOCK_DURATION_S * DEFAULT_SAMPLE_RATE_HZ)
+BLOCK = samples_per_block(DEFAULT_SAMPLE_RATE_HZ)
 BLOCKS_PER_S = round(1.0 / DEFAULT_BLOCK_DURATION_S)
 
 

@@ -19,7 +19,12 @@ from gear_monitor.detection.baseline import OperatingPoint
 from gear_monitor.detection.detector import CrackDetector, DetectorConfig
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_BLOCK_DURATION_S,
+    DEFAULT_SPEED_RPM,
+    DEFAULT_TORQUE_NM,
+    samples_per_block,
+)
 from gear_vibration_sim.numerics.operating import OperatingProfile
 
 CONFIG = DetectorConfig()                       # the defaults: pinion_y_acc_m_s2
@@ -27,7 +32,7 @@ BLOCKS_PER_S = round(1.0 / DEFAULT_BLOCK_DURATION_S)
 
 
 def run(engine: StreamingEngine, detector: CrackDetector, seconds: float) -> list[AlarmTransition]:
-    block_size = round(engine.sample_rate * DEFAULT_BLOCK_DURATION_S)
+    block_size = samples_per_block(engine.sample_rate)
     point = OperatingPoint(engine.speed_rpm, engine.torque_Nm)
     alarms = []
     for _ in range(round(seconds * BLOCKS_PER_S)):

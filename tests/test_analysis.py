@@ -40,6 +40,7 @@ from gear_vibration_sim.numerics.limits import (
     DEFAULT_SAMPLE_RATE_HZ,
     DEFAULT_SPEED_RPM,
     DEFAULT_TORQUE_NM,
+    samples_per_block,
 )
 
 CONFIG = DetectorConfig(window_revolutions=10, hop_revolutions=5)
@@ -196,7 +197,7 @@ def test_operating_point_from_the_command_line_when_none_was_recorded(files, cap
     with BagWriter(bare) as bag:
         bag.add_topic("/vibration/block", PointCloud2)
         for i in range(40):
-            block = engine.advance(round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
+            block = engine.advance(samples_per_block(engine.sample_rate))
             stamp_ns = round(i * DEFAULT_BLOCK_DURATION_S * 10**9)
             bag.write("/vibration/block", block_to_msg(block.columns, stamp_ns, "gearbox"), stamp_ns)
     assert main(["analyze", str(bare), "--baseline", str(files["baseline"])]) == 2

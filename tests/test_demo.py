@@ -13,11 +13,14 @@ from ros_harness import ros_environment
 from rosbags.highlevel import AnyReader
 
 from gear_vibration_sim.messages.block_msg import msg_to_block
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_SAMPLE_RATE_HZ,
+    samples_per_block,
+)
 
 pytestmark = pytest.mark.ros
 
-BLOCK = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)   # samples per block
+BLOCK = samples_per_block(DEFAULT_SAMPLE_RATE_HZ)   # samples per block
 # Port 0: the dashboard takes a free port, so that a demo running elsewhere on the machine (on
 # 8765, the default) does not make this one fail.
 QUICK = ["--baseline-revolutions", "70", "--crack-onset-s", "6", "--crack-step-s", "2",

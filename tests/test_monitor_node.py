@@ -48,6 +48,7 @@ from gear_vibration_sim.numerics.limits import (
     DEFAULT_SAMPLE_RATE_HZ,
     DEFAULT_SPEED_RPM,
     DEFAULT_TORQUE_NM,
+    samples_per_block,
 )
 from gear_vibration_sim.resources import config_path
 
@@ -58,7 +59,7 @@ REVOLUTION_S = 60.0 / DEFAULT_SPEED_RPM
 HOP_S = CONFIG.hop_revolutions * REVOLUTION_S
 CRACK_ONSET_S = 6.0
 STALE_TIMEOUT_S = 1.0
-BLOCK = round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)   # samples per block
+BLOCK = samples_per_block(DEFAULT_SAMPLE_RATE_HZ)   # samples per block
 ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 VECTOR = "geometry_msgs/msg/Vector3Stamped"
 

@@ -19,13 +19,13 @@ from gear_monitor.detection.indicators import RegularComponents
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import (
-    DEFAULT_BLOCK_DURATION_S,
     DEFAULT_SPEED_RPM,
     DEFAULT_TORQUE_NM,
+    samples_per_block,
 )
 
 SAMPLE_RATE_HZ = 51_200.0  # explicit, not the default: see the module docstring
-BLOCK = round(SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)
+BLOCK = samples_per_block(SAMPLE_RATE_HZ)
 CHANNEL = "mesh_deflection_m"
 CONFIG = DetectorConfig(channel=CHANNEL, points_per_revolution=1024)
 SPEED_RPM, TORQUE_NM = DEFAULT_SPEED_RPM, DEFAULT_TORQUE_NM

@@ -41,11 +41,14 @@ from gear_vibration_sim.messages.topics import (
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES, SENSOR_CHANNELS
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, DEFAULT_SAMPLE_RATE_HZ
+from gear_vibration_sim.numerics.limits import (
+    DEFAULT_SAMPLE_RATE_HZ,
+    samples_per_block,
+)
 from gear_vibration_sim.numerics.revolution_levels import LEVEL_CHANNELS
 
 RATE = DEFAULT_SAMPLE_RATE_HZ                     # the engine's, as the node's, default output rate
-BLOCK = round(RATE * DEFAULT_BLOCK_DURATION_S)   # samples per 50 ms block
+BLOCK = samples_per_block(RATE)   # samples per 50 ms block
 START_NS = 1_700_000_000_123_456_789
 
 

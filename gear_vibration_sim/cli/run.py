@@ -28,6 +28,7 @@ from gear_vibration_sim.numerics.limits import (
     MAX_TORQUE_NM,
     MIN_SAMPLE_RATE_HZ,
     MIN_SPEED_RPM,
+    samples_per_block,
 )
 from gear_vibration_sim.shutdown import stop_on_signals
 
@@ -38,10 +39,11 @@ from .ros_args import ROS_ARGS_USAGE, check_ros_args
 PROG = "gear-sim run"
 HELP = "start the ROS 2 simulator node, publishing the vibration in real time"
 DESCRIPTION = (
-    "The ROS 2 node 'sim': the 6-DOF model run in real time, publishing <ns>/vibration/block\n"
-    f"(every channel, {1.0 / DEFAULT_BLOCK_DURATION_S:g} blocks/s of "
-    f"{round(DEFAULT_SAMPLE_RATE_HZ * DEFAULT_BLOCK_DURATION_S)} samples by default), per-revolution\n"
-    "levels on <ns>/dashboard/levels/*, <ns>/tach, /diagnostics and its true state on <ns>/sim/truth.\n"
+    "The ROS 2 node 'sim': the 6-DOF model run in real time, publishing <ns>/vibration/sensors\n"
+    f"(the accelerometers and the shaft angle, {1.0 / DEFAULT_BLOCK_DURATION_S:g} blocks/s of "
+    f"{samples_per_block(DEFAULT_SAMPLE_RATE_HZ)} samples by default),\n"
+    "and while subscribed <ns>/vibration/block (every channel) and the per-revolution levels on\n"
+    "<ns>/dashboard/levels/*; <ns>/tach, /diagnostics and its true state on <ns>/sim/truth.\n"
     "Ctrl-C or SIGTERM stop it (exit 0); a bad start-up parameter stops it with one line (exit 2).")
 
 #: The node's parameters in brief; the full table is docs/ros_interface.md. The defaults not

@@ -24,7 +24,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from gear_vibration_sim.bag.format import CHUNK_COMPRESSION
 from gear_vibration_sim.bag.writer import BagWriter
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
+from gear_vibration_sim.numerics.limits import samples_per_block
 from gear_vibration_sim.units import NS_PER_S
 from gear_vibration_sim.validation import require_int
 
@@ -156,7 +156,7 @@ def write_mcap(engine: StreamingEngine, n_samples: int, path: str | os.PathLike,
     """
     total = require_int("n_samples", n_samples, 1)
     if block_samples is None:
-        block_samples = max(1, round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
+        block_samples = samples_per_block(engine.sample_rate)
     block_samples = require_int("block_samples", block_samples, 1)
     with McapRunWriter(path, engine, frame_id=frame_id, namespace=namespace,
                        start_stamp_ns=start_stamp_ns, overwrite=overwrite) as writer:

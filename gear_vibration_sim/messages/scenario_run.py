@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.numerics.engine import StreamingEngine
-from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S
+from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, samples_per_block
 from gear_vibration_sim.numerics.scenario import RunSpec
 from gear_vibration_sim.parallel import worker_pool
 
@@ -30,7 +30,7 @@ def write_run(spec: RunSpec, path: str | os.PathLike, *, overwrite: bool = False
     """Simulate one run of a scenario into ``path``, the steps applied at block boundaries."""
     engine = StreamingEngine(load_gear_pair(), speed_rpm=spec.speed_rpm, torque_Nm=spec.torque_Nm,
                              noise_std=spec.noise_std, seed=spec.seed, profile=spec.profile)
-    block = round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate)
+    block = samples_per_block(engine.sample_rate)
     n_blocks = round(spec.duration_s / DEFAULT_BLOCK_DURATION_S)
     # (block index, action): the first block starting at or after the step's time.
     actions = sorted(

@@ -68,6 +68,7 @@ from gear_vibration_sim.numerics.limits import (
     check_speed_rpm,
     check_torque_nm,
     random_seed,
+    samples_per_block,
 )
 from gear_vibration_sim.numerics.operating import OperatingProfile
 from gear_vibration_sim.units import NS_PER_S
@@ -153,7 +154,7 @@ class SimNode(Node):
                                         self._value("cracked_tooth")),
             profile=self.operating_profile)
         self._profile = self._engine.mesh_stiffness_model.pinion_profile
-        self.block_samples = max(1, round(self._value("block_duration_s") * sample_rate_hz))
+        self.block_samples = samples_per_block(sample_rate_hz, self._value("block_duration_s"))
         self.block_duration_s = self.block_samples / sample_rate_hz
         self._rate = Fraction(sample_rate_hz)
         self._block_period_ns = round(self.block_duration_s * NS_PER_S)

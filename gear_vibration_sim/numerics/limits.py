@@ -92,6 +92,11 @@ def check_offline_duration_s(duration_s: float, sample_rate_hz: float, *,
                               f"holds at most {MAX_OFFLINE_SAMPLES} in memory)")
 
 
+def samples_per_block(sample_rate_hz: float, block_duration_s: float = DEFAULT_BLOCK_DURATION_S) -> int:
+    """Samples in one block of ``block_duration_s`` at ``sample_rate_hz`` (at least one)."""
+    return max(1, round(block_duration_s * sample_rate_hz))
+
+
 def random_seed() -> int:
     """A fresh seed in [0, MAX_SEED] for a run not given one (reported, so it can be repeated)."""
     return secrets.randbits(63)

@@ -18,7 +18,7 @@ from gear_vibration_sim.model.crack import RootCrack
 
 from .channels import CHANNEL_INDEX, CHANNEL_NAMES
 from .engine import VELOCITY_NAMES, SimulationBlock, StreamingEngine
-from .limits import DEFAULT_BLOCK_DURATION_S, check_offline_duration_s
+from .limits import check_offline_duration_s, samples_per_block
 from .run_summary import RunSummary
 
 #: Start-up transient excluded from the peak figures (the run starts at static equilibrium and
@@ -152,7 +152,7 @@ def run(engine: StreamingEngine, duration_s: float, *, block_samples: int | None
     duration_s = check_offline_duration_s(duration_s, engine.sample_rate, keep_samples=keep_samples)
     total = max(1, int(round(duration_s * engine.sample_rate)))
     if block_samples is None:
-        block_samples = max(1, round(DEFAULT_BLOCK_DURATION_S * engine.sample_rate))
+        block_samples = samples_per_block(engine.sample_rate)
     kept = total if keep_samples else 0
     # Filled in place: collecting blocks and concatenating them would hold every sample twice.
     columns = np.empty((kept, len(CHANNEL_NAMES)))
