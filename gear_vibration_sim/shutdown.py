@@ -12,10 +12,12 @@ it before anything heavy is imported.
 from __future__ import annotations
 
 import contextlib
+import gc
 import importlib
 import os
 import signal
-from typing import Iterator
+import sys
+from typing import Iterator, NoReturn
 
 
 @contextlib.contextmanager
@@ -45,12 +47,28 @@ def exit_quietly_on_signals() -> None:
         signal.signal(sig, lambda *_: os._exit(0))
 
 
-def start_quietly(module: str) -> int:
-    """Run ``module``'s ``main()`` after :func:`exit_quietly_on_signals`, importing it only then.
+def start_quietly(module: str) -> NoReturn:
+    """Run ``module``'s ``main()`` after :func:`exit_quietly_on_signals`, importing it only then,
+    and end the process with its status (:func:`end_process`).
 
     For console scripts and ``ros2 run`` executables: their entry point is imported before it is
     called, and the program's own imports (numpy, numba, rclpy) take seconds, so they are made
     here, after the guard.
     """
     exit_quietly_on_signals()
-    return importlib.import_module(module).main()
+    end_process(importlib.import_module(module).main())
+
+
+def end_process(status: int) -> NoReturn:
+    """End the process with ``status``, without the interpreter's final garbage collections.
+
+    While it clears the modules at exit, the interpreter collects garbage over every object
+    alive, and with numba's type system loaded that traversal is a noticeable part of a short
+    command's wall time (README, "Start-up"). ``gc.freeze`` moves every object to the permanent
+    generation, which those collections skip: what they would free, the end of the process
+    frees. Nothing else changes: ``atexit`` handlers run, objects are still released as their
+    modules are cleared, and the standard streams are flushed; the programs close their files
+    before they return.
+    """
+    gc.freeze()
+    sys.exit(status)

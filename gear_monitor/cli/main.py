@@ -34,7 +34,6 @@ if __name__ == "__main__":      # run as a program: a Ctrl-C during the imports 
     exit_quietly_on_signals()
 
 import argparse
-import sys
 from typing import Sequence
 
 from gear_vibration_sim.cli.commands import Command, run_command_line
@@ -145,4 +144,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from gear_vibration_sim.shutdown import end_process
+    end_process(main())

@@ -10,7 +10,6 @@ if __name__ == "__main__":      # run as a program: a Ctrl-C during the imports 
     exit_quietly_on_signals()
 
 import argparse
-import sys
 from typing import Sequence
 
 from gear_monitor.nodes.defaults import RECORDER_QUEUE_DEPTH
@@ -66,4 +65,5 @@ def main(args: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from gear_vibration_sim.shutdown import end_process
+    end_process(main())

@@ -24,7 +24,6 @@ if __name__ == "__main__":      # run as a program: a Ctrl-C during the imports 
     from gear_vibration_sim.shutdown import exit_quietly_on_signals
     exit_quietly_on_signals()
 
-import sys
 import time
 from typing import Any, Iterable, Sequence
 
@@ -326,4 +325,5 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from gear_vibration_sim.shutdown import end_process
+    end_process(main())

@@ -22,7 +22,6 @@ if __name__ == "__main__":      # run as a program: a Ctrl-C during the imports 
     exit_quietly_on_signals()
 
 import math
-import sys
 import time
 from dataclasses import replace
 from typing import Any, Iterable, Mapping, Sequence
@@ -560,4 +559,5 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from gear_vibration_sim.shutdown import end_process
+    end_process(main())

@@ -132,4 +132,5 @@ def main(args: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from gear_vibration_sim.shutdown import end_process
+    end_process(main())
