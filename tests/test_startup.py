@@ -100,3 +100,21 @@ def test_console_scripts_run_the_cli():
         assert result.returncode == 0, result.stderr
         assert result.stdout.startswith(f"usage: {program} ")
         assert f"    {first_command} " in result.stdout
+
+
+def test_end_process_keeps_the_status_the_exit_handlers_and_the_buffered_output(tmp_path):
+    """``end_process`` only skips the final garbage collections: the status is the program's,
+    ``atexit`` handlers run, buffered output and objects released at module clean-up reach
+    their files; and the objects alive then are frozen (left out of those collections)."""
+    log = tmp_path / "log.txt"
+    code = ("import atexit, gc, sys\n"
+            "from gear_vibration_sim.shutdown import end_process\n"
+            f"stream = open({str(log)!r}, 'w')\n"
+            "stream.write('buffered ')\n"
+            "atexit.register(lambda: print('handler ran', gc.get_freeze_count() > 0))\n"
+            "sys.stdout.write('unflushed ')\n"
+            "end_process(3)\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 3, result.stderr
+    assert result.stdout == "unflushed handler ran True\n"
+    assert log.read_text() == "buffered "
