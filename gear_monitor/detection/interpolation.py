@@ -4,13 +4,15 @@ The sample position of each target is found by linear interpolation of the absci
 shaft angle, exact at constant speed between two samples), and the signal is evaluated there with
 a Kaiser-windowed sinc kernel of ``2 SINC_HALF_WIDTH`` taps, tabulated at ``SINC_PHASES``
 fractional positions (see :mod:`gear_monitor.detection.resampling` for why not linear
-interpolation of the signal).
+interpolation of the signal). The weighted sums are compiled (numba): gathering a row of the
+table and a window of samples per target is what the vectorised form spent its time on.
 """
 
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 
 def _interpolation_table(half_width: int, phases: int, beta: float,
@@ -46,8 +48,6 @@ SINC_STOP = 0.55
 #: sample, -64 dB at 0.4 fs; a table of 0.5 MB still fits the cache (4096 phases are 2x slower).
 SINC_PHASES = 2048
 _SINC_TABLE = _interpolation_table(SINC_HALF_WIDTH, SINC_PHASES, SINC_KAISER_BETA, SINC_CUTOFF)
-#: Targets interpolated per vectorised step: 2 x 1 MB of temporaries stay in the cache.
-_INTERPOLATION_CHUNK = 4096
 
 
 def band_limited_interpolation(abscissa: np.ndarray, values: np.ndarray,
@@ -74,13 +74,22 @@ def band_limited_interpolation(abscissa: np.ndarray, values: np.ndarray,
     ndarray, shape (m,)
     """
     positions = np.interp(targets, abscissa, np.arange(abscissa.size, dtype=np.float64))
-    # Rows of a sliding-window view are gathered as whole rows, faster than element indexing.
-    neighbourhoods = np.lib.stride_tricks.sliding_window_view(values, 2 * SINC_HALF_WIDTH)
     result = np.empty(positions.size)
-    for start in range(0, positions.size, _INTERPOLATION_CHUNK):
-        chunk = positions[start:start + _INTERPOLATION_CHUNK]
-        base = chunk.astype(np.int64)  # floor, positions are >= 0
-        phase = np.rint((chunk - base) * SINC_PHASES).astype(np.int64)
-        result[start:start + chunk.size] = np.einsum(
-            "ij,ij->i", _SINC_TABLE[phase], neighbourhoods[base - (SINC_HALF_WIDTH - 1)])
+    _weighted_sums(positions, np.ascontiguousarray(values, dtype=np.float64), _SINC_TABLE, result)
     return result
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _weighted_sums(positions, values, table, out):
+    """``out[m]``: the kernel row of the fraction of ``positions[m]`` times the samples around it
+    (each target's own sum, in a fixed order: the result does not depend on how targets are
+    grouped into calls)."""
+    width = 2 * SINC_HALF_WIDTH
+    for m in range(positions.size):
+        base = int(positions[m])                  # floor: positions are >= 0
+        row = table[int(np.rint((positions[m] - base) * SINC_PHASES))]
+        first = base - (SINC_HALF_WIDTH - 1)
+        total = 0.0
+        for k in range(width):
+            total += row[k] * values[first + k]
+        out[m] = total
