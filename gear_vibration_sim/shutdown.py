@@ -5,8 +5,8 @@ recording, a publish, the creation of a DDS entity, or an import of rclpy or of 
 (a Ctrl-C there turns into an ``ImportError`` or a traceback). With a flag, every node and tool
 of the project (the nodes through :mod:`gear_vibration_sim.nodes.runner`; recorder, player,
 demo) stops between two iterations and closes everything in order, and a start-up that was
-interrupted returns 0, as it would a moment later. Pure standard library: the command lines use
-it before anything heavy is imported.
+interrupted returns 0, as it would a moment later. A program's last call is :func:`end_process`.
+Pure standard library: the command lines use it before anything heavy is imported.
 """
 
 from __future__ import annotations

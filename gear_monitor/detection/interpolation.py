@@ -79,6 +79,16 @@ def band_limited_interpolation(abscissa: np.ndarray, values: np.ndarray,
     return result
 
 
+def load_compiled_kernel() -> None:
+    """Have numba load the compiled sums now, not at the first revolution.
+
+    Its first call loads numba's compiler, seconds on a busy machine. A node calls this once its
+    subscriptions exist, so that the first blocks wait in their history meanwhile instead of
+    behind a stalled callback, and its start-up figures hold the cost."""
+    abscissa = np.arange(2.0 * SINC_HALF_WIDTH + 2.0)
+    band_limited_interpolation(abscissa, np.zeros(abscissa.size), abscissa[SINC_HALF_WIDTH:SINC_HALF_WIDTH + 1] + 0.5)
+
+
 @njit(cache=True, fastmath=True, error_model="numpy")
 def _weighted_sums(positions, values, table, out):
     """``out[m]``: the kernel row of the fraction of ``positions[m]`` times the samples around it

@@ -39,6 +39,7 @@ from gear_monitor.dashboard.reduction import DashboardConfig
 from gear_monitor.dashboard.server import DashboardServer, is_loopback
 from gear_monitor.detection.baseline import Baseline
 from gear_monitor.detection.detector import DetectorConfig
+from gear_monitor.detection.interpolation import load_compiled_kernel
 from gear_monitor.errors import MonitorError
 from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC
 from gear_vibration_sim.errors import ParameterError
@@ -129,6 +130,7 @@ class DashboardNode(Node):
                 f"serving on {self.server.host}, not only this machine: anyone who can reach "
                 f"port {self.server.port} sees the fleet (the page is read-only)")
         self.get_logger().info(f"dashboard at {self.server.url}")
+        load_compiled_kernel()      # before the first gearbox's blocks (see its docstring)
         self._discover()
         self.create_timer(DISCOVERY_PERIOD_S, self._discover)
         self.create_timer(VIEW_CHECK_PERIOD_S, self._follow_views)

@@ -47,6 +47,7 @@ from gear_monitor.detection.detector import (
     check_baseline,
 )
 from gear_monitor.detection.indicators import INDICATOR_NAMES
+from gear_monitor.detection.interpolation import load_compiled_kernel
 from gear_monitor.detection.pipeline import MonitorUpdate, StreamMonitor, monitor_state, window_values
 from gear_monitor.detection.stream_events import StreamEvent
 from gear_monitor.messages.status import reported_operating_point, status_name
@@ -163,6 +164,7 @@ class MonitorNode(Node):
         self.add_pre_set_parameters_callback(integers_as_doubles(_DOUBLE_PARAMETERS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = self.create_timer(_CHECK_PERIOD_S, self._check_stream)
+        load_compiled_kernel()
         self._publish_alarm_state("monitor started")
         source = ("parameters" if self._monitor.operating_point is not None
                   else f"the status '{diagnostic_name(self.gearbox_name)}' on {DIAGNOSTICS_TOPIC}")
