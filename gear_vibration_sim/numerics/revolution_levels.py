@@ -25,6 +25,7 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 
 from .channels import CHANNEL_INDEX
 
@@ -47,8 +48,25 @@ def overall_levels(samples: np.ndarray) -> np.ndarray:
     ndarray, shape (channels, 3)
         One row per column, in the order of :data:`LEVEL_NAMES`.
     """
-    return _levels(np.add.reduce(samples * samples, axis=0), np.max(np.abs(samples), axis=0),
-                   len(samples))
+    samples = np.asarray(samples, dtype=np.float64)
+    sum_squares, peak = np.zeros(samples.shape[1]), np.zeros(samples.shape[1])
+    _accumulate(samples, np.arange(samples.shape[1]), 0, len(samples), sum_squares, peak)
+    return _levels(sum_squares, peak, len(samples))
+
+
+@njit(cache=True, error_model="numpy")
+def _accumulate(columns, picked, start, stop, sum_squares, peak):
+    """Add the rows ``start .. stop - 1`` of ``columns[:, picked]`` to each picked column's sum
+    of squares and peak magnitude, row after row (so sums carried from block to block make the
+    same additions, in the same order, as one sum over the whole revolution; no fastmath, which
+    could reorder them). A NaN sample makes its column's sum and peak NaN."""
+    for row in range(start, stop):
+        for c in range(picked.size):
+            x = columns[row, picked[c]]
+            sum_squares[c] += x * x
+            magnitude = abs(x)
+            if magnitude > peak[c] or magnitude != magnitude:
+                peak[c] = magnitude
 
 
 def _levels(sum_squares: np.ndarray, peak: np.ndarray, count: int) -> np.ndarray:
@@ -67,9 +85,8 @@ class RevolutionLevels:
     count), not its samples; a revolution that started before the first pulse seen (a run that
     does not start at angle 0) is never reported. The levels of a revolution do not depend on
     how the run is cut into blocks, bit for bit, and are those :func:`overall_levels` gives for
-    all its samples together: numpy sums a C-ordered table down its rows one row after the
-    other, so a sum carried in as the first row of the next block's part continues the same
-    additions in the same order.
+    all its samples together: both add the samples one after the other (``_accumulate``), so
+    a sum carried into the next block continues the same additions in the same order.
 
     Parameters
     ----------
@@ -101,19 +118,16 @@ class RevolutionLevels:
             revolution ``k`` ends at pulse ``k + 1`` (one less row when the block holds the
             first pulse ever seen).
         """
-        # C order whatever the block's layout (the summation order above relies on it).
-        rows = np.ascontiguousarray(columns[:, self._columns])
-        squares, magnitudes = rows * rows, np.abs(rows)
         levels = []
         start = 0
         for position in pulse_positions:
             if self._started:
-                self._accumulate(squares[start:position], magnitudes[start:position])
+                self._add_rows(columns, start, position)
                 levels.append(_levels(self._sum_squares, self._peak, self._count))
             self._forget_revolution()
             self._started, start = True, position
         if self._started:
-            self._accumulate(squares[start:], magnitudes[start:])
+            self._add_rows(columns, start, len(columns))
         if not levels:
             return np.empty((0, len(self.channels), len(LEVEL_NAMES)))
         return np.stack(levels)
@@ -125,16 +139,11 @@ class RevolutionLevels:
         self._started = False
 
     def _forget_revolution(self) -> None:
-        self._sum_squares: np.ndarray | None = None
-        self._peak: np.ndarray | None = None
+        self._sum_squares = np.zeros(len(self.channels))
+        self._peak = np.zeros(len(self.channels))
         self._count = 0
 
-    def _accumulate(self, squares: np.ndarray, magnitudes: np.ndarray) -> None:
-        if len(squares) == 0:
-            return
-        self._count += len(squares)
-        if self._sum_squares is not None:
-            squares = np.vstack([self._sum_squares, squares])
-            magnitudes = np.vstack([self._peak, magnitudes])
-        self._sum_squares = np.add.reduce(squares, axis=0)
-        self._peak = np.maximum.reduce(magnitudes, axis=0)
+    def _add_rows(self, columns: np.ndarray, start: int, stop: int) -> None:
+        if stop > start:
+            _accumulate(columns, self._columns, start, stop, self._sum_squares, self._peak)
+            self._count += stop - start
