@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from gear_monitor.detection.interpolation import SINC_HALF_WIDTH, band_limited_interpolation
 from gear_monitor.detection.resampling import (
     RevolutionBatch,
     RevolutionResampler,
@@ -72,6 +73,19 @@ def test_mesh_harmonics_near_the_band_edge_are_resampled_without_images():
                                        POINTS).revolutions
     grid = 2 * np.pi * np.arange(POINTS) / POINTS
     assert np.abs(revolutions.samples - mesh(grid)).max() < 3e-3
+
+
+@pytest.mark.parametrize("target", [SINC_HALF_WIDTH - 1.5, 100 - SINC_HALF_WIDTH, 99.0, -5.0])
+def test_interpolation_refuses_a_target_without_the_kernels_samples(target):
+    """The compiled sums read the samples unchecked: a target with fewer than SINC_HALF_WIDTH
+    samples on a side is refused, not summed from memory beside the array; the last allowed
+    positions on both sides interpolate a constant exactly."""
+    abscissa = np.arange(100.0)
+    with pytest.raises(SignalShapeError, match="samples on each side"):
+        band_limited_interpolation(abscissa, np.ones(100), np.array([50.0, target]))
+    edges = np.array([SINC_HALF_WIDTH - 1.0, 100 - SINC_HALF_WIDTH - 1e-9])
+    np.testing.assert_allclose(band_limited_interpolation(abscissa, np.ones(100), edges), 1.0,
+                               rtol=1e-12)
 
 
 def test_arbitrary_block_splits_give_the_same_revolutions_as_one_call():

@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from gear_monitor.errors import SignalShapeError
+
 
 def _interpolation_table(half_width: int, phases: int, beta: float,
                          cutoff: float) -> np.ndarray:
@@ -67,13 +69,23 @@ def band_limited_interpolation(abscissa: np.ndarray, values: np.ndarray,
         The samples.
     targets : ndarray, shape (m,)
         Abscissae to evaluate at. Every target needs ``SINC_HALF_WIDTH`` samples on each side of
-        its position (checked by the caller).
+        its position (the callers keep them so).
 
     Returns
     -------
     ndarray, shape (m,)
+
+    Raises
+    ------
+    SignalShapeError
+        If a target lacks those samples (the compiled sums read the samples unchecked).
     """
     positions = np.interp(targets, abscissa, np.arange(abscissa.size, dtype=np.float64))
+    if positions.size and not (positions.min() >= SINC_HALF_WIDTH - 1
+                               and positions.max() < abscissa.size - SINC_HALF_WIDTH):
+        raise SignalShapeError(f"band_limited_interpolation: every target needs {SINC_HALF_WIDTH} "
+                               f"samples on each side; positions {positions.min():g} .. "
+                               f"{positions.max():g} of {abscissa.size} samples")
     result = np.empty(positions.size)
     _weighted_sums(positions, np.ascontiguousarray(values, dtype=np.float64), _SINC_TABLE, result)
     return result
