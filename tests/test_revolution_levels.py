@@ -4,7 +4,9 @@ bit those of all a revolution's samples together, however the run is cut."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES
 from gear_vibration_sim.numerics.revolution_levels import (
     LEVEL_CHANNELS,
@@ -42,3 +44,14 @@ def test_reset_forgets_the_revolution_in_progress():
     (only,) = levels.add(columns[200:300], [20])
     picked = [CHANNEL_INDEX[name] for name in LEVEL_CHANNELS]
     assert np.array_equal(only, overall_levels(np.ascontiguousarray(columns[150:220][:, picked])))
+
+
+def test_pulse_positions_outside_the_block_or_out_of_order_are_refused():
+    """The compiled sums read the rows unchecked: positions beyond the block, negative or not
+    increasing are refused with the parameter's name, and nothing is carried from them."""
+    columns = np.random.default_rng(3).standard_normal((100, len(CHANNEL_NAMES)))
+    levels = RevolutionLevels()
+    for positions in ([100], [-1], [40, 40], [60, 20], [10, 250]):
+        with pytest.raises(ParameterError, match="pulse_positions"):
+            levels.add(columns, positions)
+    assert levels.add(columns, [0, 99]).shape == (1, len(LEVEL_CHANNELS), 3)

@@ -27,6 +27,8 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
+from gear_vibration_sim.errors import ParameterError
+
 from .channels import CHANNEL_INDEX
 
 #: Channels whose levels the simulator publishes: each wheel's three accelerations and the mesh
@@ -117,7 +119,17 @@ class RevolutionLevels:
             Levels of each revolution that ends before one of the pulses, in time order:
             revolution ``k`` ends at pulse ``k + 1`` (one less row when the block holds the
             first pulse ever seen).
+
+        Raises
+        ------
+        ParameterError
+            If the positions are not increasing within the block (the compiled sums read the
+            rows unchecked).
         """
+        bounds = [-1, *pulse_positions, len(columns)]
+        if any(not before < after for before, after in zip(bounds, bounds[1:])):
+            raise ParameterError("pulse_positions", list(pulse_positions),
+                                 f"increasing positions in [0, {len(columns)})")
         levels = []
         start = 0
         for position in pulse_positions:
