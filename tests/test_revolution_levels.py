@@ -48,10 +48,13 @@ def test_reset_forgets_the_revolution_in_progress():
 
 def test_pulse_positions_outside_the_block_or_out_of_order_are_refused():
     """The compiled sums read the rows unchecked: positions beyond the block, negative or not
-    increasing are refused with the parameter's name, and nothing is carried from them."""
+    increasing, and a table without every channel, are refused with the parameter's name, and
+    nothing is carried from them."""
     columns = np.random.default_rng(3).standard_normal((100, len(CHANNEL_NAMES)))
     levels = RevolutionLevels()
     for positions in ([100], [-1], [40, 40], [60, 20], [10, 250]):
         with pytest.raises(ParameterError, match="pulse_positions"):
             levels.add(columns, positions)
+    with pytest.raises(ParameterError, match="columns"):
+        levels.add(columns[:, :5], [10])
     assert levels.add(columns, [0, 99]).shape == (1, len(LEVEL_CHANNELS), 3)

@@ -83,6 +83,8 @@ def test_interpolation_refuses_a_target_without_the_kernels_samples(target):
     abscissa = np.arange(100.0)
     with pytest.raises(SignalShapeError, match="samples on each side"):
         band_limited_interpolation(abscissa, np.ones(100), np.array([50.0, target]))
+    with pytest.raises(SignalShapeError, match="99 values for 100 abscissae"):
+        band_limited_interpolation(abscissa, np.ones(99), np.array([50.0]))
     edges = np.array([SINC_HALF_WIDTH - 1.0, 100 - SINC_HALF_WIDTH - 1e-9])
     np.testing.assert_allclose(band_limited_interpolation(abscissa, np.ones(100), edges), 1.0,
                                rtol=1e-12)

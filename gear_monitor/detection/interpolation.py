@@ -78,8 +78,12 @@ def band_limited_interpolation(abscissa: np.ndarray, values: np.ndarray,
     Raises
     ------
     SignalShapeError
-        If a target lacks those samples (the compiled sums read the samples unchecked).
+        If ``values`` is not as long as ``abscissa`` or a target lacks those samples (the
+        compiled sums read the samples unchecked).
     """
+    if values.shape != abscissa.shape:
+        raise SignalShapeError(f"band_limited_interpolation: {values.size} values for "
+                               f"{abscissa.size} abscissae")
     positions = np.interp(targets, abscissa, np.arange(abscissa.size, dtype=np.float64))
     if positions.size and not (positions.min() >= SINC_HALF_WIDTH - 1
                                and positions.max() < abscissa.size - SINC_HALF_WIDTH):
@@ -98,7 +102,7 @@ def load_compiled_kernel() -> None:
     subscriptions exist, so that the first blocks wait in their history meanwhile instead of
     behind a stalled callback, and its start-up figures hold the cost."""
     abscissa = np.arange(2.0 * SINC_HALF_WIDTH + 2.0)
-    band_limited_interpolation(abscissa, np.zeros(abscissa.size), abscissa[SINC_HALF_WIDTH:SINC_HALF_WIDTH + 1] + 0.5)
+    band_limited_interpolation(abscissa, np.zeros(abscissa.size), np.array([SINC_HALF_WIDTH + 0.5]))
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")

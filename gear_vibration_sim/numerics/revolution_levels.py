@@ -29,7 +29,7 @@ from numba import njit
 
 from gear_vibration_sim.errors import ParameterError
 
-from .channels import CHANNEL_INDEX
+from .channels import CHANNEL_INDEX, CHANNEL_NAMES
 
 #: Channels whose levels the simulator publishes: each wheel's three accelerations and the mesh
 #: deflection delta (its peak is the largest tooth deflection of the revolution).
@@ -123,9 +123,12 @@ class RevolutionLevels:
         Raises
         ------
         ParameterError
-            If the positions are not increasing within the block (the compiled sums read the
-            rows unchecked).
+            If ``columns`` is not a table of every channel or the positions are not increasing
+            within the block (the compiled sums read the rows unchecked).
         """
+        if columns.ndim != 2 or columns.shape[1] != len(CHANNEL_NAMES):
+            raise ParameterError("columns", f"shape {columns.shape}",
+                                 f"(samples, {len(CHANNEL_NAMES)}): every channel of CHANNEL_NAMES")
         bounds = [-1, *pulse_positions, len(columns)]
         if any(not before < after for before, after in zip(bounds, bounds[1:])):
             raise ParameterError("pulse_positions", list(pulse_positions),
