@@ -2,7 +2,7 @@
 
 Prints simulated seconds per wall second (one core) of ``StreamingEngine.advance`` in 50 ms blocks
 (the node's block size), for the default average-acceleration integrator at 204.8 kHz (25.6 kHz output; also at the
-51.2 kHz output, at 200 kHz with the former 20 kHz output, and with the demo's operating profile) and for the Fox-Goodwin option
+51.2 kHz output, at 200 kHz with the former 20 kHz output, with the demo's operating profile, and measuring only the sensors' channels) and for the Fox-Goodwin option
 at 102.4 kHz, each with its peak error of delta against a 3.2 MHz reference; and,
 as the baseline measured in the same run, a straightforward Newmark loop in numpy (one 6x6 solve per
 step, no event splitting) at the same 200 kHz step. Then where the default engine's time goes,
@@ -22,7 +22,8 @@ import numpy as np
 from gear_vibration_sim.model.dynamics import DOF, GearDynamics
 from gear_vibration_sim.model.params import load_gear_pair
 from gear_vibration_sim.model.stiffness import MeshStiffnessModel
-from gear_vibration_sim.numerics import kernel, simulate
+from gear_vibration_sim.numerics import kernel, output_stage, simulate
+from gear_vibration_sim.numerics.channels import SENSOR_CHANNELS
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import (
     DEFAULT_BLOCK_DURATION_S,
@@ -43,14 +44,15 @@ def _block(engine: StreamingEngine) -> int:
     return samples_per_block(engine.sample_rate)
 
 
-def engine_rtf(pair, **options) -> float:
+def engine_rtf(pair, channels=None, **options) -> float:
+    """Real-time factor of ``advance(block, channels=channels)``, best of REPEATS."""
     engine = StreamingEngine(pair, **options)
     engine.advance(_block(engine))                                  # compiled code warm
     best = math.inf
     for _ in range(REPEATS):
         start = time.perf_counter()
         for _ in range(int(RUN_S / DEFAULT_BLOCK_DURATION_S)):
-            engine.advance(_block(engine))
+            engine.advance(_block(engine), channels=channels)
         best = min(best, time.perf_counter() - start)
     return RUN_S / best
 
@@ -59,21 +61,20 @@ def time_split(pair) -> tuple[float, float, float]:
     """(kernel, output stage, rest) of the default engine, ms per simulated second, best of REPEATS."""
     engine = StreamingEngine(pair)
     engine.advance(_block(engine))
-    spent = {"integrate": 0.0, "measure": 0.0}
+    stages = {"integrate": kernel, "measure": output_stage}
+    spent = dict.fromkeys(stages, 0.0)
 
-    def timed(name):
-        function = getattr(kernel, name)
-
+    def timed(name, function):
         def wrapper(*args):
             start = time.perf_counter()
             result = function(*args)
             spent[name] += time.perf_counter() - start
             return result
-        return function, wrapper
+        return wrapper
 
-    originals = {name: timed(name) for name in spent}
-    for name, (_, wrapper) in originals.items():
-        setattr(kernel, name, wrapper)
+    originals = {name: getattr(module, name) for name, module in stages.items()}
+    for name, module in stages.items():
+        setattr(module, name, timed(name, originals[name]))
     try:
         best = None
         for _ in range(REPEATS):
@@ -86,8 +87,8 @@ def time_split(pair) -> tuple[float, float, float]:
             if best is None or sum(split) < sum(best):
                 best = split
     finally:
-        for name, (function, _) in originals.items():
-            setattr(kernel, name, function)
+        for name, module in stages.items():
+            setattr(module, name, originals[name])
     return tuple(1e3 * part / RUN_S for part in best)
 
 
@@ -139,6 +140,7 @@ def main() -> None:
          peak_error(pair, internal_rate_hz=100e3, newmark_beta=kernel.FOX_GOODWIN)),
         ("engine, average acceleration, default output, noise off", engine_rtf(pair, noise_std=0.0), None),
         ("engine, default output, operating profile of the demo", engine_rtf(pair, profile=DEMO_PROFILE), None),
+        ("engine, default output, the sensors' channels only", engine_rtf(pair, channels=SENSOR_CHANNELS), None),
     ]
     print(f"real-time factor (simulated s per wall s, one core), {RUN_S:g} s runs in 50 ms blocks, best of {REPEATS}")
     print(f"{'configuration':<72}{'RTF':>9}{'vs baseline':>13}{'peak error':>12}")

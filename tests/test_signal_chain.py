@@ -12,9 +12,15 @@ import pytest
 from scipy import signal
 
 from gear_monitor.detection.resampling import resample_revolutions
+from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.numerics.anti_alias import PASS_RIPPLE_DB, STOP_ATTENUATION_DB, anti_alias_taps
-from gear_vibration_sim.numerics.channels import MEASURED_CHANNELS
+from gear_vibration_sim.numerics.channels import (
+    CHANNEL_NAMES,
+    MEASURED_CHANNELS,
+    SENSOR_CHANNELS,
+    VELOCITY_NAMES,
+)
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_INTERNAL_RATE_HZ, DEFAULT_SAMPLE_RATE_HZ, PASS_FRACTION
 
@@ -126,3 +132,49 @@ def test_a_healthy_gear_at_a_grid_locked_speed_does_not_look_cracked(paper_pair,
     off_lock = _non_mesh_rms(paper_pair, speed_rpm + 0.37)
     assert healthy < 0.3 * cracked, (healthy, cracked)
     assert off_lock < 0.05 * cracked, (off_lock, cracked)
+
+
+def _columns(block) -> np.ndarray:
+    """A block's channels and velocities side by side, in CHANNEL_NAMES + VELOCITY_NAMES order."""
+    return np.hstack([block.columns, block.velocities])
+
+
+@pytest.mark.parametrize("name", MEASURED_CHANNELS)
+def test_each_measured_channel_alone_is_the_channel_of_the_whole_state(paper_pair, name):
+    """Asked for alone, every channel comes out bit for bit as with all the others: the stored
+    rows a combined channel needs are filtered for it (``output_stage.DERIVED_FROM``)."""
+    crack = RootCrack(1.5e-3, math.radians(50))
+    options = dict(speed_rpm=2300.0, torque_Nm=140.0, crack=crack, seed=11)
+    whole, alone = StreamingEngine(paper_pair, **options), StreamingEngine(paper_pair, **options)
+    index = (CHANNEL_NAMES + VELOCITY_NAMES).index(name)
+    always = [CHANNEL_NAMES.index(n) for n in ("sample_index", "time_s", "pinion_angle_rad",
+                                                "mesh_stiffness_N_m")]
+    for n in (700, 1, 1280):
+        full, part = _columns(whole.advance(n)), _columns(alone.advance(n, channels={name}))
+        assert np.array_equal(part[:, index], full[:, index])
+        assert np.array_equal(part[:, always], full[:, always])
+        others = np.delete(part, [index, *always], axis=1)
+        assert np.isnan(others).all()
+
+
+def test_the_sensor_channels_do_not_depend_on_what_else_was_measured_before(paper_pair):
+    """Switching between the sensors and the whole state mid-run (a recorder of the whole state
+    joining and leaving) changes nothing in the sensors' samples, noise included, at another
+    speed, seed and noise level than the defaults."""
+    options = dict(speed_rpm=880.0, noise_std=0.05, seed=42)
+    reference, switching = StreamingEngine(paper_pair, **options), StreamingEngine(paper_pair, **options)
+    sensors = [CHANNEL_NAMES.index(n) for n in SENSOR_CHANNELS]
+    for k in range(12):
+        channels = None if k % 4 == 3 else SENSOR_CHANNELS
+        full, part = reference.advance(1024), switching.advance(1024, channels=channels)
+        assert np.array_equal(part.columns[:, sensors], full.columns[:, sensors])
+        if channels is None:
+            assert np.array_equal(_columns(part), _columns(full))
+
+
+@pytest.mark.parametrize("channels", [{"pinion_y_acc"}, ("gear_y_acc_m_s2", 3)])
+def test_an_unknown_channel_is_refused_with_its_name(paper_pair, channels):
+    engine = StreamingEngine(paper_pair, seed=1)
+    with pytest.raises(ParameterError, match="channels"):
+        engine.advance(10, channels=channels)
+    assert engine.samples_emitted == 0

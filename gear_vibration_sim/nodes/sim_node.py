@@ -50,6 +50,7 @@ from gear_vibration_sim.messages.topics import (
 )
 from gear_vibration_sim.model.crack import RootCrack
 from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.numerics.channels import SENSOR_CHANNELS
 from gear_vibration_sim.numerics.crack_schedule import CrackChange, crack_schedule, validated_crack
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import (
@@ -320,8 +321,9 @@ class SimNode(Node):
         self._start_ns = now_ns
         self._builder = MessageBuilder.for_engine(self._engine, self.gearbox_name, now_ns)
 
-    def _next_block(self) -> SimulationBlock:
-        """Simulate one block, changing the crack mid-block where the schedule says."""
+    def _next_block(self, channels: tuple[str, ...] | None) -> SimulationBlock:
+        """Simulate one block of ``channels`` (``None``: all; see ``StreamingEngine.advance``),
+        changing the crack mid-block where the schedule says."""
         engine = self._engine
         end = engine.samples_emitted + self.block_samples
         parts, applied = [], None
@@ -329,11 +331,12 @@ class SimNode(Node):
         while self._pending_changes and self._pending_changes[0].sample_index < end:
             applied = self._pending_changes.pop(0)
             if applied.sample_index > engine.samples_emitted:
-                parts.append(engine.advance(applied.sample_index - engine.samples_emitted))
+                parts.append(engine.advance(applied.sample_index - engine.samples_emitted,
+                                            channels=channels))
             engine.set_crack(applied.crack)
             self._crack = applied.crack
             self._observe_truth(applied.sample_index)
-        parts.append(engine.advance(end - engine.samples_emitted))
+        parts.append(engine.advance(end - engine.samples_emitted, channels=channels))
         if applied is not None:
             self._show_crack_in_parameters(applied)
         return SimulationBlock.concatenate(parts)
@@ -365,18 +368,20 @@ class SimNode(Node):
             return
         due = blocks_due(tick_ns - self._start_ns, self._rate, self.block_samples) - self.blocks_published
         # The whole state and the level topics are built and published only while subscribed
-        # (a volatile message no subscription has matched reaches nobody); the sensor stream,
-        # what the monitors read, always.
+        # (a volatile message no subscription has matched reaches nobody), and the engine
+        # measures only the sensors' channels unless one of them is; the sensor stream, what
+        # the monitors read, always.
         unheard = {topic for topic in (BLOCK_TOPIC, *LEVEL_TOPICS)
                    if self._topic_publishers[topic].get_subscription_count() == 0}
+        state, levels = BLOCK_TOPIC not in unheard, not unheard.issuperset(LEVEL_TOPICS)
+        channels = None if state or levels else SENSOR_CHANNELS
         for _ in range(min(due, self._max_blocks_per_tick)):
-            block = self._next_block()
+            block = self._next_block(channels)
             # The state first: a subscriber knows what a block shows when the block arrives.
             for truth in self._due_truth:
                 self._topic_publishers[TRUTH_TOPIC].publish(encode_diagnostic_array(truth))
             self._due_truth.clear()
-            for topic, msg, _ in self._builder.build(block, state=BLOCK_TOPIC not in unheard,
-                                                     levels=not unheard.issuperset(LEVEL_TOPICS)):
+            for topic, msg, _ in self._builder.build(block, state=state, levels=levels):
                 if topic not in unheard:
                     self._topic_publishers[topic].publish(msg)
             self.blocks_published += 1

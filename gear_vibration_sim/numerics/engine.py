@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Collection, Sequence
 
 import numpy as np
 
@@ -69,6 +69,19 @@ _RECORD_COLUMNS = np.array([CHANNEL_INDEX[name] if name in CHANNEL_INDEX
                             else len(CHANNEL_NAMES) + VELOCITY_NAMES.index(name)
                             for name in MEASURED_CHANNELS]
                            + [CHANNEL_INDEX["mesh_stiffness_N_m"], CHANNEL_INDEX["pinion_angle_rad"]])
+_MEASURED_SET = frozenset(MEASURED_CHANNELS)
+_KNOWN_CHANNELS = frozenset(CHANNEL_NAMES + VELOCITY_NAMES)
+
+
+def _selection(channels: Collection[str] | None) -> output_stage.Selection:
+    """What the output stage computes for ``StreamingEngine.advance(channels=...)``."""
+    if channels is None:
+        return output_stage.selection()
+    names = frozenset(channels)
+    if not names <= _KNOWN_CHANNELS:
+        raise ParameterError("channels", sorted(names - _KNOWN_CHANNELS)[0],
+                             f"names of {', '.join(CHANNEL_NAMES + VELOCITY_NAMES)}")
+    return output_stage.selection(names & _MEASURED_SET)
 
 
 @dataclass(frozen=True, eq=False)
@@ -401,9 +414,11 @@ class StreamingEngine:
             self._steps += chunk
             self._history_fill = need
 
-    def _advance_raw(self, n: int, out: np.ndarray, columns: np.ndarray) -> None:
+    def _advance_raw(self, n: int, out: np.ndarray, columns: np.ndarray,
+                     measured: output_stage.Selection) -> None:
         """The next ``n`` output samples (see ``output_stage.measure``): the measured channels
-        (``channels.MEASURED_CHANNELS``, noise added), the stiffness and the angle into ``out[:, columns]``."""
+        (``channels.MEASURED_CHANNELS``, noise added; those not ``measured`` NaN), the stiffness
+        and the angle into ``out[:, columns]``."""
         first = self._emitted * self.decimation                 # internal index of the first sample
         last_needed = (self._emitted + n - 1) * self.decimation + self._lead
         # One step more than the filter needs: a jump in the next step corrects the last sample.
@@ -412,7 +427,8 @@ class StreamingEngine:
             self._integrate(new)
         offset = first - self._lead - self._history_start      # history column of the first tap
         output_stage.measure(self._history, self._taps, offset, self.decimation, n, self._model, self._geometry,
-                       self._noise_std * self.noise_reference, self._rng, out, columns)
+                       self._noise_std * self.noise_reference, self._rng, out, columns,
+                       measured.wanted, measured.filtered_rows)
         self._emitted += n
         # Keep the columns the next output sample's filter still needs, moved to the front.
         keep_from = min(self._emitted * self.decimation - self._lead - self._history_start,
@@ -428,15 +444,34 @@ class StreamingEngine:
         step = max(1, round(self.sample_rate))
         for first in range(0, n, step):
             count = min(step, n - first)
-            self._advance_raw(count, out[first:first + count], np.arange(_NOISY + 2))
+            self._advance_raw(count, out[first:first + count], np.arange(_NOISY + 2),
+                              output_stage.selection())
 
-    def advance(self, n_samples: int) -> SimulationBlock:
-        """Produce the next ``n_samples`` output samples (any number, 0 included)."""
+    def advance(self, n_samples: int, *, channels: Collection[str] | None = None) -> SimulationBlock:
+        """Produce the next ``n_samples`` output samples (any number, 0 included).
+
+        Parameters
+        ----------
+        n_samples : int
+            Samples to produce.
+        channels : collection of str or None
+            The channels to give, of ``CHANNEL_NAMES`` and ``VELOCITY_NAMES``; the others are
+            NaN, but for the index, the time, the angle and the stiffness (model state, always
+            given). ``None``: all. Measuring fewer channels costs less (the anti-aliasing
+            filter is most of the output stage). A channel's samples are the same whatever else
+            is asked for, and so is the rest of the run: the noise of every channel is drawn.
+
+        Raises
+        ------
+        ParameterError
+            If ``n_samples`` is negative or a channel is not one of the names above.
+        """
         n = require_int("n_samples", n_samples, 0)
+        measured = _selection(channels)
         start = self._emitted
         # One buffer: the block's channels, then the velocities (both returned as views).
         record = np.empty((n, len(CHANNEL_NAMES) + len(VELOCITY_NAMES)))
-        self._advance_raw(n, record, _RECORD_COLUMNS)
+        self._advance_raw(n, record, _RECORD_COLUMNS, measured)
         columns = record[:, :len(CHANNEL_NAMES)]
         columns[:, CHANNEL_INDEX["sample_index"]] = np.arange(start, start + n)
         columns[:, CHANNEL_INDEX["time_s"]] = columns[:, CHANNEL_INDEX["sample_index"]] / self.sample_rate

@@ -9,8 +9,13 @@ on how a run is cut into calls.
 
 from __future__ import annotations
 
+import functools
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
+
+from gear_vibration_sim.errors import ParameterError
 
 from .channels import MEASURED_CHANNELS
 from .kernel import ANGLE_ROW, GEOMETRY_FIELDS, OUTPUT_ROWS, STIFFNESS_ROW, gear_per_pinion, unpack_model
@@ -29,6 +34,17 @@ _STORED_ROW = {"pinion_x_m": "x_p", "pinion_y_m": "y_p", "pinion_theta_rad": "th
                "gear_y_vel_m_s": "vy_g"}
 _MEASURED_SOURCE = tuple(OUTPUT_ROWS.index(_STORED_ROW[name]) if name in _STORED_ROW else -1
                          for name in MEASURED)
+#: The measured channels each of the others is combined from (the formulas in ``measure``).
+DERIVED_FROM: dict[str, tuple[str, ...]] = {
+    "gear_theta_rad": ("pinion_theta_rad",),
+    "gear_theta_acc_rad_s2": ("pinion_theta_acc_rad_s2",),
+    "gear_theta_vel_rad_s": ("pinion_theta_vel_rad_s",),
+    "pinion_y_acc_m_s2": ("pinion_y_vel_m_s", "pinion_y_m", "mesh_force_N"),
+    "gear_y_acc_m_s2": ("gear_y_vel_m_s", "gear_y_m", "mesh_force_N"),
+    "gear_x_acc_m_s2": ("pinion_x_acc_m_s2", "pinion_x_vel_m_s", "pinion_x_m", "gear_x_vel_m_s",
+                        "gear_x_m"),
+    "mesh_deflection_m": ("pinion_y_m", "gear_y_m", "pinion_theta_rad"),
+}
 # Positions in MEASURED of the channels ``measure`` reads or combines (numba reads module
 # constants as compile-time values).
 _X_P, _Y_P, _THETA_P = (MEASURED.index(n) for n in ("pinion_x_m", "pinion_y_m", "pinion_theta_rad"))
@@ -45,11 +61,15 @@ _VX_G, _VY_G, _VTHETA_G = (MEASURED.index(n) for n in (
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def measure(history, taps, first, step, n_out, model, geometry, noise_scale, rng, out, columns):
+def measure(history, taps, first, step, n_out, model, geometry, noise_scale, rng, out, columns,
+            wanted, filtered_rows):
     """The measured channels at every ``step``-th internal sample: anti-aliased, with noise.
 
     Fills ``out[k, columns[c]]`` for the channels ``c`` of ``MEASURED`` and then, in
     ``columns[-2:]``, the point samples of the stiffness and the angle, for ``k < n_out``.
+    Only the channels ``wanted[c]`` are measured, the others are NaN; ``filtered_rows[c]`` says
+    which stored rows to filter, those wanted and those a wanted channel is combined from
+    (:func:`selection`). A channel is the same whatever else is wanted.
     A measured row is the linear-phase FIR ``sum_j taps[j] history[row, first + k step + j]``
     (``taps`` symmetric, so no reversal; the point samples are taken at its centre). The
     gear's rotation (its velocity, its acceleration) is a fixed multiple of the pinion's (no rigid
@@ -73,8 +93,11 @@ def measure(history, taps, first, step, n_out, model, geometry, noise_scale, rng
         source = _MEASURED_SOURCE[c]
         if source < 0:
             continue
-        series = history[source]
         row = filtered[c]
+        if not filtered_rows[c]:
+            row[:] = 0.0        # the combinations below stay finite; not output
+            continue
+        series = history[source]
         # Eight outputs per pass share the loads of the taps (slices, not indices, so that the
         # dot products vectorise). A last, partial pass repeats its last window: every output
         # goes through the same arithmetic, so the result does not depend on how a run is cut
@@ -119,12 +142,44 @@ def measure(history, taps, first, step, n_out, model, geometry, noise_scale, rng
     centre = first + (n_taps - 1) // 2
     for k in range(n_out):
         record = out[k]
-        if noisy:
-            for c in range(n_measured):
+        for c in range(n_measured):
+            if not wanted[c]:
+                record[columns[c]] = np.nan
+            elif noisy:
                 record[columns[c]] = filtered[c, k] + noise_scale[c] * deviates[k * n_measured + c]
-        else:
-            for c in range(n_measured):
+            else:
                 record[columns[c]] = filtered[c, k]
         sample = centre + k * step
         record[columns[n_measured]] = history[STIFFNESS_ROW, sample]
         record[columns[n_measured + 1]] = history[ANGLE_ROW, sample]
+
+
+@dataclass(frozen=True, eq=False)
+class Selection:
+    """The measured channels :func:`measure` gives (``wanted``) and the stored rows it filters
+    for them (``filtered_rows``), both boolean over ``MEASURED``."""
+
+    wanted: np.ndarray
+    filtered_rows: np.ndarray
+
+
+@functools.lru_cache(maxsize=16)
+def selection(names: frozenset[str] | None = None) -> Selection:
+    """What :func:`measure` computes to give the channels ``names`` of ``MEASURED`` (None: all).
+
+    Raises
+    ------
+    ParameterError
+        If a name is not one of ``MEASURED``.
+    """
+    if names is None:
+        everything = np.ones(len(MEASURED), dtype=np.bool_)
+        return Selection(everything, everything)
+    unknown = sorted(names - set(MEASURED))
+    if unknown:
+        raise ParameterError("channels", unknown[0], f"one of the measured channels {', '.join(MEASURED)}")
+    needed = set(names)
+    for name in names:
+        needed.update(DERIVED_FROM.get(name, ()))
+    wanted = np.array([name in names for name in MEASURED])
+    return Selection(wanted, np.array([name in needed for name in MEASURED]))
