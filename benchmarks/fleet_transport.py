@@ -42,6 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import PointCloud2
 from gear_vibration_sim.messages.topics import MessageBuilder, fleet_namespace, topic_layout
 from gear_vibration_sim.model.params import load_gear_pair
+from gear_vibration_sim.nodes.qos import rclpy_profile
 from gear_vibration_sim.numerics.engine import StreamingEngine
 from gear_vibration_sim.numerics.limits import DEFAULT_BLOCK_DURATION_S, samples_per_block
 gearboxes, stream = int(sys.argv[1]), sys.argv[2]
@@ -49,7 +50,8 @@ engine = StreamingEngine(load_gear_pair(None), seed=1)
 block = engine.advance(samples_per_block(engine.sample_rate))
 payload = next(data for topic, data, _ in MessageBuilder.for_engine(engine, "gearbox1", 0).build(block)
                if topic == stream)
-qos = next(spec.qos for spec in topic_layout(engine.sample_rate, len(block)) if spec.name == stream)
+qos = next(rclpy_profile(spec.qos) for spec in topic_layout(engine.sample_rate, len(block))
+           if spec.name == stream)
 stop = []
 rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 signal.signal(signal.SIGINT, lambda *_: stop.append(True))

@@ -142,3 +142,22 @@ def test_the_block_in_that_subprocess_is_real():
     result = subprocess.run([sys.executable, "-c", probe, str(ROOT), ",".join(ROS_AND_MCAP), ""],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode != 0 and "sensor_msgs is blocked" in result.stderr
+
+
+OFFLINE_WRITING = textwrap.dedent("""
+    import sys
+    from gear_vibration_sim.cli.main import main
+    assert main(["simulate", "--duration-s", "0.2", "--seed", "3", "--out", sys.argv[1]]) == 0
+    print(sorted(m for m in sys.modules if m.split(".")[0] in ("rclpy", "rcl_interfaces")))
+""")
+
+
+def test_an_offline_recording_is_written_without_the_ros_client_library(tmp_path):
+    """``gear-sim simulate --out`` encodes every message itself and records QoS as plain data
+    (``bag.qos.OfferedQos``): rclpy, a tenth of a second of start-up, is never loaded."""
+    out = tmp_path / "run.mcap"
+    result = subprocess.run([sys.executable, "-c", OFFLINE_WRITING, str(out)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().splitlines()[-1] == "[]", result.stdout
+    assert out.stat().st_size > 0

@@ -16,7 +16,14 @@ from geometry_msgs.msg import AccelStamped
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_ros2.decoder import DecoderFactory
-from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import PointCloud2
 
@@ -30,12 +37,13 @@ from gear_vibration_sim.bag.errors import (
     BagWriteError,
     MessageTypeError,
 )
-from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
+from gear_vibration_sim.bag.qos import OfferedQos, qos_profiles_from_yaml, qos_profiles_to_yaml
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.bag.schema import ros2msg_schema
 from gear_vibration_sim.bag.writer import BagWriter
 from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
+from gear_vibration_sim.nodes.qos import rclpy_profile
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
 
 SAMPLES = "/gear/samples"
@@ -128,7 +136,7 @@ def test_own_reader_returns_every_message_in_log_time_order(recording, items):
             ACCEL: ("geometry_msgs/msg/AccelStamped", MESSAGES_PER_TOPIC)}
         assert bag.duration_ns == items[-1][2] - items[0][2]
         [sensor_qos] = qos_profiles_from_yaml(bag.topics[SAMPLES].offered_qos_profiles)
-        assert (sensor_qos.reliability, sensor_qos.depth) == (ReliabilityPolicy.BEST_EFFORT, 5)
+        assert (sensor_qos.reliability, sensor_qos.depth) == ("best_effort", 5)
         assert bag.topics[ACCEL].type_hash.startswith("RIHS01_")
         only_accel = [m.log_time_ns for m in bag.messages([ACCEL])]
     assert [(m.topic, m.log_time_ns, _values(m.topic, m.message)) for m in read] == \
@@ -406,3 +414,35 @@ def test_ros2_mcap_whose_schema_is_not_ros2msg(tmp_path):
     _plain_mcap(path, profile="ros2", schema_encoding="jsonschema")
     with pytest.raises(BagSchemaError, match="schema encoding 'jsonschema'"):
         BagReader(path)
+
+
+@pytest.mark.parametrize("profile", [QoSProfile(depth=10), qos_profile_sensor_data, QoSProfile(
+    depth=3, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    deadline=Duration(seconds=2, nanoseconds=5), lifespan=Duration(nanoseconds=7),
+    liveliness=LivelinessPolicy.MANUAL_BY_TOPIC, liveliness_lease_duration=Duration(seconds=1),
+    avoid_ros_namespace_conventions=True)])
+def test_a_qos_record_is_the_rclpy_profile_it_was_made_of(profile):
+    """The plain record writes rclpy's profile's YAML, reads back as itself, and offers that
+    profile again (``nodes.qos.rclpy_profile``)."""
+    record = OfferedQos.of(profile)
+    assert qos_profiles_to_yaml([record]) == qos_profiles_to_yaml([profile])
+    assert qos_profiles_from_yaml(qos_profiles_to_yaml([profile])) == [record]
+    assert rclpy_profile(record) == profile
+
+
+def test_the_default_qos_record_is_rclpys_default_publisher_profile():
+    assert OfferedQos() == OfferedQos.of(QoSProfile(depth=10))
+
+
+def test_a_pre_iron_recordings_integer_policies_are_read_by_name():
+    text = ("- history: 1\n  depth: 5\n  reliability: 2\n  durability: 2\n"
+            "  deadline: {sec: 0, nsec: 0}\n  lifespan: {sec: 0, nsec: 0}\n  liveliness: 1\n"
+            "  liveliness_lease_duration: {sec: 0, nsec: 0}\n  avoid_ros_namespace_conventions: false\n")
+    assert qos_profiles_from_yaml(text) == [OfferedQos(depth=5, reliability="best_effort",
+                                                       liveliness="automatic")]
+
+
+@pytest.mark.parametrize("text", ["- depth: 5\n", "[1, 2]", "- {history: 9, depth: 1}\n", ": :"])
+def test_a_qos_list_that_is_not_one_is_refused(text):
+    with pytest.raises(BagFormatError, match="offered_qos_profiles"):
+        qos_profiles_from_yaml(text)

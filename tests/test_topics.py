@@ -39,6 +39,7 @@ from gear_vibration_sim.messages.topics import (
     topic_layout,
 )
 from gear_vibration_sim.model.crack import RootCrack
+from gear_vibration_sim.nodes.qos import rclpy_profile
 from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES, SENSOR_CHANNELS
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import (
@@ -92,10 +93,12 @@ def test_topics_are_relative_except_diagnostics_and_qos_is_reliable_with_one_sec
         "tach": TimeReference, "/diagnostics": DiagnosticArray, "sim/truth": DiagnosticArray}
     assert published_topics() == tuple(layout)
     for spec in layout.values():
-        assert spec.qos.reliability == ReliabilityPolicy.RELIABLE
-        assert spec.qos.history == HistoryPolicy.KEEP_LAST
-        assert spec.qos.durability == (DurabilityPolicy.TRANSIENT_LOCAL if spec.name == "sim/truth"
-                                       else DurabilityPolicy.VOLATILE)
+        offered = rclpy_profile(spec.qos)               # what the node offers
+        assert offered.reliability == ReliabilityPolicy.RELIABLE
+        assert offered.history == HistoryPolicy.KEEP_LAST
+        assert offered.durability == (DurabilityPolicy.TRANSIENT_LOCAL if spec.name == "sim/truth"
+                                      else DurabilityPolicy.VOLATILE)
+        assert offered.depth == spec.qos.depth
     assert layout["sim/truth"].qos.depth == 1
     assert layout[BLOCK_TOPIC].qos.depth == layout[SENSOR_TOPIC].qos.depth == 20   # 1 s of 50 ms blocks
     for topic in (TACH_TOPIC, *LEVEL_TOPICS):
@@ -384,7 +387,7 @@ def test_offline_file_has_the_node_topics_types_and_qos(recording):
     assert counts["/diagnostics"] == 2               # at 1 s and 2 s
     assert counts["/gearbox3/sim/truth"] == 3        # the start, then at 1 s and 2 s
     block_qos, = qos_profiles_from_yaml(topics["/gearbox3/vibration/block"].offered_qos_profiles)
-    assert (block_qos.reliability, block_qos.depth) == (ReliabilityPolicy.RELIABLE, 20)
+    assert (block_qos.reliability, block_qos.depth) == ("reliable", 20)
     assert fractions[-1] == 1.0 and len(fractions) == 50
 
 

@@ -41,6 +41,7 @@ from gear_vibration_sim.bag.qos import qos_profiles_from_yaml
 from gear_vibration_sim.bag.reader import BagMessage, BagReader
 from gear_vibration_sim.bag.schema import message_class
 from gear_vibration_sim.errors import GearSimError, ParameterError
+from gear_vibration_sim.nodes.qos import rclpy_profile
 from gear_vibration_sim.shutdown import stop_on_signals
 from gear_vibration_sim.units import NS_PER_S
 
@@ -301,7 +302,7 @@ class PlayerNode(Node):
         return selected
 
     def _offered(self, topic: str) -> list[QoSProfile]:
-        return [profile for reader in self._readers if topic in reader.topics
+        return [rclpy_profile(profile) for reader in self._readers if topic in reader.topics
                 for profile in qos_profiles_from_yaml(reader.topics[topic].offered_qos_profiles)]
 
     def _messages(self) -> Iterator[BagMessage]:

@@ -33,9 +33,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from rclpy.qos import QoSProfile
-from rclpy.serialization import serialize_message
-
 from gear_vibration_sim import __version__
 from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.units import NS_PER_S
@@ -51,7 +48,7 @@ from .format import (
     SCHEMA_ENCODING,
 )
 from .mcap_file import COMPRESSORS, McapFileWriter
-from .qos import qos_profiles_to_yaml
+from .qos import OfferedQos, qos_profiles_to_yaml
 from .schema import message_class, message_type_name, ros2msg_schema, type_hash
 
 # --- writing -----------------------------------------------------------------------------------
@@ -174,8 +171,7 @@ class BagWriter:
         """Messages in chunks already handed to the OS: what survives if the process dies now."""
         return self._messages_on_disk
 
-    def add_topic(self, topic: str, msg_type: str | type, qos: QoSProfile | Sequence[QoSProfile]
-                  | None = None) -> None:
+    def add_topic(self, topic: str, msg_type: str | type, qos: Any = None) -> None:
         """Declare a topic before writing to it.
 
         Parameters
@@ -184,7 +180,7 @@ class BagWriter:
             Absolute topic name, e.g. ``/gear/samples``.
         msg_type : str or type
             ``pkg/msg/Type`` or the rclpy message class.
-        qos : QoSProfile or sequence of QoSProfile, optional
+        qos : OfferedQos or rclpy QoSProfile, or a sequence of them, optional
             Offered QoS recorded for ``ros2 bag play`` (default: rclpy's default publisher QoS,
             reliable, keep last 10).
 
@@ -205,8 +201,8 @@ class BagWriter:
                 raise BagWriteError(f"topic {topic} was added with type {known.type_name}, "
                                     f"not {type_name}")
             return
-        profiles = [QoSProfile(depth=10)] if qos is None else (
-            [qos] if isinstance(qos, QoSProfile) else list(qos))
+        profiles = [OfferedQos()] if qos is None else (
+            list(qos) if isinstance(qos, (list, tuple)) else [qos])
         metadata = {"offered_qos_profiles": qos_profiles_to_yaml(profiles)}
         hash_string = type_hash(type_name)
         if hash_string:
@@ -245,6 +241,8 @@ class BagWriter:
         if isinstance(message, (bytes, bytearray, memoryview)):
             data = bytes(message)
         elif type(message) is spec.msg_class:
+            # Imported here: a writer of CDR bytes (the offline simulation) never loads rclpy.
+            from rclpy.serialization import serialize_message
             data = serialize_message(message)
         else:
             raise BagWriteError(f"topic {topic} has type {spec.type_name}, got a "

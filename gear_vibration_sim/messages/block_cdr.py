@@ -11,7 +11,6 @@ import struct
 from typing import NamedTuple
 
 import numpy as np
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import PointCloud2
 
 from gear_vibration_sim.numerics.sample_block import BlockFormatError, SampleBlock
@@ -64,6 +63,8 @@ def decode_block(payload: bytes) -> SampleBlock:
         If the message is not a sample table.
     """
     if payload[:2] != CDR_LITTLE_ENDIAN:
+        # Only this rare path loads rclpy.
+        from rclpy.serialization import deserialize_message
         return msg_to_block(deserialize_message(payload, PointCloud2))
     cursor = CdrReader(payload)
     try:

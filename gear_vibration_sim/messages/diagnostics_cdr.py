@@ -18,7 +18,6 @@ import struct
 from typing import NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.serialization import deserialize_message
 
 from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.units import NS_PER_S
@@ -50,6 +49,8 @@ def decode_statuses(payload: bytes) -> tuple[int, list[Status]]:
         If a little-endian payload is not valid CDR of a ``DiagnosticArray``.
     """
     if payload[:2] != CDR_LITTLE_ENDIAN:
+        # Only this rare path loads rclpy.
+        from rclpy.serialization import deserialize_message
         msg = deserialize_message(payload, DiagnosticArray)
         return (msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec,
                 [Status(status.level[0], status.name, status.message, status.hardware_id,

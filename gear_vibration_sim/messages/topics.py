@@ -61,9 +61,9 @@ from fractions import Fraction
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2, TimeReference
 
+from gear_vibration_sim.bag.qos import OfferedQos
 from gear_vibration_sim.errors import GearSimError
 from gear_vibration_sim.numerics.channels import CHANNEL_INDEX, CHANNEL_NAMES, SENSOR_CHANNELS
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
@@ -133,12 +133,11 @@ class TopicSpec:
 
     name: str
     msg_type: type
-    qos: QoSProfile
+    qos: OfferedQos
 
 
-def _reliable(depth: int) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(1, depth),
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+def _reliable(depth: int) -> OfferedQos:
+    return OfferedQos(depth=max(1, depth))
 
 
 def topic_layout(sample_rate_hz: float, block_samples: int) -> tuple[TopicSpec, ...]:
@@ -160,9 +159,7 @@ def topic_layout(sample_rate_hz: float, block_samples: int) -> tuple[TopicSpec, 
         TopicSpec(TACH_TOPIC, TimeReference, per_revolution),
         # rclpy's default depth, as diagnostic_updater publishers use.
         TopicSpec(DIAGNOSTICS_TOPIC, DiagnosticArray, _reliable(10)),
-        TopicSpec(TRUTH_TOPIC, DiagnosticArray, QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+        TopicSpec(TRUTH_TOPIC, DiagnosticArray, OfferedQos(depth=1, durability="transient_local")),
     )
 
 

@@ -75,6 +75,7 @@ from gear_vibration_sim.numerics.operating import OperatingProfile
 from gear_vibration_sim.units import NS_PER_S
 
 from .parameters import descriptor, integers_as_doubles
+from .qos import rclpy_profile
 from .runner import default_gearbox_name
 
 NODE_NAME = "sim"
@@ -169,7 +170,7 @@ class SimNode(Node):
         # (-p qos_overrides./gearbox1/vibration/block.publisher.depth:=100).
         self._topic_publishers = {
             spec.name: self.create_publisher(
-                spec.msg_type, spec.name, spec.qos,
+                spec.msg_type, spec.name, rclpy_profile(spec.qos),
                 qos_overriding_options=None if spec.name in (DIAGNOSTICS_TOPIC, TRUTH_TOPIC)
                 else QoSOverridingOptions.with_default_policies())
             for spec in topic_layout(sample_rate_hz, self.block_samples)}
