@@ -108,22 +108,50 @@ def _limited_file_size(limit_bytes: int):
     return apply
 
 
+def _command(command: str, recording: Path, out: Path) -> list[str]:
+    if command == "simulate":
+        return [sys.executable, "-m", "gear_vibration_sim.cli.main", "simulate",
+                "--duration-s", "0.5", "--out", str(out)]
+    return [sys.executable, "-m", "gear_monitor.cli.main", "baseline", str(recording),
+            "--out", str(out), *QUICK_OPTIONS]
+
+
 @pytest.mark.parametrize("command", ["simulate", "baseline"])
 def test_a_full_disk_gives_one_line_and_no_partial_file(tmp_path, recording, command):
-    out = tmp_path / ("run.mcap" if command == "simulate" else "base.npz")
-    if command == "simulate":
-        argv = [sys.executable, "-m", "gear_vibration_sim.cli.main", "simulate",
-                "--duration-s", "0.5", "--out", str(out)]
-    else:
-        argv = [sys.executable, "-m", "gear_monitor.cli.main", "baseline", str(recording),
-                "--out", str(out), *QUICK_OPTIONS]
-    result = subprocess.run(argv, capture_output=True, text=True, timeout=300,
-                            preexec_fn=_limited_file_size(2_000), env=ros_environment())
+    output = tmp_path / "output"
+    output.mkdir()
+    out = output / ("run.mcap" if command == "simulate" else "base.npz")
+    # Once with room, so that numba's kernels are compiled and cached: the full disk then meets
+    # the output itself.
+    warm = subprocess.run(_command(command, recording, tmp_path / out.name), capture_output=True,
+                          text=True, timeout=300, env=ros_environment())
+    assert warm.returncode == 0, warm.stderr
+    result = subprocess.run(_command(command, recording, out), capture_output=True, text=True,
+                            timeout=300, preexec_fn=_limited_file_size(2_000), env=ros_environment())
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
     assert "--out" in lines[0] and "cannot write" in lines[0], lines[0]
-    assert list(tmp_path.iterdir()) == []
+    assert list(output.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["simulate", "baseline"])
+def test_a_full_disk_before_the_kernels_are_cached_gives_one_line(tmp_path, recording, command):
+    """A fresh install on a full disk: numba compiles a kernel and cannot save it (an empty
+    ``NUMBA_CACHE_DIR`` here). One line, no traceback, no output."""
+    cache = tmp_path / "numba_cache"
+    cache.mkdir()
+    output = tmp_path / "output"
+    output.mkdir()
+    out = output / ("run.mcap" if command == "simulate" else "base.npz")
+    result = subprocess.run(_command(command, recording, out), capture_output=True, text=True,
+                            timeout=600, preexec_fn=_limited_file_size(2_000),
+                            env={**ros_environment(), "NUMBA_CACHE_DIR": str(cache)})
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert "cannot write" in lines[0] and "disk is full" in lines[0], lines[0]
+    assert list(output.iterdir()) == []
 
 
 def test_simulate_out_is_replaced_only_when_complete(tmp_path, capsys):

@@ -172,7 +172,8 @@ def test_the_sensor_channels_do_not_depend_on_what_else_was_measured_before(pape
             assert np.array_equal(_columns(part), _columns(full))
 
 
-@pytest.mark.parametrize("channels", [{"pinion_y_acc"}, ("gear_y_acc_m_s2", 3)])
+@pytest.mark.parametrize("channels", [{"pinion_y_acc"}, ("gear_y_acc_m_s2", 3), "gear_y_acc_m_s2",
+                                      (4, "x")])
 def test_an_unknown_channel_is_refused_with_its_name(paper_pair, channels):
     engine = StreamingEngine(paper_pair, seed=1)
     with pytest.raises(ParameterError, match="channels"):

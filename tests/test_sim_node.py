@@ -328,8 +328,9 @@ def test_runtime_crack_change_takes_effect_at_the_next_block_and_raises_delta_pe
     assert run["accepted"].successful, run["accepted"].reason
     assert run["after_change"] == {"crack_depth_mm": 2.0, "speed_rpm": 2400.0}
     changed = reference["changed"]
-    # The request was answered between the blocks received before and after; allow for delivery.
-    assert run["changed_at_index"] - 5 * BLOCK < changed <= run["changed_at_index"] + 5 * BLOCK
+    # No block received before the request shows the change, and it shows within a second of
+    # stream after the answer, however far behind a loaded machine's delivery was then.
+    assert run["rejected_at_index"] < changed <= run["changed_at_index"] + RATE
     peaks = {_first_index(b): b.column("mesh_deflection_m").max() for _, b, _ in run["blocks"]}
     before = [p for start, p in peaks.items() if SCHEDULE_SAMPLE + 2 * BLOCK <= start < changed]
     after = [p for start, p in peaks.items() if start >= changed + 2 * BLOCK]

@@ -9,6 +9,7 @@ the command needs (numpy, the engine, rclpy, mcap) when it runs. Errors print on
 from __future__ import annotations
 
 import argparse
+import errno
 import re
 import sys
 from dataclasses import dataclass
@@ -25,6 +26,8 @@ Run = Callable[[argparse.Namespace, Sequence[str]], int]
 
 #: Exit status of a refused command line or setting (argparse's).
 USAGE_ERROR = 2
+#: errno values of a write that found no room.
+_DISK_FULL = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})
 #: Exit status of a command (not a node) stopped by Ctrl-C, as the shell reports SIGINT.
 INTERRUPTED = 130
 
@@ -177,6 +180,14 @@ def _run(label: str, command: Command, options: argparse.Namespace, argv: Sequen
         return command.run(options, [label.split()[0], *argv])
     except GearSimError as error:
         print(f"{label}: error: {error}", file=sys.stderr)
+        return USAGE_ERROR
+    except OSError as error:
+        # A named output is written whole or not at all (output_files), and says so; another
+        # write can meet a full disk too, e.g. numba saving a kernel it has just compiled.
+        if error.errno not in _DISK_FULL:
+            raise
+        print(f"{label}: error: cannot write {error.filename or 'a file'}: {error.strerror} "
+              "(the disk is full or a file size limit is reached)", file=sys.stderr)
         return USAGE_ERROR
     except KeyboardInterrupt:
         # Ctrl-C before a command installs its own handling (while rclpy, numba... import):

@@ -77,9 +77,11 @@ def _selection(channels: Collection[str] | None) -> output_stage.Selection:
     """What the output stage computes for ``StreamingEngine.advance(channels=...)``."""
     if channels is None:
         return output_stage.selection()
+    if isinstance(channels, str):
+        raise ParameterError("channels", channels, "a collection of channel names, not one name")
     names = frozenset(channels)
     if not names <= _KNOWN_CHANNELS:
-        raise ParameterError("channels", sorted(names - _KNOWN_CHANNELS)[0],
+        raise ParameterError("channels", sorted(names - _KNOWN_CHANNELS, key=repr)[0],
                              f"names of {', '.join(CHANNEL_NAMES + VELOCITY_NAMES)}")
     return output_stage.selection(names & _MEASURED_SET)
 

@@ -173,13 +173,19 @@ def selection(names: frozenset[str] | None = None) -> Selection:
         If a name is not one of ``MEASURED``.
     """
     if names is None:
-        everything = np.ones(len(MEASURED), dtype=np.bool_)
-        return Selection(everything, everything)
+        names = frozenset(MEASURED)
     unknown = sorted(names - set(MEASURED))
     if unknown:
         raise ParameterError("channels", unknown[0], f"one of the measured channels {', '.join(MEASURED)}")
     needed = set(names)
     for name in names:
         needed.update(DERIVED_FROM.get(name, ()))
-    wanted = np.array([name in names for name in MEASURED])
-    return Selection(wanted, np.array([name in needed for name in MEASURED]))
+    return Selection(_flags(name in names for name in MEASURED),
+                     _flags(name in needed for name in MEASURED))
+
+
+def _flags(values) -> np.ndarray:
+    """A read-only boolean array (the selections are cached and shared)."""
+    flags = np.fromiter(values, dtype=np.bool_)
+    flags.flags.writeable = False
+    return flags
