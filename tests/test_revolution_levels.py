@@ -58,3 +58,22 @@ def test_pulse_positions_outside_the_block_or_out_of_order_are_refused():
     with pytest.raises(ParameterError, match="columns"):
         levels.add(columns[:, :5], [10])
     assert levels.add(columns, [0, 99]).shape == (1, len(LEVEL_CHANNELS), 3)
+
+
+def test_a_silent_channel_has_no_crest_factor_and_a_nan_spoils_only_its_revolution():
+    """A channel at zero throughout has RMS and peak 0 and an undefined (NaN) crest factor; a
+    NaN sample makes its revolution's levels of that channel NaN, and the next revolution is
+    clean again: the carried sums start afresh at every pulse."""
+    columns = np.random.default_rng(4).standard_normal((400, len(CHANNEL_NAMES)))
+    silent, spoilt = (CHANNEL_INDEX[name] for name in ("gear_theta_acc_rad_s2", "pinion_x_acc_m_s2"))
+    columns[:, silent] = 0.0
+    columns[150, spoilt] = np.nan
+    levels = RevolutionLevels()
+    first = levels.add(columns[:200], [0, 100])
+    second = levels.add(columns[200:], [0, 100])
+    got = np.concatenate([first, second])
+    s, p = LEVEL_CHANNELS.index("gear_theta_acc_rad_s2"), LEVEL_CHANNELS.index("pinion_x_acc_m_s2")
+    assert got.shape == (3, len(LEVEL_CHANNELS), 3)
+    assert np.all(got[:, s, :2] == 0.0) and np.isnan(got[:, s, 2]).all()
+    assert np.isnan(got[1, p]).all()                          # the revolution of rows 100-199
+    assert np.isfinite(got[[0, 2], p]).all()

@@ -53,7 +53,9 @@ def overall_levels(samples: np.ndarray) -> np.ndarray:
     samples = np.asarray(samples, dtype=np.float64)
     sum_squares, peak = np.zeros(samples.shape[1]), np.zeros(samples.shape[1])
     _accumulate(samples, np.arange(samples.shape[1]), 0, len(samples), sum_squares, peak)
-    return _levels(sum_squares, peak, len(samples))
+    levels = np.empty((samples.shape[1], len(LEVEL_NAMES)))
+    _fill_levels(sum_squares, peak, len(samples), levels)
+    return levels
 
 
 @njit(cache=True, error_model="numpy")
@@ -71,13 +73,39 @@ def _accumulate(columns, picked, start, stop, sum_squares, peak):
                 peak[c] = magnitude
 
 
-def _levels(sum_squares: np.ndarray, peak: np.ndarray, count: int) -> np.ndarray:
-    """The ``(channels, 3)`` levels from each column's sum of squares and peak over ``count``
-    samples."""
-    rms = np.sqrt(sum_squares / count)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        crest = np.where(rms > 0.0, peak / rms, np.nan)
-    return np.stack([rms, peak, crest], axis=1)
+@njit(cache=True, error_model="numpy")
+def _fill_levels(sum_squares, peak, count, levels):
+    """``levels[c] = (rms, peak, crest factor)`` of each column from its sum of squares and peak
+    over ``count`` samples (the crest factor NaN where the RMS is not positive)."""
+    for c in range(sum_squares.size):
+        rms = np.sqrt(sum_squares[c] / count)
+        levels[c, 0] = rms
+        levels[c, 1] = peak[c]
+        levels[c, 2] = peak[c] / rms if rms > 0.0 else np.nan
+
+
+@njit(cache=True, error_model="numpy")
+def _add_block(columns, picked, positions, sum_squares, peak, progress, levels):
+    """Carry the revolution in progress (its sums, ``progress[0]`` samples, ``progress[1]`` = 1
+    once a pulse has been seen) through one block whose revolutions start at ``positions``;
+    the levels of each revolution completed go to ``levels[k]``. Returns how many there were."""
+    completed = 0
+    start = 0
+    for position in positions:
+        if progress[1]:
+            _accumulate(columns, picked, start, position, sum_squares, peak)
+            progress[0] += position - start
+            _fill_levels(sum_squares, peak, progress[0], levels[completed])
+            completed += 1
+        sum_squares[:] = 0.0
+        peak[:] = 0.0
+        progress[0] = 0
+        progress[1] = 1
+        start = position
+    if progress[1]:
+        _accumulate(columns, picked, start, columns.shape[0], sum_squares, peak)
+        progress[0] += columns.shape[0] - start
+    return completed
 
 
 class RevolutionLevels:
@@ -99,8 +127,7 @@ class RevolutionLevels:
     def __init__(self, channels: Sequence[str] = LEVEL_CHANNELS):
         self.channels = tuple(channels)
         self._columns = np.array([CHANNEL_INDEX[name] for name in self.channels])
-        self._started = False
-        self._forget_revolution()
+        self.reset()
 
     def add(self, columns: np.ndarray, pulse_positions: Sequence[int]) -> np.ndarray:
         """Take one block and return the levels of the revolutions it completes.
@@ -133,32 +160,15 @@ class RevolutionLevels:
         if any(not before < after for before, after in zip(bounds, bounds[1:])):
             raise ParameterError("pulse_positions", list(pulse_positions),
                                  f"increasing positions in [0, {len(columns)})")
-        levels = []
-        start = 0
-        for position in pulse_positions:
-            if self._started:
-                self._add_rows(columns, start, position)
-                levels.append(_levels(self._sum_squares, self._peak, self._count))
-            self._forget_revolution()
-            self._started, start = True, position
-        if self._started:
-            self._add_rows(columns, start, len(columns))
-        if not levels:
-            return np.empty((0, len(self.channels), len(LEVEL_NAMES)))
-        return np.stack(levels)
+        positions = np.asarray(pulse_positions, dtype=np.int64)
+        levels = np.empty((len(positions), len(self.channels), len(LEVEL_NAMES)))
+        completed = _add_block(columns, self._columns, positions, self._sum_squares, self._peak,
+                               self._progress, levels)
+        return levels[:completed]
 
     def reset(self) -> None:
         """Forget the revolution in progress: after blocks that were not added, the next
         revolution reported is the first that starts at a pulse seen after this."""
-        self._forget_revolution()
-        self._started = False
-
-    def _forget_revolution(self) -> None:
         self._sum_squares = np.zeros(len(self.channels))
         self._peak = np.zeros(len(self.channels))
-        self._count = 0
-
-    def _add_rows(self, columns: np.ndarray, start: int, stop: int) -> None:
-        if stop > start:
-            _accumulate(columns, self._columns, start, stop, self._sum_squares, self._peak)
-            self._count += stop - start
+        self._progress = np.zeros(2, dtype=np.int64)     # samples so far, a pulse seen
