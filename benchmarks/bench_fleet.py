@@ -21,7 +21,9 @@ clock:
 
 Started recorder, monitors, dashboard, simulators (so nothing published is missed once discovered); the
 window starts when every simulator's status reports blocks. Per N it prints the CPU of each role
-over the window (user + system time from ``/proc/<pid>/stat``, % of one core) and what the
+over the window (user + system time from ``/proc/<pid>/stat``, % of one core), the total per
+gearbox as a multiple of the engine alone measured just before in this process (the same run's
+baseline: the sensors' channels, 5 s of stream, thread CPU) and what the
 machine's other processes used meanwhile (``/proc/stat``, this benchmark's own process
 excluded); their resident memory at the end (``VmRSS``); the worst real-time lag a simulator
 reported; per gearbox the blocks published over the whole run (the simulator's last count, or
@@ -83,6 +85,29 @@ def machine_busy_seconds() -> float:
     """CPU seconds all processes of the machine have used (``/proc/stat``: all but idle, iowait)."""
     values = [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
     return (sum(values[:8]) - values[3] - values[4]) / _CLOCK_TICKS
+
+
+#: Stream simulated for the same-run baseline, blocks of the default length.
+ENGINE_BASELINE_BLOCKS = 100
+
+
+def engine_percent_per_gearbox() -> float:
+    """The engine alone, as a fleet's simulator runs it (the sensors' channels, 50 ms blocks):
+    % of one core per gearbox in real time, on this process's thread clock, measured now. The
+    same run's baseline for the fleet's figures, as the machine's speed varies between hours."""
+    from gear_vibration_sim.model.params import load_gear_pair
+    from gear_vibration_sim.numerics.channels import SENSOR_CHANNELS
+    from gear_vibration_sim.numerics.engine import StreamingEngine
+    from gear_vibration_sim.numerics.limits import samples_per_block
+
+    engine = StreamingEngine(load_gear_pair(), seed=1)
+    block = samples_per_block(engine.sample_rate)
+    engine.advance(block, channels=SENSOR_CHANNELS)          # compiled code loaded
+    start = time.thread_time()
+    for _ in range(ENGINE_BASELINE_BLOCKS):
+        engine.advance(block, channels=SENSOR_CHANNELS)
+    stream_s = ENGINE_BASELINE_BLOCKS * block / engine.sample_rate
+    return 100.0 * (time.thread_time() - start) / stream_s
 
 
 def rss_mb(pid: int) -> float:
@@ -319,6 +344,7 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
               rss_every_s: float = 60.0, part_bytes: int | None = None,
               block_depth: int | None = None, block_duration_s: float | None = None,
               stream: str = SENSOR_TOPIC) -> dict:
+    engine_percent = engine_percent_per_gearbox()
     with tempfile.TemporaryDirectory(prefix=f"bench_fleet_{gearboxes}_") as name:
         directory = Path(name)
         group = ProcessGroup(fleet_processes(gearboxes, directory, onset_s, baseline_revolutions,
@@ -397,6 +423,7 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
         alarms_right.append(bool(raised) and min(raised) >= onset_s if cracked(k) else not raised)
     return {
         "gearboxes": gearboxes, "seconds": wall, "exit_codes": codes, "file_mb": size_mb,
+        "engine_percent_per_gearbox": engine_percent,
         "load_average_1min": load, "cpu_percent_others": others, "cpu_percent_benchmark": own,
         "cpu_percent": {"simulators": cpu["simulators"],
                         "monitors": sum(cpu[m] for m in monitors), "recorder": cpu["recorder"],
@@ -429,7 +456,9 @@ def print_result(result: dict) -> None:
           f"monitors {cpu['monitors']:5.1f} ({result['cpu_percent_per_monitor']:.1f} per gearbox, "
           f"{result['monitor_processes']} process(es)), "
           f"recorder {cpu['recorder']:5.1f}, dashboard {cpu['dashboard']:4.1f}; "
-          f"total {total:5.1f} ({total / n:.1f} per gearbox)")
+          f"total {total:5.1f} ({total / n:.1f} per gearbox, "
+          f"{total / n / result['engine_percent_per_gearbox']:.1f}x the engine alone: "
+          f"{result['engine_percent_per_gearbox']:.2f} % per gearbox just before)")
     print(f"        RSS MB: simulators {rss['simulators']:.0f}, monitors {rss['monitors']:.0f}, "
           f"recorder {rss['recorder']:.0f}, dashboard {rss['dashboard']:.0f}; worst simulator lag {result['worst_lag_s']:.3f} s; "
           f"file {result['file_mb']:.0f} MB; other processes of the machine {result['cpu_percent_others']:.0f} % "
