@@ -272,6 +272,10 @@ def test_writer_misuse_raises_typed_errors(tmp_path):
         bag.add_topic("/x", "sensor_msgs/PointCloud2")
     with pytest.raises(MessageTypeError, match="not installed"):
         bag.add_topic("/x", "no_such_msgs/msg/Thing")
+    with pytest.raises(BagWriteError, match="qos 10 of topic /y: not an OfferedQos"):
+        bag.add_topic("/y", AccelStamped, 10)
+    with pytest.raises(BagWriteError, match="was not added"):     # nothing kept of it
+        bag.write("/y", _accel(0), T0)
     with pytest.raises(BagWriteError, match="log_time_ns"):
         bag.write(ACCEL, _accel(0), -1)
     bag.close()

@@ -203,6 +203,11 @@ class BagWriter:
             return
         profiles = [OfferedQos()] if qos is None else (
             list(qos) if isinstance(qos, (list, tuple)) else [qos])
+        try:
+            profiles = [OfferedQos.of(profile) for profile in profiles]
+        except AttributeError:
+            raise BagWriteError(f"qos {qos!r} of topic {topic}: not an OfferedQos or rclpy "
+                                "QoSProfile (or a list of them)") from None
         metadata = {"offered_qos_profiles": qos_profiles_to_yaml(profiles)}
         hash_string = type_hash(type_name)
         if hash_string:
