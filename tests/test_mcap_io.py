@@ -19,6 +19,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.duration import Duration
 from rclpy.qos import (
     DurabilityPolicy,
+    HistoryPolicy,
     LivelinessPolicy,
     QoSProfile,
     ReliabilityPolicy,
@@ -37,11 +38,11 @@ from gear_vibration_sim.bag.errors import (
     BagWriteError,
     MessageTypeError,
 )
-from gear_vibration_sim.bag.qos import OfferedQos, qos_profiles_from_yaml, qos_profiles_to_yaml
+from gear_vibration_sim.bag.qos import POLICY_NAMES, OfferedQos, qos_profiles_from_yaml, qos_profiles_to_yaml
 from gear_vibration_sim.bag.reader import BagReader
 from gear_vibration_sim.bag.schema import ros2msg_schema
 from gear_vibration_sim.bag.writer import BagWriter
-from gear_vibration_sim.errors import GearSimError
+from gear_vibration_sim.errors import GearSimError, ParameterError
 from gear_vibration_sim.messages.block_msg import block_to_msg, msg_to_block
 from gear_vibration_sim.nodes.qos import rclpy_profile
 from gear_vibration_sim.numerics.channels import CHANNEL_NAMES
@@ -446,7 +447,27 @@ def test_a_pre_iron_recordings_integer_policies_are_read_by_name():
                                                        liveliness="automatic")]
 
 
-@pytest.mark.parametrize("text", ["- depth: 5\n", "[1, 2]", "- {history: 9, depth: 1}\n", ": :"])
+def test_the_recorded_policy_names_are_rclpys():
+    """The bag's vocabulary (plain data, no rclpy) is the client library's, policy by policy."""
+    enums = {"history": HistoryPolicy, "reliability": ReliabilityPolicy,
+             "durability": DurabilityPolicy, "liveliness": LivelinessPolicy}
+    assert {policy: tuple(m.name.lower() for m in enum) for policy, enum in enums.items()} == POLICY_NAMES
+
+
+@pytest.mark.parametrize("fields, parameter", [({"reliability": "reliabel"}, "reliability"),
+                                               ({"depth": -1}, "depth"),
+                                               ({"deadline_ns": 0.5}, "deadline_ns")])
+def test_a_qos_record_refuses_what_no_middleware_offers(fields, parameter):
+    with pytest.raises(ParameterError, match=parameter):
+        OfferedQos(**fields)
+
+
+@pytest.mark.parametrize("text", ["- depth: 5\n", "[1, 2]", "- {history: 9, depth: 1}\n", ": :",
+                                  "- {history: keep_lots, depth: 5, reliability: reliable, "
+                                  "durability: volatile, deadline: {sec: 0, nsec: 0}, lifespan: "
+                                  "{sec: 0, nsec: 0}, liveliness: automatic, "
+                                  "liveliness_lease_duration: {sec: 0, nsec: 0}, "
+                                  "avoid_ros_namespace_conventions: false}\n"])
 def test_a_qos_list_that_is_not_one_is_refused(text):
     with pytest.raises(BagFormatError, match="offered_qos_profiles"):
         qos_profiles_from_yaml(text)

@@ -14,9 +14,18 @@ from typing import Any, Sequence
 
 import yaml
 
+from gear_vibration_sim.errors import ParameterError
 from gear_vibration_sim.units import NS_PER_S
 
 from .errors import BagFormatError
+
+#: The names each policy takes in ``offered_qos_profiles`` (Jazzy's rmw policies, lower case).
+POLICY_NAMES: dict[str, tuple[str, ...]] = {
+    "history": ("system_default", "keep_last", "keep_all", "unknown"),
+    "reliability": ("system_default", "reliable", "best_effort", "unknown", "best_available"),
+    "durability": ("system_default", "transient_local", "volatile", "unknown", "best_available"),
+    "liveliness": ("system_default", "automatic", "manual_by_topic", "unknown", "best_available"),
+}
 
 
 @dataclass(frozen=True)
@@ -25,6 +34,11 @@ class OfferedQos:
 
     The defaults are rclpy's ``QoSProfile(depth=10)``: keep last, reliable, volatile, the
     middleware's default deadline, lifespan, liveliness and lease (0).
+
+    Raises
+    ------
+    ParameterError
+        A policy name not in :data:`POLICY_NAMES`, a negative depth or duration.
     """
 
     depth: int = 10
@@ -36,6 +50,14 @@ class OfferedQos:
     liveliness: str = "system_default"
     liveliness_lease_duration_ns: int = 0
     avoid_ros_namespace_conventions: bool = False
+
+    def __post_init__(self) -> None:
+        for policy, names in POLICY_NAMES.items():
+            if getattr(self, policy) not in names:
+                raise ParameterError(policy, getattr(self, policy), f"one of {', '.join(names)}")
+        for name in ("depth", "deadline_ns", "lifespan_ns", "liveliness_lease_duration_ns"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
+                raise ParameterError(name, getattr(self, name), "an integer >= 0")
 
     @classmethod
     def of(cls, profile: Any) -> OfferedQos:
