@@ -30,7 +30,10 @@ reported; per gearbox the blocks published over the whole run (the simulator's l
 the last recorded block's number or the monitor's count if higher), received (the monitor's
 ``blocks_received``) and recorded (in the file), lost = published - received or - recorded,
 and the stream gaps the monitors saw (a block lost mid-stream is one; those published before
-a monitor had matched its simulator are not); and
+a monitor had matched its simulator are not); the other topics' messages: tach pulses published
+(the simulators' ``tach_published``, or what was recorded if more) and recorded, monitor windows
+published (``monitor/indicators``, the monitors' ``windows``) and recorded, and the alarm and
+``/diagnostics`` messages recorded; and
 whether every cracked gearbox alarmed (WARN or ERROR after the onset) and no healthy one did.
 ``--plot FILE.png`` draws CPU against N (needs matplotlib). ``--block-duration-s S`` sets every
 simulator's block duration (fewer, longer messages for the same samples) and ``--block-depth D``
@@ -244,6 +247,9 @@ class Gearbox:
     received: int = 0
     stream_events: int = 0
     alarm_states: list[tuple[float, str]] = field(default_factory=list)
+    tach_published: int = 0      # the simulator's last count
+    windows_published: int = 0   # monitor/indicators: the monitor's last count
+    recorded_per_topic: dict[str, int] = field(default_factory=dict)   # relative topic -> messages
 
 
 class RecordingTally:
@@ -257,6 +263,10 @@ class RecordingTally:
         self._blocks = {f"{fleet_namespace(k)}/{stream}": name for name, k in names.items()}
         self._alarms = {f"{fleet_namespace(k)}/monitor/alarm": name for name, k in names.items()}
         self._start_s: dict[str, float] = {}      # ROS time of each simulator's sample 0
+        self.diagnostics = 0                      # /diagnostics messages recorded
+        # Every recorded topic of a gearbox, for the messages recorded per topic.
+        self._topics = {f"{fleet_namespace(k)}/{topic}": (name, topic) for name, k in names.items()
+                        for topic in (stream, TACH_TOPIC, INDICATORS_TOPIC, ALARM_TOPIC)}
 
     def add(self, path: Path) -> None:
         """Tally one file (the parts in order)."""
@@ -265,6 +275,7 @@ class RecordingTally:
 
         result = self.gearboxes
         with BagReader(path) as reader:
+            self._count_topics(reader)
             for message in reader.messages(list(self._blocks), deserialize=False):
                 block = decode_block(message.message)
                 name = self._blocks[message.topic]
@@ -286,9 +297,13 @@ class RecordingTally:
                     if status.name.startswith("gear_vibration_sim"):
                         result[name].published = max(result[name].published,
                                                       int(values.get("blocks_published", 0)))
+                        result[name].tach_published = max(result[name].tach_published,
+                                                          int(values.get("tach_published", 0)))
                     elif "blocks_received" in values:
                         result[name].received = max(result[name].received,
                                                     int(values["blocks_received"]))
+                        result[name].windows_published = max(result[name].windows_published,
+                                                             int(values.get("windows", 0)))
                         result[name].stream_events = max(result[name].stream_events,
                                                          int(values.get("stream_events", 0)))
 
@@ -300,6 +315,7 @@ class RecordingTally:
         from gear_vibration_sim.messages.block_cdr import decode_block
 
         with BagReader(path) as reader:
+            self._count_topics(reader)
             for topic, name in self._blocks.items():
                 gearbox = self.gearboxes[name]
                 count = reader.topics[topic].message_count if topic in reader.topics else 0
@@ -309,6 +325,15 @@ class RecordingTally:
                 gearbox.recorded += count
             for message in reader.messages([t for t in self._alarms if t in reader.topics]):
                 self._alarm_message(message)
+
+    def _count_topics(self, reader) -> None:
+        """Add a file's messages per gearbox topic, and of ``/diagnostics`` (from its summary)."""
+        if DIAGNOSTICS_TOPIC in reader.topics:
+            self.diagnostics += reader.topics[DIAGNOSTICS_TOPIC].message_count
+        for topic, (name, relative) in self._topics.items():
+            if topic in reader.topics:
+                counts = self.gearboxes[name].recorded_per_topic
+                counts[relative] = counts.get(relative, 0) + reader.topics[topic].message_count
 
     def _stream_start(self, name: str, block) -> None:
         """From a gearbox's first recorded block: the blocks published before it, and the ROS
@@ -423,7 +448,7 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
         alarms_right.append(bool(raised) and min(raised) >= onset_s if cracked(k) else not raised)
     return {
         "gearboxes": gearboxes, "seconds": wall, "exit_codes": codes, "file_mb": size_mb,
-        "engine_percent_per_gearbox": engine_percent,
+        "engine_percent_per_gearbox": engine_percent, "diagnostics_recorded": tally.diagnostics,
         "load_average_1min": load, "cpu_percent_others": others, "cpu_percent_benchmark": own,
         "cpu_percent": {"simulators": cpu["simulators"],
                         "monitors": sum(cpu[m] for m in monitors), "recorder": cpu["recorder"],
@@ -436,6 +461,9 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
         "rss_series_mb": [{"t_s": t, **values} for t, values in rss_series],
         "gearbox": {name: {"published": c.published, "received": c.received, "recorded": c.recorded,
                            "before_discovery": c.first_recorded,
+                           "tach_published": c.tach_published,
+                           "windows_published": c.windows_published,
+                           "recorded_per_topic": c.recorded_per_topic,
                            "stream_events": c.stream_events, "cracked": cracked(k),
                            "alarm_right": right, "alarm_states": c.alarm_states}
                     for (k, name), c, right in zip(enumerate(names, start=1), counts.values(),
@@ -480,6 +508,17 @@ def print_result(result: dict) -> None:
           f"{published - recorded}: {early} before the recorder discovered the simulator, "
           f"{published - recorded - early} during the run); "
           f"alarms {'right' if result['alarms_right'] else 'WRONG'}")
+    per_topic = {topic: sum(g["recorded_per_topic"].get(topic, 0) for g in gearboxes)
+                 for topic in (TACH_TOPIC, INDICATORS_TOPIC, ALARM_TOPIC)}
+    # The simulators' last status may come up to a second before they stop: what the recorder
+    # has beyond it was published too.
+    tach = sum(max(g["tach_published"], g["recorded_per_topic"].get(TACH_TOPIC, 0)) for g in gearboxes)
+    windows = sum(g["windows_published"] for g in gearboxes)
+    print(f"        {TACH_TOPIC}: published {tach}, recorded {per_topic[TACH_TOPIC]} (lost "
+          f"{tach - per_topic[TACH_TOPIC]}); {INDICATORS_TOPIC}: published {windows}, recorded "
+          f"{per_topic[INDICATORS_TOPIC]} (lost {windows - per_topic[INDICATORS_TOPIC]}); "
+          f"{ALARM_TOPIC}: recorded {per_topic[ALARM_TOPIC]}; {DIAGNOSTICS_TOPIC}: recorded "
+          f"{result['diagnostics_recorded']}")
     for name, g in result["gearbox"].items():
         if g["published"] != g["recorded"] or g["published"] != g["received"] or not g["alarm_right"]:
             states = ", ".join(f"{s}@{t:.1f}s" for t, s in g["alarm_states"])

@@ -396,11 +396,25 @@ def test_diagnostics_report_the_operating_point_at_one_hertz(run):
     status = arrays[-1].msg.status[0]
     values = {kv.key: kv.value for kv in status.values}
     assert status.hardware_id == "gearbox1" and status.name == "gear_vibration_sim: gearbox1"
-    assert {"lag_s", "overruns", "blocks_published", "samples_published", "sample_rate_hz", "speed_rpm",
+    assert {"lag_s", "overruns", "blocks_published", "samples_published", "tach_published",
+            "sample_rate_hz", "speed_rpm",
             "torque_Nm", "crack_depth_mm", "crack_angle_deg", "cracked_tooth", "noise_std",
             "cpu_percent"} <= set(values)
     assert values["crack_depth_mm"] == "2" and values["cracked_tooth"] == "0"
     assert int(values["samples_published"]) == BLOCK * int(values["blocks_published"])
+    # tach_published counts the pulses sent: between two reports, those stamped at the ends of
+    # the blocks published in between (a pulse's header stamp is the end of its block).
+    first = next(_values(a.msg.status[0]) for a in arrays
+                 if int(_values(a.msg.status[0])["blocks_published"]) > 0)
+    start_ns = run["blocks"][0][1].stamp_ns - _first_index(run["blocks"][0][1]) * SAMPLE_NS
+
+    def block_end_ns(report: dict[str, str]) -> int:
+        return start_ns + int(report["blocks_published"]) * BLOCK * SAMPLE_NS
+
+    pulses = [m.msg.header.stamp.sec * 10**9 + m.msg.header.stamp.nanosec
+              for m in run["messages"][f"{NAMESPACE}/tach"]]
+    between = sum(block_end_ns(first) < stamp <= block_end_ns(values) for stamp in pulses)
+    assert int(values["tach_published"]) - int(first["tach_published"]) == between > 0
     if status.level != DiagnosticStatus.OK:         # a loaded machine may make the node late
         assert status.level == DiagnosticStatus.WARN
         assert "behind" in status.message or "overrun" in status.message

@@ -44,6 +44,7 @@ from gear_vibration_sim.messages.topics import (
     DIAGNOSTICS_TOPIC,
     LEVEL_TOPICS,
     SENSOR_TOPIC,
+    TACH_TOPIC,
     TRUTH_TOPIC,
     MessageBuilder,
     topic_layout,
@@ -179,6 +180,7 @@ class SimNode(Node):
         self._due_truth: list[DiagnosticArray] = []
 
         self.blocks_published = 0
+        self.tach_published = 0
         self.samples_published = 0
         self.overruns = 0
         self._start_ns: int | None = None
@@ -385,6 +387,7 @@ class SimNode(Node):
             for topic, msg, _ in self._builder.build(block, state=state, levels=levels):
                 if topic not in unheard:
                     self._topic_publishers[topic].publish(msg)
+                    self.tach_published += topic == TACH_TOPIC
             self.blocks_published += 1
             self.samples_published += len(block)
         end_ns = clock.now().nanoseconds
@@ -417,7 +420,8 @@ class SimNode(Node):
         else:
             level, message = DiagnosticStatus.OK, "running in real time"
         values = {"lag_s": lag_s, "overruns": self.overruns, "blocks_published": self.blocks_published,
-                  "samples_published": self.samples_published, **operating_point(self._engine),
+                  "samples_published": self.samples_published, "tach_published": self.tach_published,
+                  **operating_point(self._engine),
                   "cpu_percent": cpu_percent, "seed": self.seed}
         self._topic_publishers[DIAGNOSTICS_TOPIC].publish(encode_diagnostic_array(
             diagnostics_message(now_ns, self.gearbox_name, level, message, values)))
