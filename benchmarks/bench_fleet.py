@@ -63,6 +63,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from bench_dashboard import cpu_seconds
 
 from gear_monitor.cli.processes import ProcessGroup, ProcessSpec
@@ -250,6 +251,8 @@ class Gearbox:
     tach_published: int = 0      # the simulator's last count
     windows_published: int = 0   # monitor/indicators: the monitor's last count
     recorded_per_topic: dict[str, int] = field(default_factory=dict)   # relative topic -> messages
+    tach_times_s: list[float] = field(default_factory=list)   # recorded pulses' time_ref
+    tach_lost_mid_stream: int = 0                              # pulses missing between recorded ones
 
 
 class RecordingTally:
@@ -262,6 +265,7 @@ class RecordingTally:
         self.gearboxes = {name: Gearbox() for name in names}
         self._blocks = {f"{fleet_namespace(k)}/{stream}": name for name, k in names.items()}
         self._alarms = {f"{fleet_namespace(k)}/monitor/alarm": name for name, k in names.items()}
+        self._tach = {f"{fleet_namespace(k)}/{TACH_TOPIC}": name for name, k in names.items()}
         self._start_s: dict[str, float] = {}      # ROS time of each simulator's sample 0
         self.diagnostics = 0                      # /diagnostics messages recorded
         # Every recorded topic of a gearbox, for the messages recorded per topic.
@@ -326,8 +330,15 @@ class RecordingTally:
             for message in reader.messages([t for t in self._alarms if t in reader.topics]):
                 self._alarm_message(message)
 
+    def _pulse_times(self, reader) -> None:
+        for message in reader.messages([t for t in self._tach if t in reader.topics]):
+            stamp = message.message.time_ref
+            self.gearboxes[self._tach[message.topic]].tach_times_s.append(
+                stamp.sec + stamp.nanosec * 1e-9)
+
     def _count_topics(self, reader) -> None:
         """Add a file's messages per gearbox topic, and of ``/diagnostics`` (from its summary)."""
+        self._pulse_times(reader)
         if DIAGNOSTICS_TOPIC in reader.topics:
             self.diagnostics += reader.topics[DIAGNOSTICS_TOPIC].message_count
         for topic, (name, relative) in self._topics.items():
@@ -356,6 +367,14 @@ class RecordingTally:
             # A block after the simulator's last status that the recorder missed may still have
             # reached the monitor.
             gearbox.published = max(gearbox.published, gearbox.received)
+            # A pulse lost mid-stream leaves a gap of a whole number of revolutions (the speed
+            # wanders by a few per cent at most); those before the first one recorded went out
+            # before the recorder had matched the topic.
+            intervals = np.diff(np.sort(gearbox.tach_times_s))
+            if len(intervals):
+                revolutions = np.rint(intervals / np.median(intervals))
+                gearbox.tach_lost_mid_stream = int(np.sum(revolutions[revolutions > 1] - 1))
+            gearbox.tach_times_s = []
         return self.gearboxes
 
 
@@ -462,6 +481,7 @@ def run_fleet(gearboxes: int, seconds: float, onset_s: float, baseline_revolutio
         "gearbox": {name: {"published": c.published, "received": c.received, "recorded": c.recorded,
                            "before_discovery": c.first_recorded,
                            "tach_published": c.tach_published,
+                           "tach_lost_mid_stream": c.tach_lost_mid_stream,
                            "windows_published": c.windows_published,
                            "recorded_per_topic": c.recorded_per_topic,
                            "stream_events": c.stream_events, "cracked": cracked(k),
@@ -514,8 +534,11 @@ def print_result(result: dict) -> None:
     # has beyond it was published too.
     tach = sum(max(g["tach_published"], g["recorded_per_topic"].get(TACH_TOPIC, 0)) for g in gearboxes)
     windows = sum(g["windows_published"] for g in gearboxes)
-    print(f"        {TACH_TOPIC}: published {tach}, recorded {per_topic[TACH_TOPIC]} (lost "
-          f"{tach - per_topic[TACH_TOPIC]}); {INDICATORS_TOPIC}: published {windows}, recorded "
+    mid_stream = sum(g["tach_lost_mid_stream"] for g in gearboxes)
+    lost = tach - per_topic[TACH_TOPIC]
+    print(f"        {TACH_TOPIC}: published {tach}, recorded {per_topic[TACH_TOPIC]} (lost {lost}: "
+          f"{lost - mid_stream} before the recorder had matched it, {mid_stream} during the run); "
+          f"{INDICATORS_TOPIC}: published {windows}, recorded "
           f"{per_topic[INDICATORS_TOPIC]} (lost {windows - per_topic[INDICATORS_TOPIC]}); "
           f"{ALARM_TOPIC}: recorded {per_topic[ALARM_TOPIC]}; {DIAGNOSTICS_TOPIC}: recorded "
           f"{result['diagnostics_recorded']}")
