@@ -331,13 +331,15 @@ class RecordingTally:
                 self._alarm_message(message)
 
     def _pulse_times(self, reader) -> None:
+        """Keep each gearbox's recorded tach instants (their gaps show pulses lost mid-stream)."""
         for message in reader.messages([t for t in self._tach if t in reader.topics]):
             stamp = message.message.time_ref
             self.gearboxes[self._tach[message.topic]].tach_times_s.append(
                 stamp.sec + stamp.nanosec * 1e-9)
 
     def _count_topics(self, reader) -> None:
-        """Add a file's messages per gearbox topic, and of ``/diagnostics`` (from its summary)."""
+        """Add a file's messages per gearbox topic, and of ``/diagnostics`` (from its summary),
+        and the instants of its tach pulses."""
         self._pulse_times(reader)
         if DIAGNOSTICS_TOPIC in reader.topics:
             self.diagnostics += reader.topics[DIAGNOSTICS_TOPIC].message_count

@@ -69,8 +69,6 @@ _RECORD_COLUMNS = np.array([CHANNEL_INDEX[name] if name in CHANNEL_INDEX
                             else len(CHANNEL_NAMES) + VELOCITY_NAMES.index(name)
                             for name in MEASURED_CHANNELS]
                            + [CHANNEL_INDEX["mesh_stiffness_N_m"], CHANNEL_INDEX["pinion_angle_rad"]])
-_MEASURED_SET = frozenset(MEASURED_CHANNELS)
-_KNOWN_CHANNELS = frozenset(CHANNEL_NAMES + VELOCITY_NAMES)
 
 
 def _selection(channels: Collection[str] | None) -> output_stage.Selection:
@@ -79,11 +77,7 @@ def _selection(channels: Collection[str] | None) -> output_stage.Selection:
         return output_stage.selection()
     if isinstance(channels, str):
         raise ParameterError("channels", channels, "a collection of channel names, not one name")
-    names = frozenset(channels)
-    if not names <= _KNOWN_CHANNELS:
-        raise ParameterError("channels", sorted(names - _KNOWN_CHANNELS, key=repr)[0],
-                             f"names of {', '.join(CHANNEL_NAMES + VELOCITY_NAMES)}")
-    return output_stage.selection(names & _MEASURED_SET)
+    return output_stage.selection(frozenset(channels))
 
 
 @dataclass(frozen=True, eq=False)

@@ -17,7 +17,7 @@ from numba import njit
 
 from gear_vibration_sim.errors import ParameterError
 
-from .channels import MEASURED_CHANNELS
+from .channels import CHANNEL_NAMES, MEASURED_CHANNELS, VELOCITY_NAMES
 from .kernel import ANGLE_ROW, GEOMETRY_FIELDS, OUTPUT_ROWS, STIFFNESS_ROW, gear_per_pinion, unpack_model
 
 _R_BP, _R_BG = GEOMETRY_FIELDS.index("r_bp"), GEOMETRY_FIELDS.index("r_bg")
@@ -34,6 +34,7 @@ _STORED_ROW = {"pinion_x_m": "x_p", "pinion_y_m": "y_p", "pinion_theta_rad": "th
                "gear_y_vel_m_s": "vy_g"}
 _MEASURED_SOURCE = tuple(OUTPUT_ROWS.index(_STORED_ROW[name]) if name in _STORED_ROW else -1
                          for name in MEASURED)
+_NAMED = frozenset(CHANNEL_NAMES + VELOCITY_NAMES)
 #: The measured channels each of the others is combined from (the formulas in ``measure``).
 DERIVED_FROM: dict[str, tuple[str, ...]] = {
     "gear_theta_rad": ("pinion_theta_rad",),
@@ -165,18 +166,20 @@ class Selection:
 
 @functools.lru_cache(maxsize=16)
 def selection(names: frozenset[str] | None = None) -> Selection:
-    """What :func:`measure` computes to give the channels ``names`` of ``MEASURED`` (None: all).
+    """What :func:`measure` computes to give the channels ``names`` (None: all), of
+    ``CHANNEL_NAMES`` and ``VELOCITY_NAMES``; those not measured (the index, the time, the angle
+    and the stiffness, model state) are given whatever is asked.
 
     Raises
     ------
     ParameterError
-        If a name is not one of ``MEASURED``.
+        If a name is not one of those.
     """
     if names is None:
         names = frozenset(MEASURED)
-    unknown = sorted(names - set(MEASURED))
-    if unknown:
-        raise ParameterError("channels", unknown[0], f"one of the measured channels {', '.join(MEASURED)}")
+    if not names <= _NAMED:
+        raise ParameterError("channels", sorted(names - _NAMED, key=repr)[0],
+                             f"names of {', '.join(CHANNEL_NAMES + VELOCITY_NAMES)}")
     needed = set(names)
     for name in names:
         needed.update(DERIVED_FROM.get(name, ()))
