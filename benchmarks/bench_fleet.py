@@ -42,7 +42,7 @@ its block history.
     python benchmarks/bench_fleet.py --gearboxes 1 2 4 8 16 --seconds 30 --plot fleet.png
     python benchmarks/bench_fleet.py --monitor-processes 1
     python benchmarks/bench_fleet.py --gearboxes 16 --seconds 1800 --rss-every-s 60 \
-        --monitor-processes 1 --part-gb 4      # 30 minutes, memory every minute, 107 GB recorded
+        --monitor-processes 1 --part-gb 4      # 30 minutes, memory every minute, 4 GB parts
 
 ``ROS_DOMAIN_ID`` is taken from ``--domain-id`` (default: the environment's, else 47); discovery
 stays on this machine. ``--transport UDPv4`` sets Fast DDS's ``FASTDDS_BUILTIN_TRANSPORTS`` for

@@ -35,10 +35,10 @@ Levels (:class:`AlarmLevel`):
 
 The thresholds are in units of the baseline's own spread, so their false-alarm rate depends on how
 Gaussian the healthy indicator values are and on how well ``K`` healthy revolutions estimate the
-spread. The extreme-value indicators (Max, Min, Peak, crest factor) have Gumbel-like tails: in
-healthy synthetic runs ``|z| >= 4`` occurred in about 0.3 % of the windows, a hundred times the
-Gaussian rate. Overlapping windows share revolutions, so one outlying revolution enters
-``N / H`` consecutive windows: persistence only protects against it when
+spread. The extreme-value indicators (Max, Min, Peak, crest factor) have Gumbel-like tails, far
+heavier than a Gaussian's (``benchmarks/healthy_tail.py`` measures them; README, "Detection
+quality"). Overlapping windows share revolutions, so one outlying revolution enters ``N / H``
+consecutive windows: persistence only protects against it when
 ``raise_windows * hop_revolutions > window_revolutions``.
 
 **Severity** is a heuristic crack grade 0-4 on the scale of Ren et al. (2022, section 4.3,

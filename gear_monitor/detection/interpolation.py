@@ -47,7 +47,8 @@ SINC_CUTOFF = 0.46
 #: to ``SINC_STOP * S`` back down to ``P - SINC_STOP * S``.
 SINC_STOP = 0.55
 #: Fractional positions are rounded to 1/SINC_PHASES of a sample: a timing error below 2.5e-4
-#: sample, -64 dB at 0.4 fs; a table of 0.5 MB still fits the cache (4096 phases are 2x slower).
+#: sample, -64 dB at 0.4 fs; a table of 0.5 MB still fits the cache (twice the phases made the
+#: sums slower).
 SINC_PHASES = 2048
 _SINC_TABLE = _interpolation_table(SINC_HALF_WIDTH, SINC_PHASES, SINC_KAISER_BETA, SINC_CUTOFF)
 

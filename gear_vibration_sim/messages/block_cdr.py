@@ -53,9 +53,10 @@ class _PointCloud2(NamedTuple):
 def decode_block(payload: bytes) -> SampleBlock:
     """A recorded ``PointCloud2`` payload as a :class:`SampleBlock` (data not copied).
 
-    A little-endian payload is read straight from its CDR bytes, about four times faster than
-    rclpy's deserializer, which builds a message object per field; any other is deserialized by
-    rclpy. Both end in :func:`msg_to_block`, which checks the table.
+    A little-endian payload is read straight from its CDR bytes, without rclpy's deserializer,
+    which builds a message object per field (``benchmarks/bench_block_decoding.py`` compares
+    them); any other is deserialized by rclpy. Both end in :func:`msg_to_block`, which checks the
+    table.
 
     Raises
     ------

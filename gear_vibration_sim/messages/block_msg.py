@@ -82,9 +82,9 @@ def block_to_msg(columns: np.ndarray | Mapping[str, Any], stamp_ns: int, frame_i
         table = _as_table(columns, len(names))
     stamp = _stamp_from_ns(stamp_ns)
 
-    # Filling a uint8[] field from an array.array('B') costs a memcpy (about 7 us for 144 kB);
-    # rclpy iterates a numpy array element by element (about 8 ms), and bytes too when
-    # ROS_PYTHON_CHECK_FIELDS=1. The flat uint8 view lets frombytes copy the table in one go.
+    # Filling a uint8[] field from an array.array('B') costs a memcpy; rclpy iterates a numpy
+    # array element by element, and bytes too when ROS_PYTHON_CHECK_FIELDS=1. The flat uint8 view
+    # lets frombytes copy the table in one go.
     data = array.array("B")
     data.frombytes(table.reshape(-1).view(np.uint8))
     n_samples = table.shape[0]

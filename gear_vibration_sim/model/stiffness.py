@@ -405,7 +405,8 @@ class MeshStiffnessModel:
         self.slots = math.ceil(self.contact_ratio - 1e-12)
 
     def with_crack(self, crack: RootCrack | None) -> "MeshStiffnessModel":
-        """The same pair with another crack, reusing the healthy teeth (fast: about 1 ms)."""
+        """The same pair with another crack, reusing the healthy teeth (only the cracked tooth is
+        integrated again)."""
         return MeshStiffnessModel(self.pair, crack, _healthy=self)
 
     def healthy(self) -> "MeshStiffnessModel":

@@ -267,7 +267,7 @@ def step_table(table, h, beta, model, geometry):
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _lookup_step(row, phase, first, scale):
     """Linear interpolation of one segment's row of the step table at ``phase`` (written out like
-    ``_lookup``: built from a shared per-column helper, the kernel ran 70 % slower)."""
+    ``_lookup``: built from a shared per-column helper, the kernel was much slower)."""
     x = (phase - first) * scale
     i = min(max(int(x), 0), row.shape[0] - 2)
     w = x - i
