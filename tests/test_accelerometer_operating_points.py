@@ -4,8 +4,8 @@ The review measured them on ``pinion_y_acc_m_s2`` at the default output, against
 exactly 2400 rpm, a speed at which the simulator's internal grid locks to the mesh: 2401 rpm
 raised ERROR after 0.77 s, 0.70 N m after 0.78 s. ``tests/test_operating_points.py`` runs the
 same rows on delta at 51.2 kHz; these are the accelerometer's, through the band-limited jumps of
-the kernel and the monitor's alias-free band (the fixes of the previous round already passed the
-steady rows; the wandering run below is the one the alias-free band decides).
+the kernel and the monitor's alias-free band (the fixes of 9ea9f14 already passed the steady
+rows; the wandering run below is the one the alias-free band decides).
 """
 
 from __future__ import annotations
