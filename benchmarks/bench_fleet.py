@@ -68,6 +68,7 @@ from pathlib import Path
 import numpy as np
 from bench_dashboard import cpu_seconds
 
+from gear_monitor.cli.demo import DOMAIN_ID_RANGE
 from gear_monitor.cli.processes import ProcessGroup, ProcessSpec
 from gear_monitor.messages.topics import ALARM_TOPIC, INDICATORS_TOPIC
 from gear_vibration_sim.messages.topics import (
@@ -77,6 +78,7 @@ from gear_vibration_sim.messages.topics import (
     TACH_TOPIC,
     fleet_namespace,
 )
+from gear_vibration_sim.numerics.limits import BLOCK_DURATION_RANGE_S
 
 _CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 CRACK_DEPTH_MM = 2.0
@@ -623,8 +625,12 @@ def main() -> int:
                      f"{options.monitor_processes}")
     if options.block_depth is not None and not 1 <= options.block_depth <= 10000:
         parser.error(f"--block-depth must be 1 to 10000, got {options.block_depth}")
-    if options.block_duration_s is not None and not 0.001 <= options.block_duration_s <= 1.0:
-        parser.error(f"--block-duration-s must be 0.001 to 1, got {options.block_duration_s}")
+    low, high = BLOCK_DURATION_RANGE_S
+    if options.block_duration_s is not None and not low <= options.block_duration_s <= high:
+        parser.error(f"--block-duration-s must be {low:g} to {high:g}, got {options.block_duration_s}")
+    low, high = DOMAIN_ID_RANGE
+    if options.domain_id is not None and not low <= options.domain_id <= high:
+        parser.error(f"--domain-id must be {low} to {high} (DDS ports), got {options.domain_id}")
     if options.part_gb is not None and not options.part_gb > 0:
         parser.error(f"--part-gb must be > 0, got {options.part_gb}")
     if options.seconds < 16:

@@ -55,6 +55,7 @@ from gear_vibration_sim.numerics.channels import SENSOR_CHANNELS
 from gear_vibration_sim.numerics.crack_schedule import CrackChange, crack_schedule, validated_crack
 from gear_vibration_sim.numerics.engine import SimulationBlock, StreamingEngine
 from gear_vibration_sim.numerics.limits import (
+    BLOCK_DURATION_RANGE_S,
     DEFAULT_BLOCK_DURATION_S,
     DEFAULT_NOISE_STD,
     DEFAULT_SAMPLE_RATE_HZ,
@@ -222,7 +223,7 @@ class SimNode(Node):
                       read_only=True, value_range=(MIN_SAMPLE_RATE_HZ, MAX_SAMPLE_RATE_HZ))
         self._declare("block_duration_s", DEFAULT_BLOCK_DURATION_S,
                       "Duration of one vibration/block message, s (rounded to whole samples)." + fixed,
-                      read_only=True, value_range=(0.001, 1.0))
+                      read_only=True, value_range=BLOCK_DURATION_RANGE_S)
         self._declare("seed", -1, "Seed of the measurement noise and of the operating profile; -1 = a "
                       "random seed (logged)." + fixed, read_only=True, value_range=(-1, MAX_SEED))
         # The operating profile (OperatingProfile's fields): speed wander and jitter, torque band.

@@ -26,6 +26,8 @@ DEFAULT_INTERNAL_RATE_HZ = 200_000.0
 PASS_FRACTION = 1.0 / 2.56
 #: Duration of one block of the simulator node's stream (and of the offline writers' blocks).
 DEFAULT_BLOCK_DURATION_S = 0.05
+#: Allowed block durations, s: from one sample at the lowest rate (1 ms at 1 kHz) to a second.
+BLOCK_DURATION_RANGE_S = (0.001, 1.0)
 DEFAULT_NOISE_STD = 0.05
 DEFAULT_TORQUE_RAMP_S = 0.02
 
