@@ -1,8 +1,9 @@
 """Benchmark: real-time factor of the streaming engine at the default settings, with its error.
 
 Prints simulated seconds per wall second (one core) of ``StreamingEngine.advance`` in 50 ms blocks
-(the node's block size), for the default average-acceleration integrator at 204.8 kHz (25.6 kHz output; also at the
-51.2 kHz output, at 200 kHz with the former 20 kHz output, with the demo's operating profile, and measuring only the sensors' channels) and for the Fox-Goodwin option
+(the node's block size), for the default average-acceleration integrator at 204.8 kHz (25.6 kHz
+output; also at the 51.2 kHz output, at 200 kHz with the former 20 kHz output, with the demo's
+operating profile, and measuring only the sensors' channels) and for the Fox-Goodwin option
 at 102.4 kHz, each with its peak error of delta against a 3.2 MHz reference; and,
 as the baseline measured in the same run, a straightforward Newmark loop in numpy (one 6x6 solve per
 step, no event splitting) at the same 200 kHz step. Then where the default engine's time goes,

@@ -23,11 +23,11 @@ Started recorder, monitors, dashboard, simulators (so nothing published is misse
 window starts when every simulator's status reports blocks. Per N it prints the CPU of each role
 over the window (user + system time from ``/proc/<pid>/stat``, % of one core), the total per
 gearbox as a multiple of the engine alone measured just before in this process (the same run's
-baseline: the sensors' channels, 5 s of stream, thread CPU) and what the
-machine's other processes used meanwhile (``/proc/stat``, this benchmark's own process
-excluded: the machine's time, sampled at each clock tick, less the processes' own, which the
-scheduler counts exactly, so only a value well above zero means other load; a few per cent
-either way is the two counts disagreeing); their resident memory at the end (``VmRSS``); the worst real-time lag a simulator
+baseline: the sensors' channels, 5 s of stream, thread CPU) and what the machine's other
+processes used meanwhile (``/proc/stat``, this benchmark's own process excluded: the machine's
+time, sampled at each clock tick, less the processes' own, which the scheduler counts exactly,
+so only a value well above zero means other load; a few per cent either way is the two counts
+disagreeing); their resident memory at the end (``VmRSS``); the worst real-time lag a simulator
 reported; per gearbox the blocks published over the whole run (the simulator's last count, or
 the last recorded block's number or the monitor's count if higher), received (the monitor's
 ``blocks_received``) and recorded (in the file), lost = published - received or - recorded,
